@@ -7,6 +7,8 @@
 //! base = "synthetic-small.toml"     # training config, relative to the sweep file
 //! data = "out/demo/dataset"         # optional: overrides the base's data.dir
 //! epochs = 3                        # optional: overrides optim.epochs
+//! select = "body3d+hands2d"         # optional: overrides data.select (hand views are dropped
+//!                                   # for fusions that take none)
 //! models = ["resnet18"]
 //! fusions = ["body", "stacked-s4"]  # body, naive, stacked-sN, multi2, multi3
 //! max_lrs = [0.001, 0.003]
@@ -15,7 +17,7 @@
 //! Run ids spell the recipe: `<model>_<fusion>_lr<max_lr>_s<seed>`.
 
 use crate::error::{NnError, Result};
-use crate::train::{Results, TrainConfig};
+use crate::train::{EncoderState, EpochRecord, Results, TrainConfig};
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::Fusion;
 use std::collections::BTreeMap;
@@ -30,6 +32,8 @@ pub struct SweepConfig {
     pub data: Option<PathBuf>,
     #[serde(default)]
     pub epochs: Option<usize>,
+    #[serde(default)]
+    pub select: Option<String>,
     pub models: Vec<String>,
     pub fusions: Vec<String>,
     pub max_lrs: Vec<f64>,
@@ -68,6 +72,9 @@ impl SweepConfig {
                         let mut c = base.clone();
                         c.model.arch = model.clone();
                         c.encoding.fusion = f.name().into();
+                        if let Some(sel) = &self.select {
+                            c.data.select = Some(sel.clone());
+                        }
                         c.encoding.scale = match f {
                             Fusion::Stacked { scale } => Some(scale),
                             _ => None,
@@ -99,14 +106,22 @@ impl SweepConfig {
 #[derive(Debug, Clone)]
 pub struct RunSummary {
     pub dir: PathBuf,
-    /// `<model> <fusion> <selection>`.
+    /// `<model> <fusion> <input>`.
     pub setup: String,
+    pub model: String,
+    /// Fusion variant with its scale, e.g. `stacked-s8`.
+    pub fusion: String,
+    /// The views the run encoded, e.g. `body3d+hands2d`.
+    pub input: String,
     pub max_lr: f64,
     pub seed: u64,
     pub results: Results,
+    /// `metrics.jsonl`: one record per finished epoch.
+    pub history: Vec<EpochRecord>,
 }
 
-/// Reads every `*/results.json` (with its `config.toml`) directly under `runs`.
+/// Reads every `*/results.json` (with its `config.toml`, `normalization.json` and
+/// `metrics.jsonl`) directly under `runs`.
 pub fn collect(runs: &Path) -> Result<Vec<RunSummary>> {
     let mut out = Vec::new();
     let entries = std::fs::read_dir(runs).map_err(|e| NnError::Io { path: runs.to_path_buf(), source: e })?;
@@ -116,11 +131,54 @@ pub fn collect(runs: &Path) -> Result<Vec<RunSummary>> {
         let cfg = TrainConfig::from_toml(&dir.join("config.toml"))?;
         let text = std::fs::read_to_string(dir.join("results.json")).map_err(|e| NnError::Io { path: dir.join("results.json"), source: e })?;
         let results: Results = serde_json::from_str(&text).map_err(|e| NnError::File { path: dir.join("results.json"), msg: e.to_string() })?;
-        let fusion = cfg.fusion()?;
-        let setup = format!("{} {} {}", cfg.model.arch, fusion, cfg.data.select.clone().unwrap_or_else(|| "default views".into()));
-        out.push(RunSummary { dir, setup, max_lr: cfg.optim.schedule.max_lr, seed: cfg.seed, results });
+        let fusion = cfg.fusion()?.to_string();
+        let input = match std::fs::read_to_string(dir.join("normalization.json")) {
+            Ok(t) => serde_json::from_str::<EncoderState>(&t)
+                .map_err(|e| NnError::File { path: dir.join("normalization.json"), msg: e.to_string() })?
+                .selection
+                .to_string(),
+            Err(_) => cfg.data.select.clone().unwrap_or_else(|| "default views".into()),
+        };
+        let history = read_history(&dir.join("metrics.jsonl"))?;
+        let model = cfg.model.arch.clone();
+        out.push(RunSummary { setup: format!("{model} {fusion} {input}"), dir, model, fusion, input, max_lr: cfg.optim.schedule.max_lr, seed: cfg.seed, results, history });
     }
     Ok(out)
+}
+
+/// The epoch records of `metrics.jsonl` (none where the file is absent).
+pub fn read_history(path: &Path) -> Result<Vec<EpochRecord>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(NnError::Io { path: path.to_path_buf(), source: e }),
+    };
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| serde_json::from_str(l).map_err(|e| NnError::File { path: path.to_path_buf(), msg: format!("line {}: {e}", i + 1) }))
+        .collect()
+}
+
+/// The run of `runs` with the best test mAcc (ties: best top-1); `None` when none has test
+/// metrics.
+pub fn best_run<'a>(runs: &[&'a RunSummary]) -> Option<&'a RunSummary> {
+    runs.iter()
+        .copied()
+        .filter(|r| r.results.test.is_some())
+        .max_by(|a, b| {
+            let (ta, tb) = (a.results.test.as_ref().unwrap(), b.results.test.as_ref().unwrap());
+            ta.macc.total_cmp(&tb.macc).then(ta.top1.total_cmp(&tb.top1))
+        })
+}
+
+/// Runs grouped by setup, in setup order.
+pub fn by_setup(runs: &[RunSummary]) -> BTreeMap<&str, Vec<&RunSummary>> {
+    let mut groups: BTreeMap<&str, Vec<&RunSummary>> = BTreeMap::new();
+    for r in runs {
+        groups.entry(&r.setup).or_default().push(r);
+    }
+    groups
 }
 
 /// One row of the Table-1-style summary.
@@ -138,17 +196,12 @@ pub struct SetupRow {
 }
 
 pub fn table(runs: &[RunSummary]) -> Vec<SetupRow> {
-    let mut groups: BTreeMap<&str, Vec<&RunSummary>> = BTreeMap::new();
-    for r in runs {
-        groups.entry(&r.setup).or_default().push(r);
-    }
-    groups
+    by_setup(runs)
         .into_iter()
         .map(|(setup, rs)| {
-            let ok: Vec<(f64, f64)> = rs.iter().filter_map(|r| r.results.test.as_ref().map(|t| (t.macc, t.top1))).collect();
-            let mut m: Vec<f64> = ok.iter().map(|x| x.0).collect();
+            let mut m: Vec<f64> = rs.iter().filter_map(|r| r.results.test.as_ref().map(|t| t.macc)).collect();
             m.sort_by(f64::total_cmp);
-            let best = ok.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+            let best = best_run(&rs).and_then(|r| r.results.test.as_ref()).map(|t| (t.macc, t.top1));
             let median = (!m.is_empty()).then(|| if m.len() % 2 == 1 { m[m.len() / 2] } else { (m[m.len() / 2 - 1] + m[m.len() / 2]) / 2.0 });
             SetupRow {
                 setup: setup.to_string(),

@@ -509,6 +509,18 @@ pub struct SweepArgs {
     /// Runs trained at the same time (separate processes).
     #[arg(long, default_value_t = 1)]
     pub jobs: usize,
+    /// Train only run number INDEX (0-based, in the order the sweep lists them); what one
+    /// task of a Slurm job array does. A diverged run exits 0 (it is recorded as diverged).
+    #[arg(long, value_name = "INDEX", conflicts_with = "emit_slurm")]
+    pub only: Option<usize>,
+    /// Write a Slurm job-array script to FILE instead of training: one array task per run and a
+    /// report job after them all. Submit it with `bash FILE` from a login node.
+    #[arg(long, value_name = "FILE")]
+    pub emit_slurm: Option<PathBuf>,
+    /// Extra `#SBATCH` option for the emitted script, e.g. `--sbatch=--gres=gpu:1`,
+    /// `--sbatch=--partition=gpu`, `--sbatch=--time=04:00:00` (repeatable).
+    #[arg(long, value_name = "OPTION", allow_hyphen_values = true, requires = "emit_slurm")]
+    pub sbatch: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -516,7 +528,8 @@ pub struct ReportArgs {
     /// Directory holding run directories (a sweep's OUT/runs).
     #[arg(long)]
     pub runs: PathBuf,
-    /// Output directory for table.md and table.json.
+    /// Output directory: table.md, table.json, box plots, learning curves, confusion heatmaps
+    /// (PNG and SVG) and index.html that shows them.
     #[arg(long)]
     pub out: PathBuf,
 }

@@ -2,6 +2,7 @@
 
 mod cli;
 mod png;
+mod report;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
@@ -658,6 +659,23 @@ fn bench_stream(a: BenchStreamArgs) -> Result<()> {
     Ok(())
 }
 
+/// The command that trains (or resumes) one sweep run; `None` when it has finished.
+fn sweep_run_command(exe: &Path, r: &skelfuse_nn::sweep::SweepRun, cfg_dir: &Path, run_dir: &Path) -> Result<Option<std::process::Command>> {
+    let dir = run_dir.join(&r.id);
+    if dir.join("results.json").exists() {
+        return Ok(None);
+    }
+    let cfg_path = cfg_dir.join(format!("{}.toml", r.id));
+    skelfuse_data::dataset::write_atomic(&cfg_path, toml::to_string_pretty(&r.config)?.as_bytes())?;
+    let mut cmd = std::process::Command::new(exe);
+    if dir.join("state.json").exists() {
+        cmd.args(["train", "--quiet", "--resume"]).arg(&dir);
+    } else {
+        cmd.args(["train", "--quiet", "--config"]).arg(&cfg_path).arg("--out").arg(&dir);
+    }
+    Ok(Some(cmd))
+}
+
 fn sweep_cmd(a: SweepArgs) -> Result<()> {
     use skelfuse_nn::sweep::SweepConfig;
     if a.jobs == 0 {
@@ -670,24 +688,35 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
     std::fs::create_dir_all(&cfg_dir).with_context(|| format!("creating {}", cfg_dir.display()))?;
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     let exe = std::env::current_exe()?;
-    let mut todo = Vec::new();
-    let mut done = 0;
-    for r in &runs {
-        let dir = run_dir.join(&r.id);
-        if dir.join("results.json").exists() {
-            done += 1;
-            continue;
-        }
-        let cfg_path = cfg_dir.join(format!("{}.toml", r.id));
-        skelfuse_data::dataset::write_atomic(&cfg_path, toml::to_string_pretty(&r.config)?.as_bytes())?;
-        let mut cmd = std::process::Command::new(&exe);
-        if dir.join("state.json").exists() {
-            cmd.args(["train", "--quiet", "--resume"]).arg(&dir);
-        } else {
-            cmd.args(["train", "--quiet", "--config"]).arg(&cfg_path).arg("--out").arg(&dir);
-        }
-        todo.push((r.id.clone(), cmd));
+    if let Some(file) = &a.emit_slurm {
+        let script = slurm_script(&a, &sweep.name, runs.len(), &exe, &out)?;
+        skelfuse_data::dataset::write_atomic(file, script.as_bytes())?;
+        println!("wrote {} ({} array tasks and a report job); submit with: bash {}", file.display(), runs.len(), file.display());
+        return Ok(());
     }
+    if let Some(i) = a.only {
+        let r = runs.get(i).ok_or_else(|| anyhow::anyhow!("--only {i}: the sweep {} has {} runs (0..{})", sweep.name, runs.len(), runs.len().saturating_sub(1)))?;
+        let Some(mut cmd) = sweep_run_command(&exe, r, &cfg_dir, &run_dir)? else {
+            println!("{}: already finished", r.id);
+            return Ok(());
+        };
+        let status = cmd.status().with_context(|| format!("starting run {}", r.id))?;
+        return match status.code() {
+            Some(0) => Ok(()),
+            Some(3) => {
+                println!("{}: diverged (recorded in its results.json)", r.id);
+                Ok(())
+            }
+            other => bail!("run {} failed ({other:?})", r.id),
+        };
+    }
+    let mut todo = Vec::new();
+    for r in &runs {
+        if let Some(cmd) = sweep_run_command(&exe, r, &cfg_dir, &run_dir)? {
+            todo.push((r.id.clone(), cmd));
+        }
+    }
+    let done = runs.len() - todo.len();
     eprintln!("sweep {}: {} runs, {done} already finished, {} to train with {} job(s) into {}", sweep.name, runs.len(), todo.len(), a.jobs, run_dir.display());
     let total = todo.len();
     let mut running: Vec<(String, std::process::Child)> = Vec::new();
@@ -730,19 +759,75 @@ fn sweep_cmd(a: SweepArgs) -> Result<()> {
     Ok(())
 }
 
+/// A bash script that, run on a login node, submits the sweep as a Slurm job array (task i runs
+/// `skelfuse sweep --only i`) and a report job that depends on the whole array (`afterany`, so
+/// diverged or failed runs still get reported). Paths are absolute; the jobs start in the
+/// directory the script was emitted from, so relative paths of the configs keep their meaning.
+fn slurm_script(a: &SweepArgs, name: &str, n: usize, exe: &Path, out: &Path) -> Result<String> {
+    let abs = |p: &Path| -> Result<PathBuf> { std::path::absolute(p).with_context(|| format!("resolving {}", p.display())) };
+    let q = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', "'\\''"));
+    let (cwd, config, out) = (std::env::current_dir()?, abs(&a.config)?, abs(out)?);
+    let data = match &a.data {
+        Some(d) => format!(" --data {}", q(&abs(d)?)),
+        None => String::new(),
+    };
+    let mut s = format!(
+        "#!/usr/bin/env bash\n\
+         # Slurm job array for the skelfuse sweep '{name}': {n} runs, one per array task, then the report.\n\
+         # Submit from a login node with `bash THIS_FILE`. Slurm passes the submitting shell's\n\
+         # environment to the jobs (libtorch's LD_LIBRARY_PATH included: submit from `scripts/dev bash\n\
+         # THIS_FILE` or a shell that can run skelfuse). Set SKELFUSE to use another binary path.\n\
+         # A task skips a finished run and resumes an interrupted one, so resubmitting is safe.\n\
+         #SBATCH --job-name=skelfuse-{name}\n\
+         #SBATCH --output={out}/slurm/%x-%A_%a.out\n\
+         #SBATCH --chdir={cwd}\n",
+        out = out.display(),
+        cwd = cwd.display()
+    );
+    for o in &a.sbatch {
+        s += &format!("#SBATCH {o}\n");
+    }
+    s += &format!(
+        "set -euo pipefail\n\
+         SKELFUSE=${{SKELFUSE:-{exe}}}\n\
+         case \"${{1:-submit}}\" in\n\
+         \x20 submit)\n\
+         \x20   mkdir -p {outq}/slurm\n\
+         \x20   self=$(readlink -f \"$0\")\n\
+         \x20   array=$(sbatch --parsable --array=0-{last} \"$self\" task)\n\
+         \x20   report=$(sbatch --parsable --dependency=afterany:\"${{array%%;*}}\" --job-name=skelfuse-{name}-report --output={outq}/slurm/report-%j.out \"$self\" report)\n\
+         \x20   echo \"submitted job array $array ({n} runs) and report job $report\"\n\
+         \x20   ;;\n\
+         \x20 task)\n\
+         \x20   exec \"$SKELFUSE\" sweep --config {configq}{data} --out {outq} --only \"$SLURM_ARRAY_TASK_ID\"\n\
+         \x20   ;;\n\
+         \x20 report)\n\
+         \x20   exec \"$SKELFUSE\" report --runs {outq}/runs --out {outq}/report\n\
+         \x20   ;;\n\
+         \x20 *)\n\
+         \x20   echo \"usage: bash $0 [submit]\" >&2; exit 2\n\
+         \x20   ;;\n\
+         esac\n",
+        exe = q(exe),
+        outq = q(&out),
+        configq = q(&config),
+        last = n.saturating_sub(1),
+    );
+    Ok(s)
+}
+
 fn report_cmd(a: ReportArgs) -> Result<()> {
     use skelfuse_nn::sweep::{collect, table, table_markdown};
     let runs = collect(&a.runs)?;
     if runs.is_empty() {
         bail!("{}: no run directory with a results.json", a.runs.display());
     }
-    let rows = table(&runs);
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let md = format!("# {} runs from {}\n\nTest mAcc in percent, top-1 in parentheses; best, median, min and max over the runs of each setup.\n\n{}", runs.len(), a.runs.display(), table_markdown(&rows));
-    skelfuse_data::dataset::write_atomic(&a.out.join("table.md"), md.as_bytes())?;
-    skelfuse_data::dataset::write_atomic(&a.out.join("table.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
-    print!("{}", table_markdown(&rows));
-    println!("wrote {} and {}", a.out.join("table.md").display(), a.out.join("table.json").display());
+    let files = report::write_report(&runs, &a.runs, &a.out)?;
+    print!("{}", table_markdown(&table(&runs)));
+    if !files.font {
+        eprintln!("note: the PNGs were drawn without text (no system font); the SVGs have it");
+    }
+    println!("wrote {} files into {} (open {})", files.files.len(), a.out.display(), a.out.join("index.html").display());
     Ok(())
 }
 

@@ -218,4 +218,34 @@ fn a_sweep_runs_its_grid_records_divergence_resumes_and_reports() {
         assert_eq!((row["runs"].as_u64(), row["diverged"].as_u64()), (Some(2), Some(1)), "{row}");
         assert!(row["best_macc"].as_f64().is_some());
     }
+    // Plots: SVG and PNG of the box plot, and learning curves and confusion of each setup.
+    let mut images = Vec::new();
+    for stem in ["boxplot", "curves-resnet18_body_body3d", "curves-resnet18_stacked-s1_body3d-hands3d", "confusion-resnet18_body_body3d", "confusion-resnet18_stacked-s1_body3d-hands3d"] {
+        let svg = std::fs::read_to_string(rep.join(format!("{stem}.svg"))).unwrap_or_else(|e| panic!("{stem}.svg: {e}"));
+        assert!(svg.starts_with("<svg") && svg.contains("</svg>"), "{stem}.svg");
+        let png = image::open(rep.join(format!("{stem}.png"))).unwrap_or_else(|e| panic!("{stem}.png: {e}")).to_rgb8();
+        let inked = png.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+        assert!(inked > 1000, "{stem}.png is nearly blank ({inked} non-white pixels)");
+        images.push(stem);
+    }
+    let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
+    for stem in &images {
+        assert!(html.contains(&format!("src=\"{stem}.png\"")), "index.html does not show {stem}");
+    }
+    common::check_in_browser(&rep.join("index.html"), images.len());
+
+    // One task of a job array: a finished run is skipped, an index past the grid is refused.
+    let only = ok(&["sweep", "--config", sweep.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--only", "1"]);
+    assert!(only.contains("already finished"), "{only}");
+    let bad = run(&["sweep", "--config", sweep.to_str().unwrap(), "--out", out.to_str().unwrap(), "--only", "4"]);
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("has 4 runs"));
+    // The Slurm script: one array task per run, then a report job after all of them.
+    let script = d.join("sweep.sbatch");
+    ok(&["sweep", "--config", sweep.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--emit-slurm", script.to_str().unwrap(), "--sbatch=--gres=gpu:1"]);
+    let text = std::fs::read_to_string(&script).unwrap();
+    for want in ["#SBATCH --gres=gpu:1", "--array=0-3", "--dependency=afterany:", "--only \"$SLURM_ARRAY_TASK_ID\"", "report --runs"] {
+        assert!(text.contains(want), "emitted script lacks {want}:\n{text}");
+    }
+    let syntax = std::process::Command::new("bash").arg("-n").arg(&script).status().unwrap();
+    assert!(syntax.success(), "emitted script is not valid bash");
 }

@@ -43,3 +43,37 @@ pub fn shared_data() -> Option<PathBuf> {
         None
     }
 }
+
+/// Renders `page` in headless Chromium (Debian's `chromium`, or `$SKELFUSE_CHROMIUM`) and checks
+/// that it shows `images` images, all loaded; saves a screenshot beside the page. Skips with a
+/// message where no Chromium is installed, except under CI, where its absence fails.
+#[allow(dead_code)]
+pub fn check_in_browser(page: &Path, images: usize) {
+    let chromium = std::env::var_os("SKELFUSE_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
+    if !chromium.exists() {
+        assert!(std::env::var_os("CI").is_none(), "CI: no Chromium at {} (apt-get install chromium)", chromium.display());
+        eprintln!("skipping the browser check: no Chromium at {} (apt-get install chromium, or set SKELFUSE_CHROMIUM)", chromium.display());
+        return;
+    }
+    let page = std::fs::canonicalize(page).unwrap();
+    let profile = page.parent().unwrap().join(".chromium-profile");
+    let url = format!("file://{}", page.display());
+    let browse = |extra: &[&str]| {
+        let o = Command::new(&chromium)
+            .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--virtual-time-budget=10000"])
+            .arg(format!("--user-data-dir={}", profile.display()))
+            .args(extra)
+            .arg(&url)
+            .output()
+            .expect("running chromium");
+        assert!(o.status.success(), "chromium failed: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let dom = browse(&["--dump-dom"]);
+    let body = dom.split("<body").nth(1).and_then(|b| b.split('>').next()).unwrap_or_default().to_string();
+    assert!(body.contains(&format!("data-images-loaded=\"{images}\"")) && body.contains("data-images-broken=\"0\""), "{}: images not all shown: <body{body}>", page.display());
+    let shot = page.with_file_name("index-screenshot.png");
+    browse(&["--window-size=1300,2000", &format!("--screenshot={}", shot.display())]);
+    assert!(shot.exists(), "no screenshot written");
+    let _ = std::fs::remove_dir_all(&profile);
+}
