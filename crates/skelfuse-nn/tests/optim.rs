@@ -72,14 +72,32 @@ fn adam_equals_pytorch_adam_under_one_cycle() {
 
 #[test]
 fn shipped_configs_parse_and_validate_their_settings() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
     let mut n = 0;
-    for e in std::fs::read_dir(&dir).unwrap() {
-        let p = e.unwrap().path();
-        let sweep = p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("sweep-"));
-        if sweep {
+    let mut paper = 0;
+    let mut files = Vec::new();
+    for d in [root.clone(), root.join("real"), root.join("paper")] {
+        files.extend(std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().path()));
+    }
+    for p in files {
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        let in_paper = p.parent().is_some_and(|d| d.ends_with("paper"));
+        if name.starts_with("sweep-") || (in_paper && !name.starts_with("base-")) {
             let s = skelfuse_nn::sweep::SweepConfig::from_toml(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-            assert!(!s.expand(None).unwrap().is_empty());
+            let runs = s.expand(None).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert!(!runs.is_empty());
+            if in_paper {
+                // The paper's protocol: at least five max LRs x 3 repeats per setup.
+                assert!(s.max_lrs.len() >= 5 && s.seeds.len() >= 3, "{}", p.display());
+                let sel = s.select.clone().unwrap();
+                for r in &runs {
+                    assert_eq!(r.config.optim.epochs, 100, "{}", p.display());
+                    let f = r.config.fusion().unwrap();
+                    let want = if f.uses_hands() { sel.clone() } else { sel.split('+').next().unwrap().to_string() };
+                    assert_eq!(r.config.data.select.as_deref(), Some(want.as_str()), "{}", p.display());
+                }
+                paper += 1;
+            }
         } else if p.extension().is_some_and(|x| x == "toml") {
             let mut cfg = skelfuse_nn::train::TrainConfig::from_toml(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             cfg.device = "cpu".into();
@@ -88,4 +106,6 @@ fn shipped_configs_parse_and_validate_their_settings() {
         }
     }
     assert!(n >= 3);
+    // Seven Table-1 cells x two models.
+    assert_eq!(paper, 14);
 }

@@ -525,9 +525,10 @@ pub struct SweepArgs {
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {
-    /// Directory holding run directories (a sweep's OUT/runs).
-    #[arg(long)]
-    pub runs: PathBuf,
+    /// Directory holding run directories (a sweep's OUT/runs); repeat it to report several
+    /// sweeps together (e.g. a body-only sweep beside a fusion sweep of the same data).
+    #[arg(long, required = true)]
+    pub runs: Vec<PathBuf>,
     /// Output directory: table.md, table.json, box plots, learning curves, confusion heatmaps
     /// (PNG and SVG) and index.html that shows them.
     #[arg(long)]

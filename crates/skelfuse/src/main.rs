@@ -818,11 +818,16 @@ fn slurm_script(a: &SweepArgs, name: &str, n: usize, exe: &Path, out: &Path) -> 
 
 fn report_cmd(a: ReportArgs) -> Result<()> {
     use skelfuse_nn::sweep::{collect, table, table_markdown};
-    let runs = collect(&a.runs)?;
-    if runs.is_empty() {
-        bail!("{}: no run directory with a results.json", a.runs.display());
+    let mut runs = Vec::new();
+    for dir in &a.runs {
+        let found = collect(dir)?;
+        if found.is_empty() {
+            bail!("{}: no run directory with a results.json", dir.display());
+        }
+        runs.extend(found);
     }
-    let files = report::write_report(&runs, &a.runs, &a.out)?;
+    let names: Vec<String> = a.runs.iter().map(|d| d.display().to_string()).collect();
+    let files = report::write_report(&runs, &names.join(", "), &a.out)?;
     print!("{}", table_markdown(&table(&runs)));
     if !files.font {
         eprintln!("note: the PNGs were drawn without text (no system font); the SVGs have it");

@@ -46,7 +46,7 @@ pub struct ReportFiles {
 }
 
 /// Writes the whole report of `runs` (read from `runs_dir`) into `out`.
-pub fn write_report(runs: &[RunSummary], runs_dir: &Path, out: &Path) -> Result<ReportFiles> {
+pub fn write_report(runs: &[RunSummary], source: &str, out: &Path) -> Result<ReportFiles> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let rows = table(runs);
     let mut files = ReportFiles { font: fonts().1, ..Default::default() };
@@ -58,7 +58,7 @@ pub fn write_report(runs: &[RunSummary], runs_dir: &Path, out: &Path) -> Result<
     let md = format!(
         "# {} runs from {}\n\nTest mAcc in percent, top-1 in parentheses; best, median, min and max over the runs of each setup.\n\n{}",
         runs.len(),
-        runs_dir.display(),
+        source,
         table_markdown(&rows)
     );
     put("table.md", md.as_bytes())?;
@@ -87,7 +87,7 @@ pub fn write_report(runs: &[RunSummary], runs_dir: &Path, out: &Path) -> Result<
         }
         sections.push(((*setup).to_string(), curves, confusion));
     }
-    let html = index_html(runs, runs_dir, &rows, &sections);
+    let html = index_html(runs, source, &rows, &sections);
     put("index.html", html.as_bytes())?;
     Ok(files)
 }
@@ -364,7 +364,7 @@ fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-fn index_html(runs: &[RunSummary], runs_dir: &Path, rows: &[SetupRow], sections: &[(String, String, Option<(String, String)>)]) -> String {
+fn index_html(runs: &[RunSummary], source: &str, rows: &[SetupRow], sections: &[(String, String, Option<(String, String)>)]) -> String {
     let pct = |v: Option<f64>| v.map(|x| format!("{:.1}", 100.0 * x)).unwrap_or_else(|| "-".into());
     let mut h = String::from(
         "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>skelfuse report</title>\n<style>\
@@ -372,7 +372,7 @@ fn index_html(runs: &[RunSummary], runs_dir: &Path, rows: &[SetupRow], sections:
          td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}td:first-child,th:first-child{text-align:left}\
          img{max-width:100%;border:1px solid #ddd;margin:4px 0}h2{margin-top:1.6em}</style></head>\n<body>\n",
     );
-    h += &format!("<h1>skelfuse report</h1>\n<p>{} runs from <code>{}</code>; test metrics of each run's best validation epoch.</p>\n", runs.len(), esc(&runs_dir.display().to_string()));
+    h += &format!("<h1>skelfuse report</h1>\n<p>{} runs from <code>{}</code>; test metrics of each run's best validation epoch.</p>\n", runs.len(), esc(source));
     h += "<h2>Best results per setup</h2>\n<table id=\"results\"><tr><th>setup</th><th>best mAcc (top-1)</th><th>median mAcc</th><th>min</th><th>max</th><th>runs</th><th>diverged</th></tr>\n";
     for r in rows {
         h += &format!(
