@@ -4,11 +4,13 @@
 //! `norm`, `head.fc`).
 //!
 //! Differences from timm, all documented choices:
-//! - **Input sizes**: the image is padded with zeros at the bottom and right to multiples of
-//!   256 (patch 4 x three 2x merges x window 8), so every stage's map splits into whole 8 x 8
-//!   windows; a 256 x 256 input is unchanged, a stacked (256 + 42 s) x 256 input becomes
-//!   512 x 256. As in timm, a stage whose map is not larger than the window along an axis uses
-//!   the map size as window there and no shift.
+//! - **Input sizes**: the image is padded with zeros at the bottom and right, each axis to the
+//!   smallest length at which every stage's map either splits into whole windows or is not larger
+//!   than the window ([`SwinConfig::padded_len`]): with patch 4, three 2x merges and window 8
+//!   that is 32, 64, 128 or 256 up to 256, and multiples of 256 above. A 256 x 256 input is
+//!   unchanged, a stacked (256 + 42 s) x 256 input becomes 512 x 256, a 64 x 64 one stays
+//!   64 x 64. As in timm, a stage whose map is not larger than the window along an axis uses the
+//!   map size as window there and no shift.
 //! - **Multi-image embedding** (`images` = 2 or 3): one patch-embedding convolution per image,
 //!   `patch_embed.proj.{i}`, whose outputs are concatenated to the 96 channels: multi2 maps the
 //!   body image to channels 0-63 and the hands image to 64-95; multi3 maps body, left hand and
@@ -52,9 +54,44 @@ impl SwinConfig {
         }
     }
 
-    /// Multiple the input height and width are padded to.
-    pub fn pad_multiple(&self) -> i64 {
-        4 * (1 << (self.depths.len() - 1)) * self.window
+    /// The length an input axis of `len` pixels is zero-padded to: the smallest `L >= len`, a
+    /// multiple of `unit` = patch x 2^merges, whose stage maps `L / patch / 2^s` are each a
+    /// multiple of the window or at most the window. With `k = L / unit` the last stage has `k`
+    /// cells and stage `s` has `k * 2^(merges - s)`, so `k` must be a power of two up to the
+    /// window, or a multiple of the window.
+    pub fn padded_len(&self, len: i64) -> i64 {
+        let unit = 4 * (1 << (self.depths.len() - 1));
+        let k = (len.max(1) + unit - 1) / unit;
+        let k = if k <= self.window { (k as u64).next_power_of_two() as i64 } else { (k + self.window - 1) / self.window * self.window };
+        k * unit
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn padding_gives_whole_windows_or_small_maps_at_every_stage() {
+        let c = SwinConfig::tiny(3, 2, 1);
+        let cases = [(1, 32), (32, 32), (33, 64), (64, 64), (65, 128), (106, 128), (129, 256), (232, 256), (256, 256), (257, 512), (424, 512), (512, 512), (600, 768)];
+        for (len, want) in cases {
+            assert_eq!(c.padded_len(len), want, "{len}");
+        }
+        for len in 1..2000 {
+            let l = c.padded_len(len);
+            assert!(l >= len);
+            for s in 0..4 {
+                let cells = l / 4 / (1 << s);
+                assert!(cells % 8 == 0 || cells <= 8, "{len} -> {l}: stage {s} has {cells}");
+            }
+            // Smallest such length.
+            let smaller_ok = (len..l).filter(|m| m % 32 == 0).any(|m| (0..4).all(|s| {
+                let cells = m / 4 / (1 << s);
+                cells % 8 == 0 || cells <= 8
+            }));
+            assert!(!smaller_ok, "{len} -> {l} is not the smallest");
+        }
     }
 }
 
@@ -293,14 +330,13 @@ impl SwinV2 {
     }
 
     pub fn forward_t(&self, images: &[Tensor], train: bool) -> Tensor {
-        let m = self.config.pad_multiple();
         let embedded: Vec<Tensor> = images
             .iter()
             .zip(&self.proj)
             .map(|(x, conv)| {
                 let (h, w) = (x.size()[2], x.size()[3]);
-                let ph = (m - h % m) % m;
-                let pw = (m - w % m) % m;
+                let ph = self.config.padded_len(h) - h;
+                let pw = self.config.padded_len(w) - w;
                 x.constant_pad_nd([0, pw, 0, ph]).apply(conv)
             })
             .collect();

@@ -110,6 +110,16 @@ fn swinv2_t_on_a_stacked_height_input_matches_the_padded_timm_reference() {
 }
 
 #[test]
+fn swinv2_t_at_64_matches_timm_built_for_64() {
+    check("swinv2_64", Arch::Swinv2T);
+}
+
+#[test]
+fn swinv2_t_on_a_small_stacked_input_matches_the_padded_timm_reference() {
+    check("swinv2_small_stacked", Arch::Swinv2T);
+}
+
+#[test]
 fn swinv2_t_with_the_multi3_embedding_matches_the_split_reference() {
     check("swinv2_multi3", Arch::Swinv2T);
 }
