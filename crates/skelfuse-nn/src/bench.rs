@@ -133,3 +133,80 @@ pub fn window_latency(
         last,
     ))
 }
+
+/// Throughput of the input side of training, for the comparison with the PyTorch reference
+/// pipeline (`bench/reference.py`).
+#[derive(Debug, Clone, Serialize)]
+pub struct PipelineTiming {
+    /// `encode` or `input`.
+    pub task: String,
+    pub fusion: String,
+    pub size: usize,
+    pub select: String,
+    pub threads: usize,
+    /// Clips per pass (the training split).
+    pub clips: usize,
+    pub repeats: usize,
+    /// Median seconds of one pass.
+    pub seconds_median: f64,
+    pub clips_per_s: f64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// `encode`: clips/s of encoding the training split into tensors, one clip at a time on one
+/// thread (the dataset is loaded before timing). Median of `repeats` passes after a warm-up.
+pub fn encode_throughput(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<&str>, repeats: usize) -> Result<PipelineTiming> {
+    let ds = skelfuse_data::Dataset::open(dir)?;
+    let enc = crate::train::encoder_for(&ds, fusion, size, range, select)?;
+    let idx: Vec<usize> = (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == "train").collect();
+    let mut times = Vec::new();
+    for r in 0..=repeats {
+        let t0 = Instant::now();
+        for &i in &idx {
+            let t = enc.encode_clip(&ds, i)?;
+            std::hint::black_box(t);
+        }
+        if r > 0 {
+            times.push(t0.elapsed().as_secs_f64());
+        }
+    }
+    let med = median(times);
+    Ok(PipelineTiming { task: "encode".into(), fusion: fusion.to_string(), size, select: enc.selection.to_string(), threads: 1, clips: idx.len(), repeats, seconds_median: med, clips_per_s: idx.len() as f64 / med })
+}
+
+/// `input`: one training epoch's input pipeline with the model step left out, as `train` runs
+/// it: open the dataset (read the data file), encode the training split on `threads` threads,
+/// shuffle, and cut every batch out of the encoded split. Median of `repeats` passes.
+#[allow(clippy::too_many_arguments)]
+pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<&str>, batch: usize, threads: usize, repeats: usize) -> Result<PipelineTiming> {
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    let mut times = Vec::new();
+    let mut clips = 0;
+    let mut sel = String::new();
+    let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
+    for r in 0..repeats.max(1) {
+        let t0 = Instant::now();
+        let ds = skelfuse_data::Dataset::open(dir)?;
+        let enc = crate::train::encoder_for(&ds, fusion, size, range, select)?;
+        let (xs, ys) = enc.encode_split_with(&ds, "train", threads)?;
+        let n = ys.len();
+        let mut order: Vec<i64> = (0..n as i64).collect();
+        order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(r as u64));
+        let labels = Tensor::from_slice(&ys.iter().map(|&y| y as i64).collect::<Vec<_>>());
+        for chunk in order.chunks(batch) {
+            let idx = Tensor::from_slice(chunk);
+            let b: Vec<Tensor> = xs.iter().map(|t| t.index_select(0, &idx)).collect();
+            let _ = std::hint::black_box((b, labels.index_select(0, &idx)));
+        }
+        times.push(t0.elapsed().as_secs_f64());
+        clips = n;
+        sel = enc.selection.to_string();
+    }
+    let med = median(times);
+    Ok(PipelineTiming { task: "input".into(), fusion: fusion.to_string(), size, select: sel, threads, clips, repeats: repeats.max(1), seconds_median: med, clips_per_s: clips as f64 / med })
+}

@@ -214,21 +214,60 @@ impl EncoderState {
     }
 
     /// Encodes the clips of `split`: one `[N, C, H, W]` tensor per image, and the labels.
-    pub fn encode_split(&self, ds: &Dataset, split: &str) -> Result<(Vec<Tensor>, Vec<usize>)> {
+    /// Clips are encoded on `threads` threads (0: as many as the machine has), each into its
+    /// own rows of one buffer per image, which becomes the tensor with a single copy; the
+    /// result does not depend on the thread count.
+    pub fn encode_split_with(&self, ds: &Dataset, split: &str, threads: usize) -> Result<(Vec<Tensor>, Vec<usize>)> {
         let idx: Vec<usize> = (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == split).collect();
-        let mut per_image: Vec<Vec<Tensor>> = Vec::new();
-        let mut labels = Vec::with_capacity(idx.len());
-        for &i in &idx {
-            let imgs = self.encode_clip(ds, i)?;
-            if per_image.is_empty() {
-                per_image = (0..imgs.len()).map(|_| Vec::new()).collect();
+        let labels: Vec<usize> = idx.iter().map(|&i| ds.manifest.clips[i].label).collect();
+        let Some(&first) = idx.first() else {
+            return Ok((Vec::new(), labels));
+        };
+        let shapes: Vec<(usize, usize, usize)> = encode(&ds.clip(first, self.selection)?, &self.stats, &self.encode)?.iter().map(|im| (im.channels, im.height, im.width)).collect();
+        let sizes: Vec<usize> = shapes.iter().map(|(c, h, w)| c * h * w).collect();
+        let mut buffers: Vec<Vec<f32>> = sizes.iter().map(|s| vec![0.0; s * idx.len()]).collect();
+        let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads }.clamp(1, idx.len());
+        let per = idx.len().div_ceil(threads);
+        {
+            // Per image kind, the rows of each thread's clips.
+            let mut parts: Vec<Vec<&mut [f32]>> = (0..threads).map(|_| Vec::new()).collect();
+            for (buf, &size) in buffers.iter_mut().zip(&sizes) {
+                for (t, chunk) in buf.chunks_mut(per * size).enumerate() {
+                    parts[t].push(chunk);
+                }
             }
-            for (k, t) in imgs.into_iter().enumerate() {
-                per_image[k].push(t);
-            }
-            labels.push(ds.manifest.clips[i].label);
+            let results: Vec<Result<()>> = std::thread::scope(|scope| {
+                let handles: Vec<_> = parts
+                    .into_iter()
+                    .zip(idx.chunks(per))
+                    .map(|(mut outs, clips)| {
+                        let sizes = &sizes;
+                        scope.spawn(move || -> Result<()> {
+                            for (k, &i) in clips.iter().enumerate() {
+                                let images = encode(&ds.clip(i, self.selection)?, &self.stats, &self.encode)?;
+                                for (m, im) in images.iter().enumerate() {
+                                    if im.data.len() != sizes[m] {
+                                        return Err(NnError::Config(format!("clip {}: image {} has {} values, the split's first clip {}", ds.manifest.clips[i].id, im.name, im.data.len(), sizes[m])));
+                                    }
+                                    outs[m][k * sizes[m]..(k + 1) * sizes[m]].copy_from_slice(&im.data);
+                                }
+                            }
+                            Ok(())
+                        })
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().expect("encoding thread panicked")).collect()
+            });
+            results.into_iter().collect::<Result<Vec<()>>>()?;
         }
-        Ok((per_image.iter().map(|v| Tensor::stack(v, 0)).collect(), labels))
+        let n = idx.len() as i64;
+        let tensors = buffers.iter().zip(&shapes).map(|(b, &(c, h, w))| Tensor::from_slice(b).view([n, c as i64, h as i64, w as i64])).collect();
+        Ok((tensors, labels))
+    }
+
+    /// [`Self::encode_split_with`] on every core.
+    pub fn encode_split(&self, ds: &Dataset, split: &str) -> Result<(Vec<Tensor>, Vec<usize>)> {
+        self.encode_split_with(ds, split, 0)
     }
 }
 
@@ -342,12 +381,17 @@ fn split_result(m: &Metrics, full: bool) -> SplitResult {
 
 /// Builds the encoder state for a config on a dataset.
 pub fn encoder_state(cfg: &TrainConfig, ds: &Dataset) -> Result<EncoderState> {
-    let fusion = cfg.fusion()?;
-    let selection = match &cfg.data.select {
+    encoder_for(ds, cfg.fusion()?, cfg.encoding.size, cfg.encoding.range, cfg.data.select.as_deref())
+}
+
+/// The encoder of `fusion` at `size` x `size` for the views `select` (default: the dataset's
+/// default for the fusion), with the dataset's statistics for them.
+pub fn encoder_for(ds: &Dataset, fusion: Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<&str>) -> Result<EncoderState> {
+    let selection = match select {
         Some(s) => s.parse::<Selection>().map_err(NnError::Config)?,
         None => ds.default_selection(fusion.uses_hands())?,
     };
-    let encode = EncodeConfig::new(fusion, cfg.encoding.size, cfg.encoding.range)?;
+    let encode = EncodeConfig::new(fusion, size, range)?;
     let stats = ds.stats(selection)?.clone();
     let body_dims = selection.body_dims as i64;
     let channels = if fusion.uses_hands() { body_dims.max(selection.hand_dims.unwrap_or(0) as i64) } else { body_dims };

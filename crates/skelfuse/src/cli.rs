@@ -48,6 +48,9 @@ pub enum Command {
     BenchStream(BenchStreamArgs),
     /// Time training steps of a model on random input (device check, benchmarks); prints JSON.
     BenchStep(BenchStepArgs),
+    /// Time the input side of training on a dataset: encoding throughput, or one epoch's input
+    /// pipeline without the model (bench/compare.py runs it beside the PyTorch reference); prints JSON.
+    BenchPipeline(BenchPipelineArgs),
     /// The main job on the built-in default: generate the synthetic dataset, encode it with
     /// every fusion variant (preview PNGs), train with body and with stacked fusion, and print
     /// both test results side by side.
@@ -468,6 +471,43 @@ pub struct BenchStepArgs {
     pub steps: usize,
     #[arg(long, value_enum, default_value_t = DeviceArg::Auto)]
     pub device: DeviceArg,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PipelineTask {
+    /// Clips/s of encoding the training split, clip by clip on one thread (dataset loaded first).
+    Encode,
+    /// One epoch's input pipeline: open the dataset, encode the training split, shuffle, batch.
+    Input,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchPipelineArgs {
+    #[arg(long, value_enum)]
+    pub task: PipelineTask,
+    /// Dataset directory.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Fusion variant: body, naive, stacked-sN, multi2, multi3.
+    #[arg(long, default_value = "body")]
+    pub fusion: String,
+    /// Model input size.
+    #[arg(long, default_value_t = 224)]
+    pub size: usize,
+    #[arg(long, value_enum, default_value_t = RangeArg::Byte)]
+    pub range: RangeArg,
+    /// Views to encode (default: the dataset's default for the fusion).
+    #[arg(long)]
+    pub select: Option<String>,
+    /// Batch size (input task).
+    #[arg(long, default_value_t = 32)]
+    pub batch: usize,
+    /// Encoding threads of the input task (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Timed passes (median reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
 }
 
 #[derive(Debug, Args)]

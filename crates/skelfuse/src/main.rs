@@ -6,7 +6,7 @@ mod report;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use cli::{BenchStepArgs, BenchStreamArgs, ReportArgs, SweepArgs, Cli, Command, DemoArgs, ReplayArgs, StreamArgs, EncodeArgs, EvalArgs, ExportArgs, FormatArg, ForwardArgs, ImportArgs, InspectArgs, PredictArgs, SynthArgs, TrainArgs};
+use cli::{BenchPipelineArgs, BenchStepArgs, BenchStreamArgs, ReportArgs, SweepArgs, Cli, Command, DemoArgs, ReplayArgs, StreamArgs, EncodeArgs, EvalArgs, ExportArgs, FormatArg, ForwardArgs, ImportArgs, InspectArgs, PredictArgs, SynthArgs, TrainArgs};
 use skelfuse_nn::train::{self as training, Progress, Results, TrainConfig};
 use skelfuse_core::encode::{encode, EncodeConfig, EncodedImage, Fusion};
 use skelfuse_core::synth::SynthConfig;
@@ -54,6 +54,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Eval(a) => eval_cmd(a),
         Command::Predict(a) => predict_cmd(a),
         Command::BenchStep(a) => bench_step(a),
+        Command::BenchPipeline(a) => bench_pipeline(a),
         Command::BenchStream(a) => bench_stream(a),
         Command::Stream(a) => stream_cmd(a),
         Command::Sweep(a) => sweep_cmd(a),
@@ -471,6 +472,17 @@ fn bench_step(a: BenchStepArgs) -> Result<()> {
     let arch = skelfuse_nn::model::Arch::parse(&a.arch)?;
     let device = training::parse_device(a.device.name())?;
     let t = skelfuse_nn::bench::train_steps(arch, device, a.batch, a.channels, a.height.unwrap_or(a.size), a.size, a.images, a.steps.max(1))?;
+    println!("{}", serde_json::to_string(&t)?);
+    Ok(())
+}
+
+fn bench_pipeline(a: BenchPipelineArgs) -> Result<()> {
+    let fusion: skelfuse_core::encode::Fusion = a.fusion.parse()?;
+    let range = a.range.into();
+    let t = match a.task {
+        cli::PipelineTask::Encode => skelfuse_nn::bench::encode_throughput(&a.data, fusion, a.size, range, a.select.as_deref(), a.repeats.max(1))?,
+        cli::PipelineTask::Input => skelfuse_nn::bench::input_epoch(&a.data, fusion, a.size, range, a.select.as_deref(), a.batch.max(1), a.threads, a.repeats.max(1))?,
+    };
     println!("{}", serde_json::to_string(&t)?);
     Ok(())
 }

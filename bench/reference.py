@@ -1,0 +1,334 @@
+"""The PyTorch reference pipeline that skelfuse is measured against: the paper's stack (Python,
+NumPy, PyTorch, torchvision / timm) doing the same work as skelfuse on a skelfuse dataset
+directory.
+
+    python bench/reference.py TASK [options]        (prints one JSON line)
+
+Tasks:
+  encode   clips/s of encoding the training split clip by clip (dataset loaded first).
+  input    one epoch's input pipeline, model step excluded: load the dataset (manifest + the
+           safetensors data file), a torch.utils.data.Dataset that encodes in __getitem__, a
+           DataLoader (shuffle, batch, --workers processes) over the training split.
+  step     training step time (forward, cross-entropy, backward, Adam) on random input:
+           torchvision resnet50 / resnet18, timm swinv2_tiny_window8_256 built for the input size.
+  train    `skelfuse train --epochs N` in PyTorch: load, DataLoader, one-cycle Adam, validation
+           every epoch, test of the best epoch, checkpoints written (timed whole by the caller).
+  check    writes the encodings of the first training clips for every fusion to a safetensors
+           file, so a test can compare them with skelfuse's (crates/skelfuse-nn/tests/reference_pipeline.rs).
+
+The encoding is skelfuse-core's (src/encode.rs), written with NumPy and torch: missing joints
+filled from the last earlier frame where present (before the first sighting from the first later
+one), joints never present are 0; per-channel min/max normalization with the dataset's train
+statistics, clamped to [0, 1]; rows = joints, columns = frames, channels = coordinates (a 2D
+part in a 3-channel image gets a zero third channel); hands right then left; bilinear resize
+(torch.nn.functional.interpolate, align_corners=False); times 255 (byte) or 1 (unit), clamped.
+Hand views stored hand-centred (3D hands that skelfuse moves into the body frame) are not
+supported here: benchmark with 2D hands (e.g. --select body3d+hands2d).
+
+Needs torch==2.13.0, torchvision, timm, numpy, safetensors: bench/setup.sh makes a throw-away
+venv with exactly these (scripts/torch-env.sh's venv has them too).
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from safetensors.numpy import load_file, save_file
+
+HAND_ROWS = 42
+
+
+def parse_fusion(name):
+    if name.startswith("stacked"):
+        scale = int(name.split("-s")[1]) if "-s" in name else 8
+        return "stacked", scale
+    if name not in ("body", "naive", "multi2", "multi3"):
+        sys.exit(f"unknown fusion {name!r}")
+    return name, None
+
+
+def parse_select(sel, uses_hands, views):
+    if sel is None:
+        body = "body_3d" if "body_3d" in views else "body_2d"
+        sel = body.replace("_", "") if not uses_hands else None
+        if sel is None:
+            d = body[-2:]
+            sel = f"body{d}+hands{d}"
+    parts = sel.split("+")
+    body_dims = int(parts[0][len("body"):-1])
+    hand_dims = int(parts[1][len("hands"):-1]) if len(parts) > 1 else None
+    if not uses_hands:
+        hand_dims = None
+    return sel if uses_hands else parts[0], body_dims, hand_dims
+
+
+class SkelDataset:
+    """A skelfuse dataset directory: manifest.json and its safetensors data file."""
+
+    def __init__(self, root):
+        with open(os.path.join(root, "manifest.json")) as f:
+            self.manifest = json.load(f)
+        self.data = load_file(os.path.join(root, self.manifest["data_file"]))
+        self.clips = self.manifest["clips"]
+        self.views = self.manifest["views"]
+
+    def indices(self, split):
+        return [i for i, c in enumerate(self.clips) if c["split"] == split]
+
+
+class Encoder:
+    def __init__(self, ds, fusion, size, value_range, select):
+        self.kind, self.scale = parse_fusion(fusion)
+        uses_hands = self.kind != "body"
+        self.select, self.body_dims, self.hand_dims = parse_select(select, uses_hands, ds.views)
+        stats = ds.manifest["normalization"]["stats"][self.select]
+        self.body_stats = (np.asarray(stats["body"]["min"], np.float32), np.asarray(stats["body"]["max"], np.float32))
+        self.hand_stats = None
+        if uses_hands:
+            self.hand_stats = (np.asarray(stats["hands"]["min"], np.float32), np.asarray(stats["hands"]["max"], np.float32))
+            for side in ("left", "right"):
+                space = ds.views.get(f"{side}_hand_{self.hand_dims}d", {}).get("space", {})
+                if space.get("frame") == "hand_centred":
+                    sys.exit(f"{side} hands are stored hand-centred: the reference does not move them into the body frame; use 2D hands")
+        self.size = size
+        self.max = 255.0 if value_range == "byte" else 1.0
+        self.ds = ds
+        self.channels = max(self.body_dims, self.hand_dims or 0)
+
+    def part(self, i, view, stats, joints):
+        """[C, J, T] float32 matrix of one part (zeros where the view is absent)."""
+        frames = self.ds.clips[i]["frames"]
+        key = f"{i}/{view}"
+        if key not in self.ds.data:
+            return np.zeros((self.channels, joints, frames), np.float32)
+        xyz = self.ds.data[key]            # [T, J, D]
+        conf = self.ds.data[key + "/conf"]  # [T, J]
+        t_n, j_n, d = xyz.shape
+        present = conf > 0
+        idx = np.where(present, np.arange(t_n)[:, None], -1)
+        last = np.maximum.accumulate(idx, axis=0)
+        first = present.argmax(axis=0)
+        src = np.where(last >= 0, last, first[None, :])
+        filled = xyz[src, np.arange(j_n)[None, :]]  # [T, J, D]
+        lo, hi = stats
+        span = hi - lo
+        with np.errstate(divide="ignore", invalid="ignore"):
+            norm = np.where(span > 0, np.clip((filled - lo) / np.where(span > 0, span, 1), 0, 1), 0).astype(np.float32)
+        norm[:, ~present.any(axis=0), :] = 0
+        out = np.zeros((self.channels, j_n, t_n), np.float32)
+        out[:d] = norm.transpose(2, 1, 0)
+        return out
+
+    def resized(self, m, h, w):
+        x = F.interpolate(torch.from_numpy(m)[None], size=(h, w), mode="bilinear", align_corners=False)[0]
+        return (x * self.max).clamp_(0, self.max)
+
+    def __call__(self, i):
+        """The clip's images, as skelfuse's encode returns them."""
+        body_view = f"body_{self.body_dims}d"
+        body_joints = self.ds.data[f"{i}/{body_view}"].shape[1]
+        body = self.part(i, body_view, self.body_stats, body_joints)
+        h = w = self.size
+        if self.kind == "body":
+            return [self.resized(body, h, w)]
+        right = self.part(i, f"right_hand_{self.hand_dims}d", self.hand_stats, 21)
+        left = self.part(i, f"left_hand_{self.hand_dims}d", self.hand_stats, 21)
+        if self.kind == "naive":
+            return [self.resized(np.concatenate([body, right, left], 1), h, w)]
+        hands = np.concatenate([right, left], 1)
+        if self.kind == "stacked":
+            return [torch.cat([self.resized(body, h, w), self.resized(hands, HAND_ROWS * self.scale, w)], 1)]
+        if self.kind == "multi2":
+            return [self.resized(body, h, w), self.resized(hands, h, w)]
+        return [self.resized(body, h, w), self.resized(left, h, w), self.resized(right, h, w)]
+
+
+class TorchDataset(torch.utils.data.Dataset):
+    def __init__(self, ds, enc, split):
+        self.ds, self.enc, self.idx = ds, enc, ds.indices(split)
+
+    def __len__(self):
+        return len(self.idx)
+
+    def __getitem__(self, k):
+        i = self.idx[k]
+        return tuple(self.enc(i)), self.ds.clips[i]["label"]
+
+
+def loader(ds, enc, split, batch, workers, shuffle, seed):
+    g = torch.Generator().manual_seed(seed)
+    return torch.utils.data.DataLoader(TorchDataset(ds, enc, split), batch_size=batch, shuffle=shuffle, num_workers=workers, generator=g, persistent_workers=False)
+
+
+def build_model(arch, channels, classes, height, width, images=1):
+    if arch in ("resnet18", "resnet50"):
+        import torchvision
+        m = getattr(torchvision.models, arch)(num_classes=classes)
+        if channels != 3:
+            m.conv1 = torch.nn.Conv2d(channels, 64, 7, 2, 3, bias=False)
+        return m
+    if arch == "swinv2_t":
+        import timm
+        if images != 1:
+            sys.exit("the reference has no multi-image SwinV2-T")
+        pad = lambda n: n if n <= 256 and n & (n - 1) == 0 and n >= 32 else ((n + 255) // 256) * 256
+        m = timm.create_model("swinv2_tiny_window8_256", pretrained=False, num_classes=classes, img_size=(pad(height), pad(width)), in_chans=channels)
+        m.skelfuse_pad = (pad(height), pad(width))
+        return m
+    sys.exit(f"unknown arch {arch!r}")
+
+
+def forward(m, x):
+    pad = getattr(m, "skelfuse_pad", None)
+    if pad is not None:
+        x = F.pad(x, (0, pad[1] - x.shape[3], 0, pad[0] - x.shape[2]))
+    return m(x)
+
+
+def task_encode(a):
+    ds = SkelDataset(a.data)
+    enc = Encoder(ds, a.fusion, a.size, a.range, a.select)
+    idx = ds.indices("train")
+    times = []
+    for r in range(a.repeats + 1):
+        t0 = time.perf_counter()
+        for i in idx:
+            enc(i)
+        if r > 0:
+            times.append(time.perf_counter() - t0)
+    med = sorted(times)[len(times) // 2]
+    return {"task": "encode", "fusion": a.fusion, "size": a.size, "select": enc.select, "clips": len(idx), "repeats": a.repeats, "seconds_median": med, "clips_per_s": len(idx) / med}
+
+
+def task_input(a):
+    times = []
+    for r in range(a.repeats):
+        t0 = time.perf_counter()
+        ds = SkelDataset(a.data)
+        enc = Encoder(ds, a.fusion, a.size, a.range, a.select)
+        n = 0
+        for xs, ys in loader(ds, enc, "train", a.batch, a.workers, True, r):
+            n += len(ys)
+        times.append(time.perf_counter() - t0)
+    med = sorted(times)[len(times) // 2]
+    return {"task": "input", "fusion": a.fusion, "size": a.size, "select": enc.select, "workers": a.workers, "clips": n, "repeats": a.repeats, "seconds_median": med, "clips_per_s": n / med}
+
+
+def task_step(a):
+    torch.manual_seed(0)
+    h = a.height or a.size
+    m = build_model(a.arch, a.channels, 10, h, a.size)
+    m.train()
+    opt = torch.optim.Adam(m.parameters(), lr=1e-4)
+    x = torch.rand(a.batch, a.channels, h, a.size)
+    y = torch.randint(10, (a.batch,))
+    times = []
+    for i in range(a.steps + 1):
+        t0 = time.perf_counter()
+        opt.zero_grad()
+        loss = F.cross_entropy(forward(m, x), y)
+        loss.backward()
+        opt.step()
+        loss.item()
+        if i > 0:
+            times.append(time.perf_counter() - t0)
+    med = sorted(times)[len(times) // 2]
+    return {"task": "step", "arch": a.arch, "batch": a.batch, "height": h, "width": a.size, "steps": a.steps, "step_s_median": med, "images_per_s": a.batch / med}
+
+
+def evaluate(m, dl, classes):
+    m.eval()
+    conf = torch.zeros(classes, classes, dtype=torch.long)
+    with torch.no_grad():
+        for xs, ys in dl:
+            p = forward(m, xs[0]).argmax(1)
+            for t, q in zip(ys.tolist(), p.tolist()):
+                conf[t, q] += 1
+    m.train()
+    rec = [conf[c, c].item() / conf[c].sum().item() for c in range(classes) if conf[c].sum() > 0]
+    return conf.diag().sum().item() / max(conf.sum().item(), 1), sum(rec) / max(len(rec), 1)
+
+
+def task_train(a):
+    torch.manual_seed(a.seed)
+    ds = SkelDataset(a.data)
+    enc = Encoder(ds, a.fusion, a.size, a.range, a.select)
+    classes = len(ds.manifest["classes"])
+    train = loader(ds, enc, "train", a.batch, a.workers, True, a.seed)
+    val = loader(ds, enc, "val", max(a.batch, 32), a.workers, False, 0)
+    x0 = enc(ds.indices("train")[0])
+    if len(x0) != 1:
+        sys.exit("the reference trains single-image fusions only")
+    m = build_model(a.arch, x0[0].shape[0], classes, x0[0].shape[1], x0[0].shape[2])
+    opt = torch.optim.Adam(m.parameters(), lr=a.max_lr)
+    steps = sum(1 for _ in range(0, len(train.dataset), a.batch))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=a.max_lr, total_steps=steps * a.epochs, pct_start=0.1)
+    os.makedirs(a.out, exist_ok=True)
+    best = None
+    for epoch in range(a.epochs):
+        m.train()
+        for xs, ys in train:
+            if len(ys) < 2:
+                continue
+            opt.zero_grad()
+            loss = F.cross_entropy(forward(m, xs[0]), ys)
+            loss.backward()
+            opt.step()
+            sched.step()
+        top1, macc = evaluate(m, val, classes)
+        if best is None or (macc, top1) > best[:2]:
+            best = (macc, top1, epoch + 1)
+            torch.save(m.state_dict(), os.path.join(a.out, "best.pt"))
+        torch.save({"model": m.state_dict(), "opt": opt.state_dict()}, os.path.join(a.out, "checkpoint.pt"))
+    m.load_state_dict(torch.load(os.path.join(a.out, "best.pt")))
+    test = loader(ds, enc, "test", max(a.batch, 32), a.workers, False, 0)
+    top1, macc = evaluate(m, test, classes)
+    return {"task": "train", "arch": a.arch, "fusion": a.fusion, "size": a.size, "epochs": a.epochs, "best_epoch": best[2], "test_top1": top1, "test_macc": macc}
+
+
+def task_check(a):
+    ds = SkelDataset(a.data)
+    out = {}
+    for fusion in a.fusions.split(","):
+        enc = Encoder(ds, fusion, a.size, a.range, a.select)
+        for i in ds.indices("train")[: a.clips]:
+            for k, img in enumerate(enc(i)):
+                out[f"{fusion}/{i}/{k}"] = img.numpy()
+    save_file(out, a.out)
+    return {"task": "check", "tensors": len(out), "out": a.out}
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("task", choices=["encode", "input", "step", "train", "check"])
+    p.add_argument("--data")
+    p.add_argument("--fusion", default="body")
+    p.add_argument("--fusions", default="body,naive,stacked-s1,stacked-s8,multi2,multi3")
+    p.add_argument("--size", type=int, default=224)
+    p.add_argument("--height", type=int)
+    p.add_argument("--range", choices=["byte", "unit"], default="byte")
+    p.add_argument("--select")
+    p.add_argument("--batch", type=int, default=32)
+    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--arch", default="resnet50")
+    p.add_argument("--channels", type=int, default=3)
+    p.add_argument("--steps", type=int, default=5)
+    p.add_argument("--epochs", type=int, default=1)
+    p.add_argument("--max-lr", type=float, default=1e-3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--clips", type=int, default=4)
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.add_argument("--out")
+    a = p.parse_args()
+    if a.threads:
+        torch.set_num_threads(a.threads)
+    print(json.dumps(globals()[f"task_{a.task}"](a)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
