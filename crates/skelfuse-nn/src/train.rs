@@ -214,9 +214,9 @@ impl EncoderState {
     }
 
     /// Encodes the clips of `split`: one `[N, C, H, W]` tensor per image, and the labels.
-    /// Clips are encoded on `threads` threads (0: as many as the machine has), each into its
-    /// own rows of one buffer per image, which becomes the tensor with a single copy; the
-    /// result does not depend on the thread count.
+    /// Clips are encoded on `threads` threads (0: as many as the machine has), each writing its
+    /// clips' rows of the output tensors directly; the result does not depend on the thread
+    /// count.
     pub fn encode_split_with(&self, ds: &Dataset, split: &str, threads: usize) -> Result<(Vec<Tensor>, Vec<usize>)> {
         let idx: Vec<usize> = (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == split).collect();
         let labels: Vec<usize> = idx.iter().map(|&i| ds.manifest.clips[i].label).collect();
@@ -225,7 +225,20 @@ impl EncoderState {
         };
         let shapes: Vec<(usize, usize, usize)> = encode(&ds.clip(first, self.selection)?, &self.stats, &self.encode)?.iter().map(|im| (im.channels, im.height, im.width)).collect();
         let sizes: Vec<usize> = shapes.iter().map(|(c, h, w)| c * h * w).collect();
-        let mut buffers: Vec<Vec<f32>> = sizes.iter().map(|s| vec![0.0; s * idx.len()]).collect();
+        let n = idx.len() as i64;
+        // The output tensors themselves are the buffers: encoded values are copied once, into
+        // their rows.
+        let tensors: Vec<Tensor> = shapes.iter().map(|&(c, h, w)| Tensor::empty([n, c as i64, h as i64, w as i64], (tch::Kind::Float, tch::Device::Cpu))).collect();
+        let mut buffers: Vec<&mut [f32]> = tensors
+            .iter()
+            .zip(&sizes)
+            .map(|(t, &size)| {
+                // SAFETY: `t` is a freshly allocated, contiguous CPU float tensor of exactly
+                // `size * n` elements, alive (and not otherwise accessed) until the slices are
+                // dropped at the end of this function's encoding block.
+                unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, size * idx.len()) }
+            })
+            .collect();
         let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads }.clamp(1, idx.len());
         let per = idx.len().div_ceil(threads);
         {
@@ -260,8 +273,7 @@ impl EncoderState {
             });
             results.into_iter().collect::<Result<Vec<()>>>()?;
         }
-        let n = idx.len() as i64;
-        let tensors = buffers.iter().zip(&shapes).map(|(b, &(c, h, w))| Tensor::from_slice(b).view([n, c as i64, h as i64, w as i64])).collect();
+        drop(buffers);
         Ok((tensors, labels))
     }
 

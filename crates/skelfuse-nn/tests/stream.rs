@@ -91,3 +91,25 @@ fn bad_lines_are_rejected_and_change_nothing() {
     assert!(s.push(&frame_line(&views, 1, 2.0)).unwrap().is_none());
     assert!(s.push(&frame_line(&views, 2, 3.0)).unwrap().is_some(), "the third good frame completes the window");
 }
+
+#[test]
+fn split_encoding_is_the_same_on_any_number_of_threads_and_equals_clip_encoding() {
+    let ds = dataset();
+    for (fusion, scale, select) in [("stacked", Some(2), "body3d+hands2d"), ("multi3", None, "body3d+hands3d"), ("body", None, "body2d")] {
+        let enc = encoder_state(&config(fusion, scale, select), ds).unwrap();
+        let (one, labels) = enc.encode_split_with(ds, "train", 1).unwrap();
+        let train: Vec<usize> = (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == "train").collect();
+        assert_eq!(labels, train.iter().map(|&i| ds.manifest.clips[i].label).collect::<Vec<_>>());
+        for threads in [2, 3, 7, 1000] {
+            let (many, _) = enc.encode_split_with(ds, "train", threads).unwrap();
+            for (a, b) in one.iter().zip(&many) {
+                assert!(a.equal(b), "{fusion}: {threads} threads differ from one");
+            }
+        }
+        for (k, &i) in train.iter().enumerate() {
+            for (img, split) in enc.encode_clip(ds, i).unwrap().iter().zip(&one) {
+                assert!(img.equal(&split.get(k as i64)), "{fusion}: clip {i}");
+            }
+        }
+    }
+}
