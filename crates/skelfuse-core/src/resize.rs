@@ -33,6 +33,11 @@ fn taps(n_in: usize, n_out: usize) -> Vec<Tap> {
 
 /// Resizes a `[channels, h_in, w_in]` row-major image to `[channels, h_out, w_out]`.
 ///
+/// Each source row is first interpolated along the width once (`top`/`bottom` terms of every
+/// output row that uses it), then output rows mix two such rows: the same f64 operations in the
+/// same order as interpolating each output pixel from its four source pixels, so the result is
+/// identical, with the inner loops running over contiguous rows.
+///
 /// # Panics
 /// If a size is zero or `src.len() != channels * h_in * w_in` (internal contract).
 pub fn resize_bilinear(src: &[f32], channels: usize, h_in: usize, w_in: usize, h_out: usize, w_out: usize) -> Vec<f32> {
@@ -41,17 +46,22 @@ pub fn resize_bilinear(src: &[f32], channels: usize, h_in: usize, w_in: usize, h
     let ty = taps(h_in, h_out);
     let tx = taps(w_in, w_out);
     let mut out = vec![0.0f32; channels * h_out * w_out];
+    // Width-interpolated source rows of one channel.
+    let mut rows = vec![0.0f64; h_in * w_out];
     for c in 0..channels {
         let plane = &src[c * h_in * w_in..(c + 1) * h_in * w_in];
+        for (r, dst) in rows.chunks_exact_mut(w_out).enumerate() {
+            let line = &plane[r * w_in..(r + 1) * w_in];
+            for (v, s) in dst.iter_mut().zip(&tx) {
+                *v = s.w0 * line[s.i0] as f64 + s.w1 * line[s.i1] as f64;
+            }
+        }
         let dst = &mut out[c * h_out * w_out..(c + 1) * h_out * w_out];
-        for (y, t) in ty.iter().enumerate() {
-            let r0 = &plane[t.i0 * w_in..(t.i0 + 1) * w_in];
-            let r1 = &plane[t.i1 * w_in..(t.i1 + 1) * w_in];
-            let row = &mut dst[y * w_out..(y + 1) * w_out];
-            for (v, s) in row.iter_mut().zip(&tx) {
-                let top = s.w0 * r0[s.i0] as f64 + s.w1 * r0[s.i1] as f64;
-                let bottom = s.w0 * r1[s.i0] as f64 + s.w1 * r1[s.i1] as f64;
-                *v = (t.w0 * top + t.w1 * bottom) as f32;
+        for (row, t) in dst.chunks_exact_mut(w_out).zip(&ty) {
+            let top = &rows[t.i0 * w_out..(t.i0 + 1) * w_out];
+            let bottom = &rows[t.i1 * w_out..(t.i1 + 1) * w_out];
+            for ((v, &a), &b) in row.iter_mut().zip(top).zip(bottom) {
+                *v = (t.w0 * a + t.w1 * b) as f32;
             }
         }
     }
