@@ -63,16 +63,21 @@ def cases(a, data, work):
         for f in ["body", "naive", "stacked-s1", "stacked-s8", "multi2", "multi3"]:
             sel = "body3d" if f == "body" else HANDS
             common = ["--data", data, "--fusion", f, "--size", "224", "--select", sel, "--repeats", str(a.repeats)]
-            out.append((f"(a) encode {f} @224, clips/s", "rate", [b, "bench-pipeline", "--task", "encode"] + common, [py, ref, "encode"] + common, "clips_per_s"))
+            out.append(([(f"(a) encode {f} @224, clips/s", "rate", "clips_per_s")], [b, "bench-pipeline", "--task", "encode"] + common, [py, ref, "encode"] + common))
     if "input" in a.only:
         common = ["--data", data, "--fusion", "stacked-s8", "--size", "224", "--select", HANDS, "--batch", "32", "--repeats", "1"]
         for w in [0, 2]:
-            out.append((f"(b) input epoch stacked-s8 @224 b32, s (reference workers={w})", "time", [b, "bench-pipeline", "--task", "input"] + common, [py, ref, "input", "--workers", str(w)] + common, "seconds_median"))
+            ours, theirs = [b, "bench-pipeline", "--task", "input"] + common, [py, ref, "input", "--workers", str(w)] + common
+            figs = [
+                (f"(b) input, first epoch (load, encode, batch), stacked-s8 @224 b32, s (reference workers={w})", "time", "seconds_median"),
+                (f"(b) input, a later epoch, stacked-s8 @224 b32, s (reference workers={w})", "time", "later_epoch_s"),
+            ]
+            out.append((figs, ours, theirs))
     if "step" in a.only:
         for arch, size in [("resnet50", 224), ("swinv2_t", 256)]:
             for batch in [8] if a.quick else [8, 32]:
                 common = ["--arch", arch, "--size", str(size), "--batch", str(batch), "--steps", str(a.steps)]
-                out.append((f"(c) step {arch} @{size} b{batch}, s", "time", [b, "bench-step", "--device", "cpu"] + common, [py, ref, "step"] + common, "step_s_median"))
+                out.append(([(f"(c) step {arch} @{size} b{batch}, s", "time", "step_s_median")], [b, "bench-step", "--device", "cpu"] + common, [py, ref, "step"] + common))
     if "epoch" in a.only:
         cfg = os.path.join(work, "epoch.toml")
         with open(os.path.join(ROOT, "configs", "synthetic-small.toml")) as f:
@@ -82,7 +87,7 @@ def cases(a, data, work):
         run_dir = os.path.join(work, "epoch-run")
         ours = ["bash", "-c", f'rm -rf "{run_dir}" && exec "{b}" train --quiet --config "{cfg}" --data "{data}" --epochs 1 --device cpu --out "{run_dir}"']
         theirs = [py, ref, "train", "--data", data, "--arch", "resnet18", "--fusion", "stacked-s4", "--size", "64", "--batch", "16", "--select", HANDS, "--epochs", "1", "--max-lr", "0.001", "--out", os.path.join(work, "ref-run")]
-        out.append(("(d) whole epoch, ResNet-18 @64 stacked-s4 b16, s", "wall", ours, theirs, None))
+        out.append(([("(d) whole epoch, ResNet-18 @64 stacked-s4 b16, s", "time", None)], ours, theirs))
     return out
 
 
@@ -111,23 +116,25 @@ def main():
     results = []
     with tempfile.TemporaryDirectory() as work:
         todo = cases(a, data, work)
-        samples = {name: {"ours": [], "theirs": [], "ours_mb": [], "theirs_mb": []} for name, *_ in todo}
+        figures = [f for figs, _, _ in todo for f in figs]
+        samples = {name: {"ours": [], "theirs": [], "ours_mb": [], "theirs_mb": []} for name, _, _ in figures}
         for r in range(a.rounds):
-            for name, kind, ours, theirs, key in todo:
+            for figs, ours, theirs in todo:
                 order = [("ours", ours), ("theirs", theirs)]
                 if r % 2 == 1:
                     order.reverse()
                 for side, cmd in order:
                     res, meta = measured(cmd)
-                    value = meta["wall_s"] if key is None else res[key]
-                    samples[name][side].append(value)
-                    samples[name][side + "_mb"].append(meta.get("rss_mb", float("nan")))
-                    results.append({"figure": name, "side": side, "round": r, "value": value, "rss_mb": meta.get("rss_mb"), "result": res})
-                    print(f"round {r + 1}/{a.rounds} {name} {side}: {value:.4g}", file=sys.stderr)
+                    for name, _, key in figs:
+                        value = meta["wall_s"] if key is None else res[key]
+                        samples[name][side].append(value)
+                        samples[name][side + "_mb"].append(meta.get("rss_mb", float("nan")))
+                        results.append({"figure": name, "side": side, "round": r, "value": value, "rss_mb": meta.get("rss_mb"), "result": res})
+                        print(f"round {r + 1}/{a.rounds} {name} {side}: {value:.4g}", file=sys.stderr)
     print(f"\n{a.rounds} rounds, medians; ratio = how many times faster skelfuse is\n")
     print("| figure | skelfuse | PyTorch reference | ratio | skelfuse peak MB | reference peak MB |")
     print("|---|---|---|---|---|---|")
-    for name, kind, *_ in todo:
+    for name, kind, _ in figures:
         s = samples[name]
         o, t = statistics.median(s["ours"]), statistics.median(s["theirs"])
         ratio = o / t if kind == "rate" else t / o

@@ -205,17 +205,23 @@ def task_encode(a):
 
 
 def task_input(a):
-    times = []
+    times, later = [], []
     for r in range(a.repeats):
         t0 = time.perf_counter()
         ds = SkelDataset(a.data)
         enc = Encoder(ds, a.fusion, a.size, a.range, a.select)
+        dl = loader(ds, enc, "train", a.batch, a.workers, True, r)
         n = 0
-        for xs, ys in loader(ds, enc, "train", a.batch, a.workers, True, r):
+        for xs, ys in dl:
             n += len(ys)
         times.append(time.perf_counter() - t0)
+        # A later epoch: the DataLoader encodes every clip again.
+        t1 = time.perf_counter()
+        for xs, ys in dl:
+            pass
+        later.append(time.perf_counter() - t1)
     med = sorted(times)[len(times) // 2]
-    return {"task": "input", "fusion": a.fusion, "size": a.size, "select": enc.select, "workers": a.workers, "clips": n, "repeats": a.repeats, "seconds_median": med, "clips_per_s": n / med}
+    return {"task": "input", "fusion": a.fusion, "size": a.size, "select": enc.select, "workers": a.workers, "clips": n, "repeats": a.repeats, "seconds_median": med, "clips_per_s": n / med, "later_epoch_s": sorted(later)[len(later) // 2]}
 
 
 def task_step(a):

@@ -150,6 +150,9 @@ pub struct PipelineTiming {
     /// Median seconds of one pass.
     pub seconds_median: f64,
     pub clips_per_s: f64,
+    /// `input`: median seconds of a later epoch's input (the encoded split is kept).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub later_epoch_s: Option<f64>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -175,17 +178,19 @@ pub fn encode_throughput(dir: &std::path::Path, fusion: skelfuse_core::encode::F
         }
     }
     let med = median(times);
-    Ok(PipelineTiming { task: "encode".into(), fusion: fusion.to_string(), size, select: enc.selection.to_string(), threads: 1, clips: idx.len(), repeats, seconds_median: med, clips_per_s: idx.len() as f64 / med })
+    Ok(PipelineTiming { task: "encode".into(), fusion: fusion.to_string(), size, select: enc.selection.to_string(), threads: 1, clips: idx.len(), repeats, seconds_median: med, clips_per_s: idx.len() as f64 / med, later_epoch_s: None })
 }
 
 /// `input`: one training epoch's input pipeline with the model step left out, as `train` runs
 /// it: open the dataset (read the data file), encode the training split on `threads` threads,
-/// shuffle, and cut every batch out of the encoded split. Median of `repeats` passes.
+/// shuffle, and cut every batch out of the encoded split. Median of `repeats` passes; also the
+/// input of a later epoch (reshuffle and cut batches from the kept encoding).
 #[allow(clippy::too_many_arguments)]
 pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<&str>, batch: usize, threads: usize, repeats: usize) -> Result<PipelineTiming> {
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     let mut times = Vec::new();
+    let mut later = Vec::new();
     let mut clips = 0;
     let mut sel = String::new();
     let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
@@ -198,15 +203,23 @@ pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion,
         let mut order: Vec<i64> = (0..n as i64).collect();
         order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(r as u64));
         let labels = Tensor::from_slice(&ys.iter().map(|&y| y as i64).collect::<Vec<_>>());
-        for chunk in order.chunks(batch) {
-            let idx = Tensor::from_slice(chunk);
-            let b: Vec<Tensor> = xs.iter().map(|t| t.index_select(0, &idx)).collect();
-            let _ = std::hint::black_box((b, labels.index_select(0, &idx)));
-        }
+        let batches = |order: &[i64]| {
+            for chunk in order.chunks(batch) {
+                let idx = Tensor::from_slice(chunk);
+                let b: Vec<Tensor> = xs.iter().map(|t| t.index_select(0, &idx)).collect();
+                let _ = std::hint::black_box((b, labels.index_select(0, &idx)));
+            }
+        };
+        batches(&order);
         times.push(t0.elapsed().as_secs_f64());
+        // A later epoch: the split stays encoded, so only the batches are cut.
+        order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(r as u64 + 1000));
+        let t1 = Instant::now();
+        batches(&order);
+        later.push(t1.elapsed().as_secs_f64());
         clips = n;
         sel = enc.selection.to_string();
     }
     let med = median(times);
-    Ok(PipelineTiming { task: "input".into(), fusion: fusion.to_string(), size, select: sel, threads, clips, repeats: repeats.max(1), seconds_median: med, clips_per_s: clips as f64 / med })
+    Ok(PipelineTiming { task: "input".into(), fusion: fusion.to_string(), size, select: sel, threads, clips, repeats: repeats.max(1), seconds_median: med, clips_per_s: clips as f64 / med, later_epoch_s: Some(median(later)) })
 }
