@@ -16,7 +16,7 @@
 
 use crate::error::{CoreError, Result};
 use crate::normalize::{NormStats, PartStats};
-use crate::resize::resize_bilinear;
+use crate::resize::resize_bilinear_into;
 use crate::sequence::{Clip, Sequence};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -228,7 +228,7 @@ impl PartMatrix {
     }
 
     /// Stacks parts top to bottom (same channels and columns).
-    fn vstack(parts: &[PartMatrix]) -> Self {
+    fn vstack(parts: &[&PartMatrix]) -> Self {
         let channels = parts[0].channels;
         let cols = parts[0].cols;
         let rows = parts.iter().map(|p| p.rows).sum();
@@ -241,39 +241,25 @@ impl PartMatrix {
         Self { channels, rows, cols, data }
     }
 
-    fn resized(&self, name: &'static str, h: usize, w: usize, range: ValueRange) -> EncodedImage {
-        let mut data = resize_bilinear(&self.data, self.channels, self.rows, self.cols, h, w);
+    /// Resizes into `dst` (channel planes `stride` apart), scaled to `range`.
+    fn resize_into(&self, h: usize, w: usize, range: ValueRange, dst: &mut [f32], stride: usize) {
         let m = range.max();
-        data.iter_mut().for_each(|v| *v = (*v * m).clamp(0.0, m));
-        EncodedImage { name, channels: self.channels, height: h, width: w, data }
+        resize_bilinear_into(&self.data, self.channels, self.rows, self.cols, h, w, dst, stride, |v| (v * m).clamp(0.0, m));
     }
 }
 
-/// Stacks images of the same channels and width top to bottom.
-fn vconcat(name: &'static str, images: &[EncodedImage]) -> EncodedImage {
-    let (c, w) = (images[0].channels, images[0].width);
-    let h: usize = images.iter().map(|i| i.height).sum();
-    let mut data = Vec::with_capacity(c * h * w);
-    for ch in 0..c {
-        for img in images {
-            let plane = img.height * w;
-            data.extend_from_slice(&img.data[ch * plane..(ch + 1) * plane]);
-        }
-    }
-    EncodedImage { name, channels: c, height: h, width: w, data }
+/// A clip's parts, normalized, before resizing.
+struct Parts {
+    body: PartMatrix,
+    /// Right and left hand (zeros where a hand is absent); `None` for the body fusion.
+    hands: Option<(PartMatrix, PartMatrix)>,
 }
 
-/// Encodes one clip into the images of `cfg.fusion`, with statistics fitted on training data.
-///
-/// Errors where the clip has no frames, where a hand variant meets a clip without hands or
-/// statistics without hand statistics, or where dims and statistics disagree.
-pub fn encode(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Vec<EncodedImage>> {
+fn parts(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Parts> {
     cfg.validate()?;
     clip.validate()?;
-    let (h, w, range) = (cfg.height, cfg.width, cfg.range);
     if !cfg.fusion.uses_hands() {
-        let body = PartMatrix::from_sequence(&clip.body, &stats.body, clip.body.dims())?;
-        return Ok(vec![body.resized("image", h, w, range)]);
+        return Ok(Parts { body: PartMatrix::from_sequence(&clip.body, &stats.body, clip.body.dims())?, hands: None });
     }
     let hand_stats = stats
         .hands
@@ -299,25 +285,78 @@ pub fn encode(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Vec<
     let body = PartMatrix::from_sequence(&clip.body, &stats.body, channels)?;
     let right = hand(&clip.right_hand)?;
     let left = hand(&clip.left_hand)?;
-    Ok(match cfg.fusion {
-        Fusion::Body => unreachable!("handled above"),
-        Fusion::Naive => vec![PartMatrix::vstack(&[body, right, left]).resized("image", h, w, range)],
-        Fusion::Stacked { scale } => {
-            let hands = PartMatrix::vstack(&[right, left]);
-            let hand_h = hands.rows * scale as usize;
-            let parts = [body.resized("body", h, w, range), hands.resized("hands", hand_h, w, range)];
-            vec![vconcat("image", &parts)]
+    Ok(Parts { body, hands: Some((right, left)) })
+}
+
+impl Parts {
+    fn shapes(&self, cfg: &EncodeConfig) -> Vec<(usize, usize, usize)> {
+        let hand_joints = self.hands.as_ref().map_or(0, |(r, _)| r.rows);
+        output_shapes(cfg, self.body.channels, self.body.channels, hand_joints)
+    }
+
+    /// Writes the images into `out` (one `[C, H, W]` slice per image, of [`Self::shapes`]).
+    fn write(&self, cfg: &EncodeConfig, out: &mut [&mut [f32]]) {
+        let (h, w, range) = (cfg.height, cfg.width, cfg.range);
+        let body = &self.body;
+        let Some((right, left)) = &self.hands else {
+            body.resize_into(h, w, range, out[0], h * w);
+            return;
+        };
+        let both = || PartMatrix::vstack(&[right, left]);
+        match cfg.fusion {
+            Fusion::Body => unreachable!("no hands for the body fusion"),
+            Fusion::Naive => PartMatrix::vstack(&[body, right, left]).resize_into(h, w, range, out[0], h * w),
+            Fusion::Stacked { scale } => {
+                let hands = both();
+                let hand_h = hands.rows * scale as usize;
+                let stride = (h + hand_h) * w;
+                body.resize_into(h, w, range, out[0], stride);
+                hands.resize_into(hand_h, w, range, &mut out[0][h * w..], stride);
+            }
+            Fusion::Multi2 => {
+                body.resize_into(h, w, range, out[0], h * w);
+                both().resize_into(h, w, range, out[1], h * w);
+            }
+            Fusion::Multi3 => {
+                body.resize_into(h, w, range, out[0], h * w);
+                left.resize_into(h, w, range, out[1], h * w);
+                right.resize_into(h, w, range, out[2], h * w);
+            }
         }
-        Fusion::Multi2 => {
-            let hands = PartMatrix::vstack(&[right, left]);
-            vec![body.resized("body", h, w, range), hands.resized("hands", h, w, range)]
-        }
-        Fusion::Multi3 => vec![
-            body.resized("body", h, w, range),
-            left.resized("left", h, w, range),
-            right.resized("right", h, w, range),
-        ],
-    })
+    }
+}
+
+/// Encodes one clip into the images of `cfg.fusion`, with statistics fitted on training data.
+///
+/// Errors where the clip has no frames, where a hand variant meets a clip without hands or
+/// statistics without hand statistics, or where dims and statistics disagree.
+pub fn encode(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Vec<EncodedImage>> {
+    let p = parts(clip, stats, cfg)?;
+    let shapes = p.shapes(cfg);
+    let mut data: Vec<Vec<f32>> = shapes.iter().map(|(c, h, w)| vec![0.0; c * h * w]).collect();
+    p.write(cfg, &mut data.iter_mut().map(|d| d.as_mut_slice()).collect::<Vec<_>>());
+    Ok(data
+        .into_iter()
+        .zip(shapes)
+        .zip(cfg.fusion.image_names())
+        .map(|((data, (channels, height, width)), name)| EncodedImage { name, channels, height, width, data })
+        .collect())
+}
+
+/// [`encode`] written straight into `out`, one `[C, H, W]` slice per image of the fusion (of
+/// the lengths [`output_shapes`] gives), without intermediate images. Returns the shapes.
+pub fn encode_into(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig, out: &mut [&mut [f32]]) -> Result<Vec<(usize, usize, usize)>> {
+    let p = parts(clip, stats, cfg)?;
+    let shapes = p.shapes(cfg);
+    if out.len() != shapes.len() || out.iter().zip(&shapes).any(|(o, (c, h, w))| o.len() != c * h * w) {
+        return Err(CoreError::Shape(format!(
+            "clip {}: output buffers of {:?} values for images {shapes:?}",
+            clip.id,
+            out.iter().map(|o| o.len()).collect::<Vec<_>>()
+        )));
+    }
+    p.write(cfg, out);
+    Ok(shapes)
 }
 
 /// The `(channels, height, width)` of each image `encode` returns for a clip whose body has

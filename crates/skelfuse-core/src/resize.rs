@@ -41,11 +41,24 @@ fn taps(n_in: usize, n_out: usize) -> Vec<Tap> {
 /// # Panics
 /// If a size is zero or `src.len() != channels * h_in * w_in` (internal contract).
 pub fn resize_bilinear(src: &[f32], channels: usize, h_in: usize, w_in: usize, h_out: usize, w_out: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; channels * h_out * w_out];
+    resize_bilinear_into(src, channels, h_in, w_in, h_out, w_out, &mut out, h_out * w_out, |v| v);
+    out
+}
+
+/// [`resize_bilinear`] written into `dst`, channel `c` at `dst[c * plane_stride..]`
+/// (`plane_stride >= h_out * w_out`, so an image can land inside a taller one), with `post`
+/// applied to each value after its rounding to f32.
+///
+/// # Panics
+/// As [`resize_bilinear`], and if `dst` is too short (internal contract).
+#[allow(clippy::too_many_arguments)]
+pub fn resize_bilinear_into(src: &[f32], channels: usize, h_in: usize, w_in: usize, h_out: usize, w_out: usize, dst: &mut [f32], plane_stride: usize, post: impl Fn(f32) -> f32) {
     assert!(h_in > 0 && w_in > 0 && h_out > 0 && w_out > 0, "resize: zero size");
     assert_eq!(src.len(), channels * h_in * w_in, "resize: input length");
+    assert!(plane_stride >= h_out * w_out && dst.len() >= (channels - 1) * plane_stride + h_out * w_out, "resize: output length");
     let ty = taps(h_in, h_out);
     let tx = taps(w_in, w_out);
-    let mut out = vec![0.0f32; channels * h_out * w_out];
     // Width-interpolated source rows of one channel.
     let mut rows = vec![0.0f64; h_in * w_out];
     for c in 0..channels {
@@ -56,16 +69,17 @@ pub fn resize_bilinear(src: &[f32], channels: usize, h_in: usize, w_in: usize, h
                 *v = s.w0 * line[s.i0] as f64 + s.w1 * line[s.i1] as f64;
             }
         }
-        let dst = &mut out[c * h_out * w_out..(c + 1) * h_out * w_out];
-        for (row, t) in dst.chunks_exact_mut(w_out).zip(&ty) {
+        let out = &mut dst[c * plane_stride..c * plane_stride + h_out * w_out];
+        for (row, t) in out.chunks_exact_mut(w_out).zip(&ty) {
             let top = &rows[t.i0 * w_out..(t.i0 + 1) * w_out];
             let bottom = &rows[t.i1 * w_out..(t.i1 + 1) * w_out];
             for ((v, &a), &b) in row.iter_mut().zip(top).zip(bottom) {
                 *v = (t.w0 * a + t.w1 * b) as f32;
             }
+            // Separately, while the row is in cache: keeps the loop above vectorizable.
+            row.iter_mut().for_each(|v| *v = post(*v));
         }
     }
-    out
 }
 
 #[cfg(test)]

@@ -24,7 +24,7 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use skelfuse_core::encode::{encode, EncodeConfig, Fusion, ValueRange};
+use skelfuse_core::encode::{encode, encode_into, EncodeConfig, Fusion, ValueRange};
 use skelfuse_core::normalize::NormStats;
 use skelfuse_data::dataset::write_atomic;
 use skelfuse_data::{Dataset, Selection, ViewInfo, ViewKey};
@@ -257,13 +257,8 @@ impl EncoderState {
                         let sizes = &sizes;
                         scope.spawn(move || -> Result<()> {
                             for (k, &i) in clips.iter().enumerate() {
-                                let images = encode(&ds.clip(i, self.selection)?, &self.stats, &self.encode)?;
-                                for (m, im) in images.iter().enumerate() {
-                                    if im.data.len() != sizes[m] {
-                                        return Err(NnError::Config(format!("clip {}: image {} has {} values, the split's first clip {}", ds.manifest.clips[i].id, im.name, im.data.len(), sizes[m])));
-                                    }
-                                    outs[m][k * sizes[m]..(k + 1) * sizes[m]].copy_from_slice(&im.data);
-                                }
+                                let mut rows: Vec<&mut [f32]> = outs.iter_mut().zip(sizes).map(|(o, &size)| &mut o[k * size..(k + 1) * size]).collect();
+                                encode_into(&ds.clip(i, self.selection)?, &self.stats, &self.encode, &mut rows)?;
                             }
                             Ok(())
                         })
