@@ -1,0 +1,20 @@
+//! Hand skeletons from images, as the paper makes them for datasets that ship only body
+//! skeletons: MediaPipe's palm detector and hand landmark model (converted to ONNX, run with
+//! tract-onnx), on patches around the body skeleton's wrists, with the paper's selection rules.
+//!
+//! - [`palm`]: anchors, decoding, weighted NMS, letterbox removal;
+//! - [`roi`]: hand rectangles from palms, landmark projection, world landmark rotation;
+//! - [`warp`]: model inputs (letterbox, rotated crops);
+//! - [`runtime`]: the models;
+//! - [`pipeline`]: palms and landmarks of one image region;
+//! - [`select`]: wrist matching, at most one hand per wrist, filling, the body's frame.
+
+pub mod error;
+pub mod palm;
+pub mod pipeline;
+pub mod roi;
+pub mod runtime;
+pub mod select;
+pub mod warp;
+
+pub use error::{HandsError, Result};

@@ -1,0 +1,104 @@
+//! MediaPipe's hand pipeline on one image (what legacy `mp.solutions.hands` does in static image
+//! mode): letterbox to 192 x 192, palm detection (score 0.5, weighted NMS at IoU 0.3), at most
+//! `max_hands` palms by score, a hand rectangle per palm, the rotated 224 x 224 crop, hand
+//! landmarks kept where presence is at least 0.5, projected back onto the image.
+//!
+//! Handedness: the landmark model, like MediaPipe's legacy solution, labels hands as if the
+//! image were mirrored (a selfie camera). skelfuse reports the person's own side for an
+//! unmirrored camera (a fixed camera at a workbench), i.e. MediaPipe's "Left" is `right`;
+//! [`Options::mirrored`] keeps MediaPipe's labels.
+
+use crate::palm::{anchors, decode, sigmoid, weighted_nms, Anchor, AnchorOptions, Letterbox};
+use crate::roi::{project_landmarks, rotate_world, Rect};
+use crate::runtime::Models;
+use crate::select::{Hand, HandSide};
+use crate::warp::{crop, letterbox_rect, Border};
+use crate::Result;
+use image::RgbImage;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Options {
+    pub max_hands: usize,
+    /// Palm score threshold (MediaPipe's min_detection_confidence, default 0.5).
+    pub min_palm_score: f32,
+    /// Hand presence threshold of the landmark model (default 0.5).
+    pub min_presence: f32,
+    /// The input images are mirrored (selfie camera): keep MediaPipe's handedness labels.
+    pub mirrored: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self { max_hands: 2, min_palm_score: 0.5, min_presence: 0.5, mirrored: false }
+    }
+}
+
+/// A palm-detection and landmark pipeline with its anchors.
+pub struct Pipeline {
+    pub models: Models,
+    anchors: Vec<Anchor>,
+    pub options: Options,
+}
+
+/// The hand rectangles (in pixels) of the palms found in `img`, best first.
+pub fn palm_rects(models: &Models, anchors: &[Anchor], img: &RgbImage, o: &Options) -> Result<Vec<(Rect, f32)>> {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let input = crop(img, &letterbox_rect(w, h), 192, Border::Zero);
+    let (raw, logits) = models.palm(&input)?;
+    let palms = weighted_nms(decode(&raw, &logits, anchors, 192.0, o.min_palm_score), 0.3);
+    let lb = Letterbox::new(w, h);
+    let (fw, fh) = (w as f32, h as f32);
+    Ok(palms
+        .iter()
+        .take(o.max_hands)
+        .map(|p| {
+            let p = lb.remove_palm(p);
+            let px = |k: usize| [p.keypoints[k][0] * fw, p.keypoints[k][1] * fh];
+            (Rect::from_palm([p.xmin * fw, p.ymin * fh, p.xmax * fw, p.ymax * fh], px(0), px(2)), p.score)
+        })
+        .collect())
+}
+
+impl Pipeline {
+    pub fn new(models: Models, options: Options) -> Self {
+        Self { models, anchors: anchors(&AnchorOptions::palm()), options }
+    }
+
+    /// Hands in `img` (landmarks in its pixels), best palm first; `filled` is false.
+    pub fn detect(&self, img: &RgbImage) -> Result<Vec<Hand>> {
+        let mut out = Vec::new();
+        for (rect, _) in palm_rects(&self.models, &self.anchors, img, &self.options)? {
+            let lm = self.models.landmark(&crop(img, &rect, 224, Border::Replicate))?;
+            let presence = sigmoid(lm.presence);
+            if presence < self.options.min_presence {
+                continue;
+            }
+            // sigmoid > 0.5: MediaPipe's "Left", which is the right hand of an unmirrored image.
+            let mp_left = sigmoid(lm.handedness) > 0.5;
+            let side = match (mp_left, self.options.mirrored) {
+                (true, false) | (false, true) => HandSide::Right,
+                _ => HandSide::Left,
+            };
+            out.push(Hand { side, score: presence, landmarks: project_landmarks(&lm.landmarks, &rect, 224.0), world: rotate_world(&lm.world, &rect), filled: false });
+        }
+        Ok(out)
+    }
+
+    /// Hands in the `size` x `size` patch of `img` centred on `(cx, cy)` (shifted to lie inside
+    /// the image where it can; the whole image where it is smaller), landmarks in pixels of `img`.
+    pub fn detect_around(&self, img: &RgbImage, cx: f32, cy: f32, size: u32) -> Result<Vec<Hand>> {
+        let (w, h) = (img.width(), img.height());
+        let (pw, ph) = (size.min(w), size.min(h));
+        let x0 = (cx - pw as f32 / 2.0).round().clamp(0.0, (w - pw) as f32) as u32;
+        let y0 = (cy - ph as f32 / 2.0).round().clamp(0.0, (h - ph) as f32) as u32;
+        let patch = image::imageops::crop_imm(img, x0, y0, pw, ph).to_image();
+        let mut hands = self.detect(&patch)?;
+        for hand in &mut hands {
+            for p in &mut hand.landmarks {
+                p[0] += x0 as f32;
+                p[1] += y0 as f32;
+            }
+        }
+        Ok(hands)
+    }
+}

@@ -1,0 +1,127 @@
+//! The two MediaPipe models (converted to ONNX by `scripts/hand-models.sh`) on tract-onnx.
+
+use crate::error::{HandsError, Result};
+use std::path::{Path, PathBuf};
+use tract_onnx::prelude::*;
+
+/// `full` (MediaPipe's default, model_complexity 1) or `lite` (model_complexity 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    Full,
+    Lite,
+}
+
+impl Variant {
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Full => "full",
+            Variant::Lite => "lite",
+        }
+    }
+}
+
+/// Where the models are: `$SKELFUSE_HAND_MODELS`, else `~/.cache/skelfuse/hand-models`.
+pub fn default_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("SKELFUSE_HAND_MODELS") {
+        return PathBuf::from(d);
+    }
+    let home = std::env::var_os("HOME").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("."));
+    home.join(".cache/skelfuse/hand-models")
+}
+
+type Plan = TypedRunnableModel;
+
+/// Raw outputs of the landmark model for one crop.
+#[derive(Debug, Clone)]
+pub struct LandmarkOutput {
+    /// 21 x (x, y, z) in pixels of the 224 x 224 crop (z on the same scale).
+    pub landmarks: Vec<f32>,
+    /// Hand presence logit.
+    pub presence: f32,
+    /// Handedness logit: sigmoid > 0.5 is MediaPipe's "Left" (of a mirrored image).
+    pub handedness: f32,
+    /// 21 x (x, y, z) in metres.
+    pub world: Vec<f32>,
+}
+
+pub struct Models {
+    palm: Plan,
+    landmark: Plan,
+    /// Output positions of the landmark model: landmarks, presence, handedness, world.
+    lm_outputs: [usize; 4],
+    pub variant: Variant,
+}
+
+fn load(path: &Path, shape: [usize; 4]) -> Result<Plan> {
+    if !path.exists() {
+        return Err(HandsError::MissingModels { path: path.to_path_buf() });
+    }
+    let bad = |e: TractError| HandsError::Model { path: path.to_path_buf(), msg: format!("{e:#}") };
+    tract_onnx::onnx()
+        .model_for_path(path)
+        .map_err(bad)?
+        .with_input_fact(0, f32::fact(shape).into())
+        .map_err(bad)?
+        .into_optimized()
+        .map_err(bad)?
+        .into_runnable()
+        .map_err(bad)
+}
+
+impl Models {
+    /// Loads `palm_detection_<variant>.onnx` and `hand_landmark_<variant>.onnx` from `dir`.
+    pub fn load(dir: &Path, variant: Variant) -> Result<Self> {
+        let palm = load(&dir.join(format!("palm_detection_{}.onnx", variant.name())), [1, 192, 192, 3])?;
+        let lm_path = dir.join(format!("hand_landmark_{}.onnx", variant.name()));
+        let landmark = load(&lm_path, [1, 224, 224, 3])?;
+        let mut m = Self { palm, landmark, lm_outputs: [0, 1, 2, 3], variant };
+        // Outputs by shape: the two [1, 63] are landmarks then world, the two [1, 1] presence
+        // then handedness, in the converted graph's output order (that of the TFLite model:
+        // Identity, Identity_1, Identity_2, Identity_3 = landmarks, presence, handedness, world).
+        let out = m.run_landmark_raw(&vec![0.5; 224 * 224 * 3]).map_err(|e| HandsError::Model { path: lm_path.clone(), msg: e.to_string() })?;
+        let sizes: Vec<usize> = out.iter().map(|t| t.len()).collect();
+        let big: Vec<usize> = (0..sizes.len()).filter(|&i| sizes[i] == 63).collect();
+        let small: Vec<usize> = (0..sizes.len()).filter(|&i| sizes[i] == 1).collect();
+        if big.len() != 2 || small.len() != 2 {
+            return Err(HandsError::Model { path: lm_path, msg: format!("outputs of {sizes:?} values, expected two of 63 and two of 1") });
+        }
+        m.lm_outputs = [big[0], small[0], small[1], big[1]];
+        Ok(m)
+    }
+
+    fn run(plan: &Plan, input: &[f32], side: usize) -> TractResult<Vec<Vec<f32>>> {
+        let x: Tensor = tract_ndarray::Array4::from_shape_vec((1, side, side, 3), input.to_vec())?.into();
+        let out = plan.run(tvec!(x.into()))?;
+        out.iter().map(|t| Ok(t.to_array_view::<f32>()?.iter().copied().collect())).collect()
+    }
+
+    /// Runs the palm model on a `[192, 192, 3]` input in [0, 1]: `[2016 x 18]` regressors and
+    /// `[2016]` score logits.
+    pub fn palm(&self, input: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
+        let out = Self::run(&self.palm, input, 192).map_err(|e| HandsError::Inference(format!("palm model: {e:#}")))?;
+        let mut reg = None;
+        let mut scores = None;
+        for o in out {
+            match o.len() {
+                n if n == 2016 * 18 => reg = Some(o),
+                2016 => scores = Some(o),
+                _ => {}
+            }
+        }
+        match (reg, scores) {
+            (Some(r), Some(s)) => Ok((r, s)),
+            _ => Err(HandsError::Inference("palm model: no [1, 2016, 18] and [1, 2016, 1] outputs".into())),
+        }
+    }
+
+    fn run_landmark_raw(&self, input: &[f32]) -> TractResult<Vec<Vec<f32>>> {
+        Self::run(&self.landmark, input, 224)
+    }
+
+    /// Runs the landmark model on a `[224, 224, 3]` crop in [0, 1].
+    pub fn landmark(&self, input: &[f32]) -> Result<LandmarkOutput> {
+        let out = self.run_landmark_raw(input).map_err(|e| HandsError::Inference(format!("landmark model: {e:#}")))?;
+        let [l, p, h, w] = self.lm_outputs;
+        Ok(LandmarkOutput { landmarks: out[l].clone(), presence: out[p][0], handedness: out[h][0], world: out[w].clone() })
+    }
+}

@@ -1,0 +1,105 @@
+//! Model inputs cut out of images: the palm model's letterboxed square and the landmark model's
+//! rotated hand crop, as MediaPipe's `ImageToTensorCalculator` makes them (the rectangle's
+//! corners map onto the output's corners, bilinear sampling, RGB scaled to [0, 1]).
+
+use crate::roi::Rect;
+use image::RgbImage;
+
+/// What lies outside the image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Border {
+    /// Black (the palm model's letterbox).
+    Zero,
+    /// The nearest edge pixel (the landmark model's crop).
+    Replicate,
+}
+
+/// Bilinear sample of channel `c` at pixel coordinates `(x, y)` (pixel centres on integers).
+fn sample(img: &RgbImage, x: f32, y: f32, border: Border) -> [f32; 3] {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let (x0, y0) = (x0 as i64, y0 as i64);
+    let px = |xi: i64, yi: i64| -> [f32; 3] {
+        let inside = xi >= 0 && yi >= 0 && xi < w && yi < h;
+        if !inside && border == Border::Zero {
+            return [0.0; 3];
+        }
+        let p = img.get_pixel(xi.clamp(0, w - 1) as u32, yi.clamp(0, h - 1) as u32).0;
+        [p[0] as f32, p[1] as f32, p[2] as f32]
+    };
+    let (a, b, c, d) = (px(x0, y0), px(x0 + 1, y0), px(x0, y0 + 1), px(x0 + 1, y0 + 1));
+    let mut out = [0.0; 3];
+    for k in 0..3 {
+        let top = a[k] + (b[k] - a[k]) * fx;
+        let bottom = c[k] + (d[k] - c[k]) * fx;
+        out[k] = top + (bottom - top) * fy;
+    }
+    out
+}
+
+/// The `size` x `size` crop of `rect` as `[size, size, 3]` (NHWC without the batch) in [0, 1].
+/// Output pixel `(i, j)` samples the image at the rectangle point `(j / size, i / size)`, so the
+/// rectangle's corners land on the output's corners as with OpenCV's perspective warp.
+pub fn crop(img: &RgbImage, rect: &Rect, size: usize, border: Border) -> Vec<f32> {
+    let mut out = Vec::with_capacity(size * size * 3);
+    for i in 0..size {
+        for j in 0..size {
+            let (x, y) = rect.to_image(j as f32 / size as f32, i as f32 / size as f32);
+            let p = sample(img, x, y, border);
+            out.extend(p.iter().map(|v| v / 255.0));
+        }
+    }
+    out
+}
+
+/// The region of a `w` x `h` image that a letterboxed square input shows: the image centred in
+/// a square of its long side.
+pub fn letterbox_rect(w: usize, h: usize) -> Rect {
+    let side = w.max(h) as f32;
+    Rect { cx: w as f32 / 2.0, cy: h as f32 / 2.0, w: side, h: side, rotation: 0.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unrotated_crop_of_the_whole_image_samples_its_pixels() {
+        let mut img = RgbImage::new(4, 4);
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            *p = image::Rgb([(x * 60) as u8, (y * 60) as u8, 255]);
+        }
+        let r = Rect { cx: 2.0, cy: 2.0, w: 4.0, h: 4.0, rotation: 0.0 };
+        let c = crop(&img, &r, 4, Border::Zero);
+        // Output (i, j) samples (j, i): exactly the pixels.
+        assert_eq!(&c[0..3], &[0.0, 0.0, 1.0]);
+        let at = |i: usize, j: usize| &c[(i * 4 + j) * 3..(i * 4 + j) * 3 + 3];
+        assert!((at(1, 2)[0] - 120.0 / 255.0).abs() < 1e-6 && (at(1, 2)[1] - 60.0 / 255.0).abs() < 1e-6);
+        // Halfway between pixels: the mean.
+        let r2 = Rect { cx: 2.5, cy: 2.0, w: 4.0, h: 4.0, rotation: 0.0 };
+        let c2 = crop(&img, &r2, 4, Border::Replicate);
+        assert!((c2[0] - 30.0 / 255.0).abs() < 1e-6);
+        // Outside: zero or the edge.
+        let r3 = Rect { cx: 0.0, cy: 0.0, w: 4.0, h: 4.0, rotation: 0.0 };
+        assert_eq!(&crop(&img, &r3, 4, Border::Zero)[0..3], &[0.0, 0.0, 0.0]);
+        assert_eq!(&crop(&img, &r3, 4, Border::Replicate)[0..3], &[0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn a_quarter_turn_crop_reads_the_image_rotated() {
+        let mut img = RgbImage::new(3, 3);
+        img.put_pixel(2, 1, image::Rgb([255, 0, 0]));
+        // Rotated by +90 degrees, the crop's "up" is the image's +x: the red pixel right of the
+        // centre appears above the crop's centre.
+        let r = Rect { cx: 1.0, cy: 1.0, w: 2.0, h: 2.0, rotation: std::f32::consts::FRAC_PI_2 };
+        let c = crop(&img, &r, 2, Border::Zero);
+        // Output (0, 1) samples rect point (0.5, 0): 1 px "up" = image (2, 1).
+        assert!((c[3] - 1.0).abs() < 1e-5, "{:?}", c);
+    }
+
+    #[test]
+    fn letterbox_rects_are_centred_squares() {
+        assert_eq!(letterbox_rect(640, 480), Rect { cx: 320.0, cy: 240.0, w: 640.0, h: 640.0, rotation: 0.0 });
+    }
+}
