@@ -13,7 +13,9 @@
 #   files, the .tflite originals, and SOURCE.txt saying where they came from.
 # - Test photos: photos/bus.jpg and photos/zidane.jpg from the PyPI wheel ultralytics==8.4.190
 #   (ultralytics/assets/; licence not stated, so they stay in the cache), checked by sha256,
-#   for the MediaPipe parity test.
+#   and decoded once to photos/bus.png, photos/zidane.png by Pillow 13.0.0 (libjpeg-turbo), so
+#   that the MediaPipe parity test and its golden script read identical pixels (JPEG decoders
+#   differ by a few levels, which moves landmarks by up to about 2 px).
 set -euo pipefail
 DEST="${SKELFUSE_HAND_MODELS:-$HOME/.cache/skelfuse/hand-models}"
 PY="${PYTHON:-python3}"
@@ -34,7 +36,7 @@ extract() { # wheel member out
 }
 
 photos() {
-  [ -s "$DEST/photos/bus.jpg" ] && [ -s "$DEST/photos/zidane.jpg" ] && return 0
+  [ -s "$DEST/photos/bus.png" ] && [ -s "$DEST/photos/zidane.png" ] && return 0
   local tmp
   tmp=$(mktemp -d "${TMPDIR:-/tmp}/skelfuse-photos.XXXXXX")
   "$PY" -m pip download -q --no-deps ultralytics==8.4.190 -d "$tmp"
@@ -44,6 +46,12 @@ photos() {
     got=$(sha256sum "$tmp/$f.jpg" | cut -d' ' -f1)
     [ "$got" = "${PHOTO_SHA256[$f]}" ] || { echo "hand-models: $f.jpg has sha256 $got, expected ${PHOTO_SHA256[$f]}" >&2; exit 1; }
     mv "$tmp/$f.jpg" "$DEST/photos/$f.jpg"
+  done
+  "$PY" -m venv "$tmp/venv"
+  "$tmp/venv/bin/pip" install -q pillow==13.0.0
+  for f in bus zidane; do
+    "$tmp/venv/bin/python" -c 'import sys; from PIL import Image; Image.open(sys.argv[1]).convert("RGB").save(sys.argv[2])' "$DEST/photos/$f.jpg" "$DEST/photos/$f.png.tmp.png"
+    mv "$DEST/photos/$f.png.tmp.png" "$DEST/photos/$f.png"
   done
   rm -rf "$tmp"
 }

@@ -8,7 +8,7 @@
 //! unmirrored camera (a fixed camera at a workbench), i.e. MediaPipe's "Left" is `right`;
 //! [`Options::mirrored`] keeps MediaPipe's labels.
 
-use crate::palm::{anchors, decode, sigmoid, weighted_nms, Anchor, AnchorOptions, Letterbox};
+use crate::palm::{anchors, decode, weighted_nms, Anchor, AnchorOptions, Letterbox};
 use crate::roi::{project_landmarks, rotate_world, Rect};
 use crate::runtime::Models;
 use crate::select::{Hand, HandSide};
@@ -69,12 +69,12 @@ impl Pipeline {
         let mut out = Vec::new();
         for (rect, _) in palm_rects(&self.models, &self.anchors, img, &self.options)? {
             let lm = self.models.landmark(&crop(img, &rect, 224, Border::Replicate))?;
-            let presence = sigmoid(lm.presence);
+            let presence = lm.presence;
             if presence < self.options.min_presence {
                 continue;
             }
-            // sigmoid > 0.5: MediaPipe's "Left", which is the right hand of an unmirrored image.
-            let mp_left = sigmoid(lm.handedness) > 0.5;
+            // Above 0.5: MediaPipe's "Left", which is the right hand of an unmirrored image.
+            let mp_left = lm.handedness > 0.5;
             let side = match (mp_left, self.options.mirrored) {
                 (true, false) | (false, true) => HandSide::Right,
                 _ => HandSide::Left,

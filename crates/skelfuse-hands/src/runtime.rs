@@ -29,16 +29,17 @@ pub fn default_dir() -> PathBuf {
     home.join(".cache/skelfuse/hand-models")
 }
 
-type Plan = TypedRunnableModel;
+type Plan = std::sync::Arc<TypedRunnableModel>;
 
 /// Raw outputs of the landmark model for one crop.
 #[derive(Debug, Clone)]
 pub struct LandmarkOutput {
     /// 21 x (x, y, z) in pixels of the 224 x 224 crop (z on the same scale).
     pub landmarks: Vec<f32>,
-    /// Hand presence logit.
+    /// Hand presence probability (the model ends in a sigmoid).
     pub presence: f32,
-    /// Handedness logit: sigmoid > 0.5 is MediaPipe's "Left" (of a mirrored image).
+    /// Handedness probability: above 0.5 is MediaPipe's "Left" (of a mirrored image), as its
+    /// binary classification with labels Left, Right.
     pub handedness: f32,
     /// 21 x (x, y, z) in metres.
     pub world: Vec<f32>,
@@ -92,7 +93,7 @@ impl Models {
     fn run(plan: &Plan, input: &[f32], side: usize) -> TractResult<Vec<Vec<f32>>> {
         let x: Tensor = tract_ndarray::Array4::from_shape_vec((1, side, side, 3), input.to_vec())?.into();
         let out = plan.run(tvec!(x.into()))?;
-        out.iter().map(|t| Ok(t.to_array_view::<f32>()?.iter().copied().collect())).collect()
+        out.iter().map(|t| Ok(t.to_plain_array_view::<f32>()?.iter().copied().collect())).collect()
     }
 
     /// Runs the palm model on a `[192, 192, 3]` input in [0, 1]: `[2016 x 18]` regressors and

@@ -1,6 +1,8 @@
 //! Model inputs cut out of images: the palm model's letterboxed square and the landmark model's
-//! rotated hand crop, as MediaPipe's `ImageToTensorCalculator` makes them (the rectangle's
-//! corners map onto the output's corners, bilinear sampling, RGB scaled to [0, 1]).
+//! rotated hand crop, as MediaPipe's `ImageToTensorCalculator` makes them on the CPU with
+//! OpenCV: the rectangle's corners map onto the output's corners, bilinear sampling at
+//! positions rounded to 1/32 pixel (OpenCV's `INTER_LINEAR` table), the warped image rounded to
+//! 8 bits, then RGB scaled to [0, 1].
 
 use crate::roi::Rect;
 use image::RgbImage;
@@ -17,6 +19,7 @@ pub enum Border {
 /// Bilinear sample of channel `c` at pixel coordinates `(x, y)` (pixel centres on integers).
 fn sample(img: &RgbImage, x: f32, y: f32, border: Border) -> [f32; 3] {
     let (w, h) = (img.width() as i64, img.height() as i64);
+    let (x, y) = ((x * 32.0).round() / 32.0, (y * 32.0).round() / 32.0);
     let (x0, y0) = (x.floor(), y.floor());
     let (fx, fy) = (x - x0, y - y0);
     let (x0, y0) = (x0 as i64, y0 as i64);
@@ -47,7 +50,7 @@ pub fn crop(img: &RgbImage, rect: &Rect, size: usize, border: Border) -> Vec<f32
         for j in 0..size {
             let (x, y) = rect.to_image(j as f32 / size as f32, i as f32 / size as f32);
             let p = sample(img, x, y, border);
-            out.extend(p.iter().map(|v| v / 255.0));
+            out.extend(p.iter().map(|v| v.round().clamp(0.0, 255.0) / 255.0));
         }
     }
     out

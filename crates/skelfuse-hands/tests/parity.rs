@@ -1,0 +1,72 @@
+//! Parity with MediaPipe: `tests/fixtures/golden.json` holds what legacy `mp.solutions.hands`
+//! (mediapipe 0.10.21, static image mode, max 2 hands, full models) found on 300 x 300 crops of
+//! two real photos (made by `tests/fixtures/make_golden.py`; both sides read the same decoded
+//! pixels, PNGs that `scripts/hand-models.sh` writes). skelfuse's pipeline on the same
+//! crops must find the same hands: same count, same side (MediaPipe's mirrored-image label
+//! swapped, see `pipeline`), image landmarks within 2 px, world landmarks within 5 mm.
+//!
+//! Needs the converted models and the photos (`scripts/hand-models.sh`); skipped with a message
+//! where they are absent, except under CI.
+
+use serde_json::Value;
+use skelfuse_hands::pipeline::{Options, Pipeline};
+use skelfuse_hands::runtime::{default_dir, Models, Variant};
+use skelfuse_hands::select::HandSide;
+
+fn setup() -> Option<(Pipeline, std::path::PathBuf)> {
+    let dir = default_dir();
+    if !dir.join("palm_detection_full.onnx").exists() || !dir.join("photos/bus.png").exists() {
+        assert!(std::env::var_os("CI").is_none(), "CI: no hand models or photos in {} (run scripts/hand-models.sh)", dir.display());
+        eprintln!("skipping: no hand models or photos in {} (run scripts/hand-models.sh)", dir.display());
+        return None;
+    }
+    let models = Models::load(&dir, Variant::Full).unwrap();
+    Some((Pipeline::new(models, Options::default()), dir.join("photos")))
+}
+
+#[test]
+fn skelfuse_finds_the_hands_mediapipe_finds() {
+    let Some((pipeline, photos)) = setup() else { return };
+    let golden: Value = serde_json::from_str(include_str!("fixtures/golden.json")).unwrap();
+    let mut images = std::collections::BTreeMap::new();
+    let (mut worst_px, mut worst_m, mut hands) = (0f32, 0f32, 0);
+    for case in golden["crops"].as_array().unwrap() {
+        let photo = case["photo"].as_str().unwrap();
+        let img = images.entry(photo.to_string()).or_insert_with(|| image::ImageReader::open(photos.join(photo)).unwrap().with_guessed_format().unwrap().decode().unwrap().to_rgb8());
+        let (x, y, size) = (case["x"].as_u64().unwrap() as u32, case["y"].as_u64().unwrap() as u32, case["size"].as_u64().unwrap() as u32);
+        let crop = image::imageops::crop_imm(img, x, y, size, size).to_image();
+        let found = pipeline.detect(&crop).unwrap();
+        let want = case["hands"].as_array().unwrap();
+        let at = format!("{photo} crop at ({x}, {y})");
+        assert_eq!(found.len(), want.len(), "{at}: {} hands, MediaPipe {}", found.len(), want.len());
+        for w in want {
+            let wl: Vec<[f32; 3]> = serde_json::from_value(w["landmarks"].clone()).unwrap();
+            let ww: Vec<[f32; 3]> = serde_json::from_value(w["world"].clone()).unwrap();
+            // The hand of ours nearest to MediaPipe's wrist.
+            let h = found
+                .iter()
+                .min_by(|a, b| {
+                    let d = |h: &skelfuse_hands::select::Hand| (h.landmarks[0][0] - wl[0][0]).hypot(h.landmarks[0][1] - wl[0][1]);
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap();
+            let side = if w["label"] == "Left" { HandSide::Right } else { HandSide::Left };
+            let px = h.landmarks.iter().zip(&wl).map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs())).fold(0f32, f32::max);
+            let m = h.world.iter().zip(&ww).map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0f32, f32::max)).fold(0f32, f32::max);
+            assert_eq!(h.side, side, "{at}: MediaPipe says {}", w["label"]);
+            assert!(px <= 2.0, "{at}: landmarks {px} px from MediaPipe's");
+            assert!(m <= 0.005, "{at}: world landmarks {m} m from MediaPipe's");
+            worst_px = worst_px.max(px);
+            worst_m = worst_m.max(m);
+            hands += 1;
+        }
+    }
+    eprintln!("{hands} hands: worst landmark difference {worst_px:.3} px, world {:.2} mm", worst_m * 1000.0);
+    assert!(hands >= 10);
+}
+
+#[test]
+fn missing_models_say_how_to_get_them() {
+    let err = Models::load(std::path::Path::new("/nonexistent/skelfuse-models"), Variant::Lite).err().unwrap().to_string();
+    assert!(err.contains("scripts/hand-models.sh") && err.contains("palm_detection_lite.onnx"), "{err}");
+}
