@@ -123,6 +123,54 @@ fn separately_estimated_hands_attach_by_recording_and_frame() {
 }
 
 #[test]
+fn hands_written_by_skelfuse_hands_attach_from_a_folder_of_recordings() {
+    let d = temp("hands-lines");
+    let rec = d.join("rec");
+    let lines = d.join("hands");
+    std::fs::create_dir_all(&rec).unwrap();
+    std::fs::create_dir_all(&lines).unwrap();
+    let mut list = String::new();
+    for p in ["p1", "p2", "p3"] {
+        std::fs::write(rec.join(format!("{p}.json")), azure_recording(12, 0.0).to_string()).unwrap();
+        list += &format!("{p},2,6,screw,{p}\n");
+        // `skelfuse hands` output: one line per frame; the right hand only from frame 3 on
+        // (frames 5.. filled), world landmarks in the body's frame.
+        let mut text = String::new();
+        for t in 0..12 {
+            let lm: Vec<[f32; 3]> = (0..21).map(|j| [500.0 + j as f32, 300.0 + t as f32, -1.0]).collect();
+            let world: Vec<[f32; 3]> = (0..21).map(|j| [0.1 + 0.01 * j as f32, 0.2, 1.5]).collect();
+            let mut hands = vec![json!({"side": "left", "score": 0.9, "landmarks": lm, "world": world, "filled": false})];
+            if t >= 3 {
+                hands.push(json!({"side": "right", "score": 0.8, "landmarks": lm, "world": world, "filled": t >= 5}));
+            }
+            text += &json!({"frame": format!("f{t:03}.png"), "width": 1920, "height": 1080, "world_frame": "body", "hands": hands}).to_string();
+            text.push('\n');
+        }
+        std::fs::write(lines.join(format!("{p}.jsonl")), text).unwrap();
+    }
+    std::fs::write(d.join("clips.csv"), list).unwrap();
+    let opts = azure::AzureOptions { clip_list: d.join("clips.csv"), classes: None, camera: None };
+    let mut parsed = azure::import(&rec, &opts).unwrap();
+    hands::attach(&mut parsed, &lines).unwrap();
+    let ds = finish(parsed, &ImportOptions::default()).unwrap().dataset;
+    let c2 = ds.clip(0, "body3d+hands2d".parse().unwrap()).unwrap();
+    let right = c2.right_hand.as_ref().unwrap();
+    assert_eq!((right.frames(), right.present_frames()), (5, 4), "recording frames 3..6 have the right hand");
+    assert_eq!(right.joint(1, 0), &[500.0, 303.0], "clip frame 1 is recording frame 3, line 4");
+    let v = &ds.manifest.views[&"right_hand_3d".parse().unwrap()];
+    assert_eq!(v.space, skelfuse_core::CoordSpace::Camera { unit: skelfuse_core::LengthUnit::M }, "world landmarks in the body's frame");
+    // One file alone attaches to its recording; the others are reported.
+    let mut parsed = azure::import(&rec, &opts).unwrap();
+    hands::attach(&mut parsed, &lines.join("p1.jsonl")).unwrap();
+    assert_eq!(parsed.clips.len(), 1);
+    // A broken line is named.
+    std::fs::write(lines.join("p2.jsonl"), "{\"frame\": \"a.png\", \"width\": 1920, \"height\": 1080, \"hands\": [{\"side\": \"middle\", \"score\": 0.5, \"landmarks\": []}]}\n").unwrap();
+    let mut parsed = azure::import(&rec, &opts).unwrap();
+    let err = hands::attach(&mut parsed, &lines).unwrap_err().to_string();
+    assert!(err.contains("p2.jsonl") && err.contains("line 1") && err.contains("middle"), "{err}");
+}
+
+#[test]
 fn azure_recordings_with_wrong_joint_counts_are_named() {
     let p = Path::new("rec.json");
     let bad = json!({"frames": [{"bodies": [{"body_id": 1, "joint_positions": vec![[0.0, 0.0, 1.0]; 31]}]}]});

@@ -30,11 +30,25 @@ pub struct Hand {
     pub filled: bool,
 }
 
-/// A frame of the hands file.
+/// A frame of the hands file (one JSON line per frame).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameHands {
+    /// The frame's file name (or `frame_000123.png` for video frames).
     pub frame: String,
+    /// Frame size in pixels.
+    #[serde(default)]
+    pub width: u32,
+    #[serde(default)]
+    pub height: u32,
+    /// `hand` (MediaPipe's hand-centred world landmarks) or `body` (moved into the 3D body's
+    /// frame, metres).
+    #[serde(default = "hand_frame")]
+    pub world_frame: String,
     pub hands: Vec<Hand>,
+}
+
+fn hand_frame() -> String {
+    "hand".into()
 }
 
 /// Body joints a frame's hands are matched to, in pixels of the frame; and, for 3D bodies, the
@@ -168,7 +182,7 @@ mod tests {
 
     #[test]
     fn missing_frames_take_the_most_recent_earlier_hand() {
-        let f = |name: &str, hands: Vec<Hand>| FrameHands { frame: name.into(), hands };
+        let f = |name: &str, hands: Vec<Hand>| FrameHands { frame: name.into(), width: 0, height: 0, world_frame: "hand".into(), hands };
         let mut frames = vec![
             f("0", vec![]),
             f("1", vec![hand(HandSide::Left, [1.0, 0.0], 0.9)]),

@@ -23,6 +23,9 @@ pub enum Command {
     Encode(EncodeArgs),
     /// Import recordings in one of the field's formats into a dataset directory.
     Import(ImportArgs),
+    /// Estimate hand skeletons in frames with MediaPipe's palm and hand landmark models
+    /// (scripts/hand-models.sh fetches them), around the body's wrists where a body is given.
+    Hands(HandsArgs),
     /// Export a dataset to another toolkit's format (PYSKL / MMAction2 pickle).
     Export(ExportArgs),
     /// Run a model in eval mode on the tensor `input` of a safetensors file; writes `logits`.
@@ -205,6 +208,51 @@ pub enum ProtocolArg {
     Xsub,
     /// Cross-view (cameras 2, 3 train; camera 1 test).
     Xview,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum HandModelArg {
+    Full,
+    Lite,
+}
+
+#[derive(Debug, Args)]
+pub struct HandsArgs {
+    /// Frames: a folder of images (PNG/JPEG, in name order) or a video file (decoded with
+    /// ffmpeg, which must be installed).
+    #[arg(long)]
+    pub frames: PathBuf,
+    /// Body skeletons, one JSON object per line and frame:
+    /// {"left": [x, y], "right": [x, y], "left_3d": [x, y, z], "right_3d": [x, y, z], "unit": "mm"}
+    /// (wrists in pixels of the frame; optional 3D wrists, unit "m" or "mm", to move the world
+    /// landmarks into the body's frame; null for a missing joint). Or DATASET_DIR#CLIP_ID: the
+    /// wrists of a dataset clip's body_2d (and body_3d) view. Without it, every whole frame is
+    /// searched and the model's handedness gives the side.
+    #[arg(long)]
+    pub body: Option<String>,
+    /// Output file (JSON lines, one object per frame).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Side in pixels of the square patch searched around each body wrist.
+    #[arg(long, default_value_t = 300)]
+    pub crop: u32,
+    /// Farthest a hand's wrist may be from the body's wrist, in pixels, to be kept.
+    #[arg(long, default_value_t = 100.0)]
+    pub max_dist: f32,
+    #[arg(long, value_enum, default_value_t = HandModelArg::Full)]
+    pub model: HandModelArg,
+    /// Folder of the converted models (default: $SKELFUSE_HAND_MODELS, else ~/.cache/skelfuse/hand-models).
+    #[arg(long)]
+    pub models: Option<PathBuf>,
+    /// The frames are mirrored (selfie camera): keep MediaPipe's handedness labels.
+    #[arg(long)]
+    pub mirrored: bool,
+    /// Do not fill a missing hand from the most recent earlier frame.
+    #[arg(long)]
+    pub no_fill: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Debug, Args)]

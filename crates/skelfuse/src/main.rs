@@ -1,6 +1,7 @@
 //! The skelfuse command-line tool.
 
 mod cli;
+mod hands;
 mod png;
 mod report;
 
@@ -58,6 +59,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::BenchStream(a) => bench_stream(a),
         Command::Stream(a) => stream_cmd(a),
         Command::Sweep(a) => sweep_cmd(a),
+        Command::Hands(a) => hands::hands_cmd(a),
         Command::Report(a) => report_cmd(a),
         Command::Replay(a) => replay_cmd(a),
     }

@@ -13,7 +13,14 @@
 //!
 //! `image` landmarks are pixels of the recording's image, `world` landmarks metres centred on
 //! the hand (MediaPipe's world landmarks; optional), `score` in (0, 1] is the confidence. A
-//! frame that is not listed, or a `null` hand, is a missing hand. Attaching adds
+//! frame that is not listed, or a `null` hand, is a missing hand.
+//!
+//! Also read: what `skelfuse hands` writes, JSON lines with one object per frame
+//! (`{"frame": NAME, "width": W, "height": H, "world_frame": "hand"|"body", "hands": [{"side":
+//! "left"|"right", "score", "landmarks": [[x, y, z] x 21], "world": [[x, y, z] x 21], "filled"}]}`),
+//! one file per recording named `<recording>.jsonl` (or a folder of them); line k is frame k.
+//! World landmarks in the body's frame (`world_frame` "body") become a camera-frame view in
+//! metres instead of a hand-centred one. Attaching adds
 //! `left_hand_2d`, `right_hand_2d` and, where any hand has `world` landmarks,
 //! `left_hand_3d`, `right_hand_3d` (missing where a hand has no `world`) to every clip; a clip's
 //! frame t is recording frame
@@ -59,15 +66,100 @@ struct Hand {
     score: f32,
 }
 
-/// Adds the hands of `path` to every clip of `parsed`.
+/// A frame line of `skelfuse hands`.
+#[derive(Debug, Deserialize)]
+struct LineFrame {
+    #[allow(dead_code)]
+    frame: String,
+    #[serde(default)]
+    width: u32,
+    #[serde(default)]
+    height: u32,
+    #[serde(default)]
+    world_frame: Option<String>,
+    hands: Vec<LineHand>,
+}
+
+#[derive(Debug, Deserialize)]
+struct LineHand {
+    side: String,
+    score: f32,
+    landmarks: Vec<[f32; 3]>,
+    #[serde(default)]
+    world: Option<Vec<[f32; 3]>>,
+}
+
+/// Reads `skelfuse hands` JSON lines (the file stem is the recording) into the JSON form.
+fn from_lines(files: &[(String, std::path::PathBuf, Vec<u8>)]) -> Result<(HandFile, bool)> {
+    let mut recordings = BTreeMap::new();
+    let (mut width, mut height, mut body_frame) = (0, 0, false);
+    for (rec, path, bytes) in files {
+        let text = std::str::from_utf8(bytes).map_err(|_| parse_error(path, "file", "not UTF-8 text"))?;
+        let mut frames = Vec::new();
+        for (k, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            let f: LineFrame = serde_json::from_str(line).map_err(|e| parse_error(path, format!("line {}", k + 1), e))?;
+            if f.width == 0 || f.height == 0 {
+                return Err(parse_error(path, format!("line {}", k + 1), "no frame width and height"));
+            }
+            if (width, height) != (0, 0) && (width, height) != (f.width, f.height) {
+                return Err(parse_error(path, format!("line {}", k + 1), format!("frame size {}x{} differs from {width}x{height}", f.width, f.height)));
+            }
+            (width, height) = (f.width, f.height);
+            body_frame |= f.world_frame.as_deref() == Some("body");
+            let mut fh = FrameHands { frame: frames.len(), left: None, right: None };
+            for h in f.hands {
+                let hand = Some(Hand { image: h.landmarks.iter().map(|p| [p[0], p[1]]).collect(), world: h.world, score: h.score });
+                match h.side.as_str() {
+                    "left" if fh.left.is_none() => fh.left = hand,
+                    "right" if fh.right.is_none() => fh.right = hand,
+                    other => return Err(parse_error(path, format!("line {}", k + 1), format!("hand side {other:?} is not left or right, or is listed twice"))),
+                }
+            }
+            frames.push(fh);
+        }
+        recordings.insert(rec.clone(), frames);
+    }
+    Ok((HandFile { format: "skelfuse-hands".into(), version: 1, layout: LayoutId::MediaPipeHand21, image: ImageSize { width, height }, recordings }, body_frame))
+}
+
+/// Adds the hands of `path` to every clip of `parsed`: a skelfuse-hands JSON file, a
+/// `skelfuse hands` JSON-lines file (`<recording>.jsonl`), or a folder of those.
 pub fn attach(parsed: &mut Parsed, path: &Path) -> Result<()> {
+    if path.is_dir() {
+        let mut files = Vec::new();
+        let entries = std::fs::read_dir(path).map_err(|e| DataError::io(path, e))?;
+        let mut paths: Vec<_> = entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "jsonl")).collect();
+        paths.sort();
+        for p in paths {
+            let bytes = std::fs::read(&p).map_err(|e| DataError::io(&p, e))?;
+            files.push((p.file_stem().unwrap_or_default().to_string_lossy().into_owned(), p, bytes));
+        }
+        if files.is_empty() {
+            return Err(parse_error(path, "folder", "no <recording>.jsonl hand files"));
+        }
+        let (file, body) = from_lines(&files)?;
+        return attach_file(parsed, path, file, body);
+    }
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
     attach_bytes(parsed, path, &bytes)
 }
 
 /// [`attach`] from the file's bytes; errors name `path`.
 pub fn attach_bytes(parsed: &mut Parsed, path: &Path, bytes: &[u8]) -> Result<()> {
+    let first_line = bytes.split(|&b| b == b'\n').next().unwrap_or_default();
+    let is_lines = serde_json::from_slice::<LineFrame>(first_line).is_ok();
+    if is_lines {
+        let rec = path.file_stem().unwrap_or_default().to_string_lossy().into_owned();
+        let (file, body) = from_lines(&[(rec, path.to_path_buf(), bytes.to_vec())])?;
+        return attach_file(parsed, path, file, body);
+    }
     let file: HandFile = serde_json::from_slice(bytes).map_err(|e| DataError::Json { path: path.to_path_buf(), source: e })?;
+    attach_file(parsed, path, file, false)
+}
+
+/// Attaches a parsed hand file; `body_frame`: its world landmarks are in the body's camera
+/// frame (metres), not hand-centred.
+fn attach_file(parsed: &mut Parsed, path: &Path, file: HandFile, body_frame: bool) -> Result<()> {
     if file.format != "skelfuse-hands" || file.version != 1 {
         return Err(parse_error(path, "format", format!("{:?} version {} is not skelfuse-hands version 1", file.format, file.version)));
     }
@@ -100,7 +192,7 @@ pub fn attach_bytes(parsed: &mut Parsed, path: &Path, bytes: &[u8]) -> Result<()
         }
     }
     let pix = CoordSpace::ImagePixels { width: file.image.width, height: file.image.height };
-    let world = CoordSpace::HandCentred { unit: LengthUnit::M };
+    let world = if body_frame { CoordSpace::Camera { unit: LengthUnit::M } } else { CoordSpace::HandCentred { unit: LengthUnit::M } };
     let mut keep = Vec::with_capacity(parsed.clips.len());
     for mut clip in std::mem::take(&mut parsed.clips) {
         let bad = |msg: String| Skipped { path: path.to_path_buf(), reason: parse_error(path, format!("clip {}", clip.id), msg).to_string() };
