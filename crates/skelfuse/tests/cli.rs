@@ -1,6 +1,6 @@
 //! End-to-end tests of the skelfuse binary, as a new user runs it.
 
-use serde_json::Value;
+use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -157,4 +157,85 @@ fn import_needs_its_format_options() {
     let err = fails(&["import", "--format", "openpose", "--input", "/tmp", "--out", out.to_str().unwrap()]);
     assert!(err.contains("--clip-list"), "{err}");
     assert!(!out.exists());
+}
+
+/// The converted hand models and the decoded test photos (scripts/hand-models.sh), or `None`
+/// with a message (a failure under CI).
+fn hand_models() -> Option<PathBuf> {
+    let dir = std::env::var_os("SKELFUSE_HAND_MODELS").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(std::env::var("HOME").unwrap()).join(".cache/skelfuse/hand-models"));
+    if dir.join("hand_landmark_full.onnx").exists() && dir.join("photos/zidane.png").exists() {
+        return Some(dir);
+    }
+    assert!(std::env::var_os("CI").is_none(), "CI: no hand models in {} (scripts/hand-models.sh)", dir.display());
+    eprintln!("skipping: no hand models in {} (run scripts/hand-models.sh)", dir.display());
+    None
+}
+
+#[test]
+fn hands_around_body_wrists_are_kept_filled_and_attach_to_clips() {
+    let Some(models) = hand_models() else { return };
+    let d = common::scratch("hands");
+    let frames = d.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    // A 12-frame "recording": a real hand (the photo's, which MediaPipe finds) in frames 0-3
+    // and 6-11 of a 640 x 480 frame, nothing in frames 4-5.
+    let photo = image::open(models.join("photos/zidane.png")).unwrap().to_rgb8();
+    let hand = image::imageops::crop_imm(&photo, 900, 300, 300, 300).to_image();
+    for t in 0..12 {
+        let mut f = image::RgbImage::from_pixel(640, 480, image::Rgb([90, 90, 90]));
+        if !(4..6).contains(&t) {
+            image::imageops::replace(&mut f, &hand, 200 + t as i64, 100);
+        }
+        f.save(frames.join(format!("frame_{t:03}.png"))).unwrap();
+    }
+    // Body wrists: the left one 20 px from where the whole-frame search puts the hand's wrist,
+    // the right one far from any hand. The 400 px patch holds the whole hand (about 200 px long
+    // here, pointing away from the wrist).
+    let probe = d.join("probe.jsonl");
+    ok(&["hands", "--frames", frames.to_str().unwrap(), "--out", probe.to_str().unwrap(), "--quiet"]);
+    let first: Value = serde_json::from_str(std::fs::read_to_string(&probe).unwrap().lines().next().unwrap()).unwrap();
+    let wrist = first["hands"][0]["landmarks"][0].clone();
+    let (wx, wy) = (wrist[0].as_f64().unwrap(), wrist[1].as_f64().unwrap());
+    let mut body = String::new();
+    for t in 0..12 {
+        body += &json!({"left": [wx + t as f64, wy + 20.0], "right": [600.0, 50.0], "left_3d": [100.0, -50.0, 1500.0], "right_3d": [400.0, -50.0, 1500.0], "unit": "mm"}).to_string();
+        body.push('\n');
+    }
+    let body_file = d.join("body.jsonl");
+    std::fs::write(&body_file, body).unwrap();
+    let rec = d.join("hands");
+    std::fs::create_dir_all(&rec).unwrap();
+    let out = rec.join("p1.jsonl");
+    let msg = ok(&["hands", "--frames", frames.to_str().unwrap(), "--body", body_file.to_str().unwrap(), "--out", out.to_str().unwrap(), "--max-dist", "60", "--crop", "400", "--quiet"]);
+    assert!(msg.contains("12 frames, 10 hands found, 2 filled"), "{msg}");
+    let lines: Vec<Value> = std::fs::read_to_string(&out).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    for (t, l) in lines.iter().enumerate() {
+        let hands = l["hands"].as_array().unwrap();
+        assert_eq!(hands.len(), 1, "frame {t}: one hand, at the left wrist");
+        assert_eq!(hands[0]["side"], "left");
+        assert_eq!(hands[0]["filled"], (4..6).contains(&t), "frame {t}");
+        assert_eq!(l["world_frame"], "body");
+        // World landmarks sit on the body's wrist, in metres.
+        let w = &hands[0]["world"][0];
+        assert!((w[0].as_f64().unwrap() - 0.1).abs() < 1e-5 && (w[2].as_f64().unwrap() - 1.5).abs() < 1e-5, "{w}");
+    }
+    assert_eq!(lines[4]["hands"][0]["landmarks"], lines[3]["hands"][0]["landmarks"], "filled from the most recent earlier frame");
+
+    // Import: an Azure Kinect recording p1 of 12 frames and a clip list, with the hands folder.
+    let az = d.join("azure");
+    std::fs::create_dir_all(&az).unwrap();
+    let recording: Vec<Value> = (0..12)
+        .map(|t| json!({"frame_id": t, "bodies": [{"body_id": 1, "joint_positions": (0..32).map(|j| [j as f64 * 10.0, t as f64, 2000.0]).collect::<Vec<_>>()}]}))
+        .collect();
+    std::fs::write(az.join("p1.json"), json!({"frames": recording}).to_string()).unwrap();
+    std::fs::write(d.join("clips.csv"), "p1,0,6,screw,A\np1,6,6,hold,B\np1,2,6,screw,C\n").unwrap();
+    let data = d.join("data");
+    ok(&["import", "--format", "azure-kinect-json", "--input", az.to_str().unwrap(), "--clip-list", d.join("clips.csv").to_str().unwrap(), "--hands", rec.to_str().unwrap(), "--out", data.to_str().unwrap()]);
+    let inspect = ok(&["inspect", data.to_str().unwrap()]);
+    assert!(inspect.contains("left_hand_2d") && inspect.contains("left_hand_3d"), "{inspect}");
+
+    // Without the models: how to get them.
+    let err = fails(&["hands", "--frames", frames.to_str().unwrap(), "--out", d.join("x.jsonl").to_str().unwrap(), "--models", "/nonexistent"]);
+    assert!(err.contains("scripts/hand-models.sh"), "{err}");
+    assert!(!d.join("x.jsonl").exists());
 }
