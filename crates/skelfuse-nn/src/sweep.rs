@@ -217,22 +217,22 @@ pub fn table(runs: &[RunSummary]) -> Vec<SetupRow> {
         .collect()
 }
 
+/// The table's column headers.
+pub const TABLE_HEADERS: [&str; 7] = ["setup", "best mAcc (top-1)", "median mAcc", "min", "max", "runs", "diverged"];
+
+impl SetupRow {
+    /// The row's cells under [`TABLE_HEADERS`], mAcc in percent with top-1 in parentheses.
+    pub fn cells(&self) -> [String; 7] {
+        let pct = |v: Option<f64>| v.map(|x| format!("{:.1}", 100.0 * x)).unwrap_or_else(|| "-".into());
+        [self.setup.clone(), format!("{} ({})", pct(self.best_macc), pct(self.best_top1)), pct(self.median_macc), pct(self.min_macc), pct(self.max_macc), self.runs.to_string(), self.diverged.to_string()]
+    }
+}
+
 /// The table as Markdown, mAcc in percent with top-1 in parentheses, as the paper's Table 1.
 pub fn table_markdown(rows: &[SetupRow]) -> String {
-    let pct = |v: Option<f64>| v.map(|x| format!("{:.1}", 100.0 * x)).unwrap_or_else(|| "-".into());
-    let mut s = String::from("| setup | best mAcc (top-1) | median mAcc | min | max | runs | diverged |\n|---|---|---|---|---|---|---|\n");
+    let mut s = format!("| {} |\n|{}\n", TABLE_HEADERS.join(" | "), "---|".repeat(TABLE_HEADERS.len()));
     for r in rows {
-        s += &format!(
-            "| {} | {} ({}) | {} | {} | {} | {} | {} |\n",
-            r.setup,
-            pct(r.best_macc),
-            pct(r.best_top1),
-            pct(r.median_macc),
-            pct(r.min_macc),
-            pct(r.max_macc),
-            r.runs,
-            r.diverged
-        );
+        s += &format!("| {} |\n", r.cells().join(" | "));
     }
     s
 }

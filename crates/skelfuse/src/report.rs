@@ -16,7 +16,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use skelfuse_data::dataset::write_atomic;
-use skelfuse_nn::sweep::{best_run, by_setup, table, table_markdown, RunSummary, SetupRow};
+use skelfuse_nn::sweep::{best_run, by_setup, table, table_markdown, RunSummary, SetupRow, TABLE_HEADERS};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
@@ -365,7 +365,6 @@ fn esc(s: &str) -> String {
 }
 
 fn index_html(runs: &[RunSummary], source: &str, rows: &[SetupRow], sections: &[(String, String, Option<(String, String)>)]) -> String {
-    let pct = |v: Option<f64>| v.map(|x| format!("{:.1}", 100.0 * x)).unwrap_or_else(|| "-".into());
     let mut h = String::from(
         "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>skelfuse report</title>\n<style>\
          body{font-family:sans-serif;margin:2em;max-width:1400px}table{border-collapse:collapse}\
@@ -373,19 +372,9 @@ fn index_html(runs: &[RunSummary], source: &str, rows: &[SetupRow], sections: &[
          img{max-width:100%;border:1px solid #ddd;margin:4px 0}h2{margin-top:1.6em}</style></head>\n<body>\n",
     );
     h += &format!("<h1>skelfuse report</h1>\n<p>{} runs from <code>{}</code>; test metrics of each run's best validation epoch.</p>\n", runs.len(), esc(source));
-    h += "<h2>Best results per setup</h2>\n<table id=\"results\"><tr><th>setup</th><th>best mAcc (top-1)</th><th>median mAcc</th><th>min</th><th>max</th><th>runs</th><th>diverged</th></tr>\n";
+    h += &format!("<h2>Best results per setup</h2>\n<table id=\"results\"><tr>{}</tr>\n", TABLE_HEADERS.iter().map(|c| format!("<th>{c}</th>")).collect::<String>());
     for r in rows {
-        h += &format!(
-            "<tr><td>{}</td><td>{} ({})</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
-            esc(&r.setup),
-            pct(r.best_macc),
-            pct(r.best_top1),
-            pct(r.median_macc),
-            pct(r.min_macc),
-            pct(r.max_macc),
-            r.runs,
-            r.diverged
-        );
+        h += &format!("<tr>{}</tr>\n", r.cells().iter().map(|c| format!("<td>{}</td>", esc(c))).collect::<String>());
     }
     h += "</table>\n<p>mAcc and top-1 in percent. <a href=\"table.md\">table.md</a>, <a href=\"table.json\">table.json</a>.</p>\n";
     h += "<h2>Box plots</h2>\n<a href=\"boxplot.svg\"><img src=\"boxplot.png\" alt=\"box plot of test mAcc per setup\"></a>\n";
