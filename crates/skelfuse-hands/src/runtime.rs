@@ -29,7 +29,36 @@ pub fn default_dir() -> PathBuf {
     home.join(".cache/skelfuse/hand-models")
 }
 
-type Plan = std::sync::Arc<TypedRunnableModel>;
+/// Which inference library runs the models.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Runtime {
+    /// tract-onnx (pure Rust, the default).
+    Tract,
+    /// ONNX Runtime, loaded from `$ORT_DYLIB_PATH` (cargo feature `ort`).
+    Ort,
+}
+
+/// One loaded network.
+enum Plan {
+    Tract(std::sync::Arc<TypedRunnableModel>),
+    #[cfg(feature = "ort")]
+    Ort(std::sync::Mutex<ort::session::Session>),
+}
+
+#[cfg(feature = "ort")]
+fn ort_session(path: &Path) -> Result<Plan> {
+    use std::sync::OnceLock;
+    // One ONNX Runtime environment for the whole process.
+    static ENV: OnceLock<std::result::Result<ort::environment::Environment, String>> = OnceLock::new();
+    let env = ENV.get_or_init(|| {
+        let lib = std::env::var_os("ORT_DYLIB_PATH").ok_or_else(|| "--runtime ort needs ORT_DYLIB_PATH naming libonnxruntime.so (e.g. pip install onnxruntime; it is in onnxruntime/capi/)".to_string())?;
+        ort::init_from(&lib).map_err(|e| format!("{}: {e}", std::path::Path::new(&lib).display()))?.build().map_err(|e| e.to_string())
+    });
+    let env = env.as_ref().map_err(|e| HandsError::Inference(e.clone()))?;
+    let bad = |e: ort::Error| HandsError::Model { path: path.to_path_buf(), msg: e.to_string() };
+    let session = ort::session::Session::builder(env).map_err(bad)?.commit_from_file(path).map_err(bad)?;
+    Ok(Plan::Ort(std::sync::Mutex::new(session)))
+}
 
 /// Raw outputs of the landmark model for one crop.
 #[derive(Debug, Clone)]
@@ -53,12 +82,19 @@ pub struct Models {
     pub variant: Variant,
 }
 
-fn load(path: &Path, shape: [usize; 4]) -> Result<Plan> {
+fn load(path: &Path, shape: [usize; 4], runtime: Runtime) -> Result<Plan> {
     if !path.exists() {
         return Err(HandsError::MissingModels { path: path.to_path_buf() });
     }
+    match runtime {
+        Runtime::Tract => {}
+        #[cfg(feature = "ort")]
+        Runtime::Ort => return ort_session(path),
+        #[cfg(not(feature = "ort"))]
+        Runtime::Ort => return Err(HandsError::Inference("this skelfuse was built without the ort feature (build with `cargo build --release -p skelfuse --features ort`)".into())),
+    }
     let bad = |e: TractError| HandsError::Model { path: path.to_path_buf(), msg: format!("{e:#}") };
-    tract_onnx::onnx()
+    let plan = tract_onnx::onnx()
         .model_for_path(path)
         .map_err(bad)?
         .with_input_fact(0, f32::fact(shape).into())
@@ -66,15 +102,22 @@ fn load(path: &Path, shape: [usize; 4]) -> Result<Plan> {
         .into_optimized()
         .map_err(bad)?
         .into_runnable()
-        .map_err(bad)
+        .map_err(bad)?;
+    Ok(Plan::Tract(plan))
 }
 
 impl Models {
-    /// Loads `palm_detection_<variant>.onnx` and `hand_landmark_<variant>.onnx` from `dir`.
+    /// Loads `palm_detection_<variant>.onnx` and `hand_landmark_<variant>.onnx` from `dir`
+    /// on tract.
     pub fn load(dir: &Path, variant: Variant) -> Result<Self> {
-        let palm = load(&dir.join(format!("palm_detection_{}.onnx", variant.name())), [1, 192, 192, 3])?;
+        Self::load_with(dir, variant, Runtime::Tract)
+    }
+
+    /// [`Self::load`] on `runtime`.
+    pub fn load_with(dir: &Path, variant: Variant, runtime: Runtime) -> Result<Self> {
+        let palm = load(&dir.join(format!("palm_detection_{}.onnx", variant.name())), [1, 192, 192, 3], runtime)?;
         let lm_path = dir.join(format!("hand_landmark_{}.onnx", variant.name()));
-        let landmark = load(&lm_path, [1, 224, 224, 3])?;
+        let landmark = load(&lm_path, [1, 224, 224, 3], runtime)?;
         let mut m = Self { palm, landmark, lm_outputs: [0, 1, 2, 3], variant };
         // Outputs by shape: the two [1, 63] are landmarks then world, the two [1, 1] presence
         // then handedness, in the converted graph's output order (that of the TFLite model:
@@ -91,9 +134,20 @@ impl Models {
     }
 
     fn run(plan: &Plan, input: &[f32], side: usize) -> TractResult<Vec<Vec<f32>>> {
-        let x: Tensor = tract_ndarray::Array4::from_shape_vec((1, side, side, 3), input.to_vec())?.into();
-        let out = plan.run(tvec!(x.into()))?;
-        out.iter().map(|t| Ok(t.to_plain_array_view::<f32>()?.iter().copied().collect())).collect()
+        match plan {
+            Plan::Tract(plan) => {
+                let x: Tensor = tract_ndarray::Array4::from_shape_vec((1, side, side, 3), input.to_vec())?.into();
+                let out = plan.run(tvec!(x.into()))?;
+                out.iter().map(|t| Ok(t.to_plain_array_view::<f32>()?.iter().copied().collect())).collect()
+            }
+            #[cfg(feature = "ort")]
+            Plan::Ort(session) => {
+                let x = ort::value::Tensor::from_array(([1usize, side, side, 3], input.to_vec())).map_err(|e| TractError::msg(e.to_string()))?;
+                let mut s = session.lock().expect("session lock");
+                let out = s.run(ort::inputs![x]).map_err(|e| TractError::msg(e.to_string()))?;
+                out.iter().map(|(_, v)| Ok(v.try_extract_tensor::<f32>().map_err(|e| TractError::msg(e.to_string()))?.1.to_vec())).collect()
+            }
+        }
     }
 
     /// Runs the palm model on a `[192, 192, 3]` input in [0, 1]: `[2016 x 18]` regressors and

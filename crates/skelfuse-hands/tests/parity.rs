@@ -10,23 +10,43 @@
 
 use serde_json::Value;
 use skelfuse_hands::pipeline::{Options, Pipeline};
-use skelfuse_hands::runtime::{default_dir, Models, Variant};
+use skelfuse_hands::runtime::{default_dir, Models, Runtime, Variant};
 use skelfuse_hands::select::HandSide;
 
 fn setup() -> Option<(Pipeline, std::path::PathBuf)> {
+    setup_with(Runtime::Tract)
+}
+
+fn setup_with(runtime: Runtime) -> Option<(Pipeline, std::path::PathBuf)> {
     let dir = default_dir();
     if !dir.join("palm_detection_full.onnx").exists() || !dir.join("photos/bus.png").exists() {
         assert!(std::env::var_os("CI").is_none(), "CI: no hand models or photos in {} (run scripts/hand-models.sh)", dir.display());
         eprintln!("skipping: no hand models or photos in {} (run scripts/hand-models.sh)", dir.display());
         return None;
     }
-    let models = Models::load(&dir, Variant::Full).unwrap();
+    let models = Models::load_with(&dir, Variant::Full, runtime).unwrap();
     Some((Pipeline::new(models, Options::default()), dir.join("photos")))
 }
 
 #[test]
 fn skelfuse_finds_the_hands_mediapipe_finds() {
     let Some((pipeline, photos)) = setup() else { return };
+    compare(&pipeline, &photos);
+}
+
+/// The same on ONNX Runtime (cargo feature `ort`, library from ORT_DYLIB_PATH).
+#[cfg(feature = "ort")]
+#[test]
+fn on_onnx_runtime_too() {
+    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
+        eprintln!("skipping: ORT_DYLIB_PATH (libonnxruntime.so) is not set");
+        return;
+    }
+    let Some((pipeline, photos)) = setup_with(Runtime::Ort) else { return };
+    compare(&pipeline, &photos);
+}
+
+fn compare(pipeline: &Pipeline, photos: &std::path::Path) {
     let golden: Value = serde_json::from_str(include_str!("fixtures/golden.json")).unwrap();
     let mut images = std::collections::BTreeMap::new();
     let (mut worst_px, mut worst_m, mut hands) = (0f32, 0f32, 0);

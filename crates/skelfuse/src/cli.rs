@@ -216,6 +216,12 @@ pub enum HandModelArg {
     Lite,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum HandRuntimeArg {
+    Tract,
+    Ort,
+}
+
 #[derive(Debug, Args)]
 pub struct HandsArgs {
     /// Frames: a folder of images (PNG/JPEG, in name order) or a video file (decoded with
@@ -244,6 +250,11 @@ pub struct HandsArgs {
     /// Folder of the converted models (default: $SKELFUSE_HAND_MODELS, else ~/.cache/skelfuse/hand-models).
     #[arg(long)]
     pub models: Option<PathBuf>,
+    /// Inference library: tract (pure Rust) or ort (ONNX Runtime, 2-3x faster; needs a build
+    /// with `--features ort` and ORT_DYLIB_PATH naming libonnxruntime.so, e.g. from the PyPI
+    /// onnxruntime wheel's onnxruntime/capi/).
+    #[arg(long, value_enum, default_value_t = HandRuntimeArg::Tract)]
+    pub runtime: HandRuntimeArg,
     /// The frames are mirrored (selfie camera): keep MediaPipe's handedness labels.
     #[arg(long)]
     pub mirrored: bool,

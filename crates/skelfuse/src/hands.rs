@@ -1,10 +1,10 @@
 //! `skelfuse hands`: hand skeletons for frames, written as JSON lines.
 
-use crate::cli::{HandModelArg, HandsArgs};
+use crate::cli::{HandModelArg, HandRuntimeArg, HandsArgs};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use skelfuse_hands::pipeline::{Options, Pipeline};
-use skelfuse_hands::runtime::{default_dir, Models, Variant};
+use skelfuse_hands::runtime::{default_dir, Models, Runtime, Variant};
 use skelfuse_hands::select::{assign, fill_missing, into_body_frame, BodyWrists, FrameHands};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -131,7 +131,11 @@ pub fn hands_cmd(a: HandsArgs) -> Result<()> {
         HandModelArg::Full => Variant::Full,
         HandModelArg::Lite => Variant::Lite,
     };
-    let models = Models::load(&a.models.clone().unwrap_or_else(default_dir), variant)?;
+    let runtime = match a.runtime {
+        HandRuntimeArg::Tract => Runtime::Tract,
+        HandRuntimeArg::Ort => Runtime::Ort,
+    };
+    let models = Models::load_with(&a.models.clone().unwrap_or_else(default_dir), variant, runtime)?;
     let pipeline = Pipeline::new(models, Options { mirrored: a.mirrored, ..Options::default() });
     let (files, _tmp) = frame_files(&a.frames)?;
     let body = match &a.body {
