@@ -234,6 +234,19 @@ fn hands_around_body_wrists_are_kept_filled_and_attach_to_clips() {
     let inspect = ok(&["inspect", data.to_str().unwrap()]);
     assert!(inspect.contains("left_hand_2d") && inspect.contains("left_hand_3d"), "{inspect}");
 
+    // A video of the same frames (where Debian's ffmpeg is installed; CI installs it).
+    let has_ffmpeg = std::process::Command::new("ffmpeg").arg("-version").output().is_ok_and(|o| o.status.success());
+    if has_ffmpeg {
+        let video = d.join("frames.mp4");
+        let st = std::process::Command::new("ffmpeg").args(["-loglevel", "error", "-y", "-framerate", "10", "-i"]).arg(frames.join("frame_%03d.png")).args(["-c:v", "libx264", "-pix_fmt", "yuv420p"]).arg(&video).status().unwrap();
+        assert!(st.success());
+        let msg = ok(&["hands", "--frames", video.to_str().unwrap(), "--body", body_file.to_str().unwrap(), "--out", d.join("video.jsonl").to_str().unwrap(), "--max-dist", "60", "--crop", "400", "--quiet"]);
+        assert!(msg.contains("12 frames, 10 hands found, 2 filled"), "{msg}");
+    } else {
+        assert!(std::env::var_os("CI").is_none(), "CI: no ffmpeg (apt-get install ffmpeg)");
+        eprintln!("skipping the video case: no ffmpeg");
+    }
+
     // Without the models: how to get them.
     let err = fails(&["hands", "--frames", frames.to_str().unwrap(), "--out", d.join("x.jsonl").to_str().unwrap(), "--models", "/nonexistent"]);
     assert!(err.contains("scripts/hand-models.sh"), "{err}");
