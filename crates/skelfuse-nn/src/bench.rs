@@ -193,7 +193,7 @@ pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion,
     let mut later = Vec::new();
     let mut clips = 0;
     let mut sel = String::new();
-    let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
+    let threads = crate::train::encoding_threads(threads);
     for r in 0..repeats.max(1) {
         let t0 = Instant::now();
         let ds = skelfuse_data::Dataset::open(dir)?;

@@ -239,7 +239,7 @@ impl EncoderState {
                 unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, size * idx.len()) }
             })
             .collect();
-        let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads }.clamp(1, idx.len());
+        let threads = encoding_threads(threads).min(idx.len());
         let per = idx.len().div_ceil(threads);
         {
             // Per image kind, the rows of each thread's clips.
@@ -387,6 +387,15 @@ fn split_result(m: &Metrics, full: bool) -> SplitResult {
 }
 
 /// Builds the encoder state for a config on a dataset.
+/// The encoding threads a request of `threads` means: 0 is one per core.
+pub fn encoding_threads(threads: usize) -> usize {
+    if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    }
+}
+
 pub fn encoder_state(cfg: &TrainConfig, ds: &Dataset) -> Result<EncoderState> {
     encoder_for(ds, cfg.fusion()?, cfg.encoding.size, cfg.encoding.range, cfg.data.select.as_deref())
 }
