@@ -35,6 +35,8 @@ def main():
     p.add_argument("--bin", default=os.path.join(ROOT, "target", "release", "skelfuse"))
     p.add_argument("--models", default=os.environ.get("SKELFUSE_HAND_MODELS", os.path.expanduser("~/.cache/skelfuse/hand-models")))
     p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--runtime", default="tract", help="skelfuse's runtime: tract or ort (a build with --features ort and ORT_DYLIB_PATH)")
+    p.add_argument("--json", help="also write every round's figures here (BENCHMARKS.md keeps it in bench/results/)")
     a = p.parse_args()
     golden = json.load(open(os.path.join(ROOT, "crates", "skelfuse-hands", "tests", "fixtures", "golden.json")))
     photos = {n: cv2.imread(os.path.join(a.models, "photos", n)) for n in ["bus.png", "zidane.png"]}
@@ -51,7 +53,7 @@ def main():
                 order = ["ours", "theirs"] if r % 2 == 0 else ["theirs", "ours"]
                 for side in order:
                     if side == "ours":
-                        out = subprocess.run([a.bin, "hands", "--frames", d, "--out", os.path.join(d, "out.jsonl"), "--quiet", "--models", a.models], capture_output=True, text=True, check=True).stdout
+                        out = subprocess.run([a.bin, "hands", "--frames", d, "--out", os.path.join(d, "out.jsonl"), "--quiet", "--models", a.models, "--runtime", a.runtime], capture_output=True, text=True, check=True).stdout
                         ours.append(float(re.search(r"([0-9.]+) frames/s", out).group(1)))
                     else:
                         t0 = time.perf_counter()
@@ -60,7 +62,11 @@ def main():
                         theirs.append(len(crops) / (time.perf_counter() - t0))
                 print(f"round {r + 1}: skelfuse {ours[-1]:.1f} frames/s, MediaPipe {theirs[-1]:.1f} frames/s", flush=True)
     o, t = statistics.median(ours), statistics.median(theirs)
-    print(f"\n| {len(crops)} crops of 300 x 300, full models | skelfuse (tract-onnx) | MediaPipe 0.10.21 Python (TFLite, XNNPACK) | skelfuse / MediaPipe |")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"crops": len(crops), "rounds": a.rounds, "runtime": a.runtime, "skelfuse_frames_per_s": ours, "mediapipe_frames_per_s": theirs,
+                       "median": {"skelfuse": o, "mediapipe": t, "ratio": o / t}}, f, indent=1)
+    print(f"\n| {len(crops)} crops of 300 x 300, full models | skelfuse ({a.runtime}) | MediaPipe 0.10.21 Python (TFLite, XNNPACK) | skelfuse / MediaPipe |")
     print("|---|---|---|---|")
     print(f"| frames/s, median of {a.rounds} rounds | {o:.1f} | {t:.1f} | {o / t:.2f} |")
 

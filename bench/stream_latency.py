@@ -67,11 +67,14 @@ def main():
     ap.add_argument("--windows", type=int, default=30)
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--bin", default="target/release/skelfuse")
+    ap.add_argument("--json", help="also write every measurement here (BENCHMARKS.md keeps it in bench/results/)")
     a = ap.parse_args()
     tmp = tempfile.mkdtemp()
     rows = []
+    raw = []
     for arch, size, fusion, rng in CONFIGS:
         ours, ref = [], []
+        raw.append({"arch": arch, "size": size, "fusion": fusion, "range": rng, "skelfuse": ours, "pytorch": ref})
         for r in range(a.rounds):
             prefix = os.path.join(tmp, f"{arch}-{size}-{fusion}")
             out = subprocess.run([a.bin, "bench-stream", "--arch", arch, "--size", str(size), "--fusion", fusion, "--range", rng,
@@ -81,6 +84,10 @@ def main():
         med = lambda xs, k: statistics.median(x[k] for x in xs)
         rows.append((arch, size, fusion, med(ours, "p50_ms"), med(ours, "p99_ms"), med(ours, "windows_per_s"), med(ours, "encode_p50_ms"),
                      med(ref, "p50_ms"), med(ref, "p99_ms"), med(ref, "windows_per_s")))
+    if a.json:
+        meta = {"torch": torch.__version__, "threads": torch.get_num_threads(), "cpus": os.cpu_count(), "windows": a.windows, "rounds": a.rounds}
+        with open(a.json, "w") as f:
+            json.dump({"meta": meta, "configs": raw}, f, indent=1)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {os.cpu_count()} CPUs, {a.windows} windows x {a.rounds} rounds (medians)")
     print()
     print("| model | input | fusion | skelfuse p50 ms | p99 ms | windows/s | of which encode p50 ms | PyTorch eager p50 ms | p99 ms | windows/s | skelfuse / PyTorch windows/s |")

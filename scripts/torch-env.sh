@@ -1,5 +1,6 @@
 # Sourced by scripts/dev: makes libtorch available for tch 0.26 (PyTorch 2.13.0 from PyPI, in a
-# venv cached outside the repository), then exports what building and running need.
+# venv cached outside the repository), then exports what building and running need, and
+# ONNX Runtime (PyPI onnxruntime, same venv) for the hands `ort` runtime (ORT_DYLIB_PATH).
 #   SKELFUSE_TORCH_VENV  the venv (default ~/.cache/skelfuse/venv)
 #   SKELFUSE_TORCH_SPEC  what pip installs (default torch==2.13.0)
 SKELFUSE_TORCH_VENV="${SKELFUSE_TORCH_VENV:-$HOME/.cache/skelfuse/venv}"
@@ -16,3 +17,14 @@ export PATH="$SKELFUSE_TORCH_VENV/bin:$PATH"
 export LIBTORCH_USE_PYTORCH=1
 export LD_LIBRARY_PATH="$torch_lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 export SKELFUSE_PYTHON="${SKELFUSE_PYTHON:-$SKELFUSE_TORCH_VENV/bin/python}"
+# ONNX Runtime for `skelfuse hands --runtime ort` and its parity test (cargo feature `ort`,
+# loaded at run time): the library inside the PyPI onnxruntime wheel, in the same venv.
+SKELFUSE_ORT_SPEC="${SKELFUSE_ORT_SPEC:-onnxruntime==1.24.4}"
+if ! "$SKELFUSE_TORCH_VENV/bin/python" -c "import onnxruntime, sys; sys.exit(0 if onnxruntime.__version__ == '${SKELFUSE_ORT_SPEC#onnxruntime==}' else 1)" 2>/dev/null; then
+  echo "installing $SKELFUSE_ORT_SPEC into $SKELFUSE_TORCH_VENV (once)" >&2
+  "$SKELFUSE_TORCH_VENV/bin/pip" install -q "$SKELFUSE_ORT_SPEC"
+fi
+if [ -z "${ORT_DYLIB_PATH:-}" ]; then
+  ORT_DYLIB_PATH="$("$SKELFUSE_TORCH_VENV/bin/python" -c 'import glob, os, onnxruntime; print(sorted(glob.glob(os.path.join(os.path.dirname(onnxruntime.__file__), "capi", "libonnxruntime.so*")))[0])')"
+  export ORT_DYLIB_PATH
+fi

@@ -26,8 +26,11 @@ use std::str::FromStr;
 pub const HAND_ROWS_MEDIAPIPE: usize = 42;
 
 /// How body and hands are combined into model input images (H x W = model input size).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(tag = "fusion", rename_all = "snake_case")]
+///
+/// One spelling everywhere (command line, TOML, run ids, JSON): `body`, `naive`,
+/// `stacked-s1` .. `stacked-s8`, `multi2`, `multi3` ([`Fusion::NAMES`]); `stacked` alone means
+/// `stacked-s8`. Serialized as that string.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Fusion {
     /// Body only, resized to H x W (the baseline).
     Body,
@@ -43,6 +46,12 @@ pub enum Fusion {
 }
 
 impl Fusion {
+    /// Every accepted spelling (what `--help` and a parse error list).
+    pub const NAMES: &'static [&'static str] = &[
+        "body", "naive", "stacked", "stacked-s1", "stacked-s2", "stacked-s3", "stacked-s4", "stacked-s5", "stacked-s6", "stacked-s7",
+        "stacked-s8", "multi2", "multi3",
+    ];
+
     /// Builds a fusion from its name and, for `stacked`, a scale in 1..=8.
     pub fn from_name(name: &str, scale: Option<u8>) -> Result<Self> {
         let f = match name {
@@ -53,7 +62,7 @@ impl Fusion {
             "multi3" => Fusion::Multi3,
             other => {
                 return Err(CoreError::Config(format!(
-                    "unknown fusion {other:?}; known: body, naive, stacked, multi2, multi3"
+                    "unknown fusion {other:?}; valid: body, naive, stacked-s1 .. stacked-s8 (stacked = stacked-s8), multi2, multi3"
                 )))
             }
         };
@@ -121,10 +130,41 @@ impl FromStr for Fusion {
     fn from_str(s: &str) -> Result<Self> {
         match s.strip_prefix("stacked-s") {
             Some(n) => {
-                let scale = n.parse().map_err(|_| CoreError::Config(format!("bad stacked scale in {s:?}")))?;
-                Fusion::from_name("stacked", Some(scale))
+                let scale = n.parse().map_err(|_| CoreError::Config(format!("bad stacked scale in {s:?}; valid: stacked-s1 .. stacked-s8")))?;
+                Fusion::from_name("stacked", Some(scale)).map_err(|_| CoreError::Config(format!("fusion {s:?}: the stacked scale must be in 1..=8 (stacked-s1 .. stacked-s8)")))
             }
             None => Fusion::from_name(s, None),
+        }
+    }
+}
+
+impl Serialize for Fusion {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for Fusion {
+    /// A fusion string; the object form `{"fusion": "stacked", "scale": 4}` of earlier run
+    /// directories is refused with the string to write instead.
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Repr {
+            Name(String),
+            Old { fusion: String, scale: Option<u8> },
+        }
+        match Repr::deserialize(d)? {
+            Repr::Name(s) => s.parse().map_err(serde::de::Error::custom),
+            Repr::Old { fusion, scale } => {
+                let hint = match scale {
+                    Some(s) => format!("{fusion}-s{s}"),
+                    None => fusion,
+                };
+                Err(serde::de::Error::custom(format!(
+                    "fusion written as an object {{fusion, scale}} (an older run directory or config); write the string \"{hint}\" instead"
+                )))
+            }
         }
     }
 }

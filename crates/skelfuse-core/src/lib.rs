@@ -11,11 +11,14 @@
 pub mod encode;
 pub mod error;
 pub mod geometry;
+pub mod hands_file;
+pub mod io;
 pub mod layout;
 pub mod normalize;
 pub mod resize;
 pub mod sequence;
 pub mod synth;
+pub mod testing;
 
 pub use error::{CoreError, Result};
 pub use layout::{Layout, LayoutId, LayoutKind, Side};

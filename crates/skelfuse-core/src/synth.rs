@@ -23,6 +23,9 @@ use rand_distr::{Distribution, Normal};
 use std::f32::consts::PI;
 
 /// Class names of the synthetic dataset, in label order.
+/// The classes that share one arm and trunk motion and differ only in the fingers.
+pub const FINGER_ONLY_CLASSES: [&str; 3] = ["screw", "hold_part", "attach_small_part"];
+
 pub const CLASSES: [&str; 8] = [
     "screw",
     "hold_part",
@@ -88,10 +91,10 @@ pub struct SynthOutput {
 /// Generates the dataset.
 pub fn generate(cfg: &SynthConfig) -> Result<SynthOutput> {
     if cfg.persons < 3 {
-        return Err(CoreError::Config(format!("--persons {} is below 3 (train, val and test need one each)", cfg.persons)));
+        return Err(CoreError::Config(format!("{} persons are below 3 (train, val and test need one each)", cfg.persons)));
     }
     if cfg.clips_per_class == 0 {
-        return Err(CoreError::Config("--clips-per-class must be at least 1".into()));
+        return Err(CoreError::Config("clips per class must be at least 1".into()));
     }
     let persons: Vec<Person> = (0..cfg.persons)
         .map(|p| {

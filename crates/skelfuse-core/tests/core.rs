@@ -13,7 +13,6 @@ struct Case {
     size_out: [usize; 2],
     input: Vec<f32>,
     output: Vec<f64>,
-    f32_max_dev: f64,
 }
 
 #[derive(serde::Deserialize)]
@@ -37,7 +36,6 @@ fn resize_matches_pytorch_interpolate_bilinear() {
         assert_eq!(got.len(), case.output.len());
         let worst = got.iter().zip(&case.output).map(|(a, b)| (*a as f64 - b).abs()).fold(0.0, f64::max);
         assert!(worst <= 2e-5, "{c}x{h}x{w} -> {oh}x{ow}: max abs diff {worst}");
-        assert!(worst <= case.f32_max_dev.max(2e-5), "closer than PyTorch's own float32 kernel");
     }
 }
 

@@ -114,6 +114,14 @@ impl fmt::Display for Selection {
 }
 
 impl Selection {
+    /// Every selection's spelling (what `--help` and a parse error list).
+    pub const NAMES: &'static [&'static str] = &["body3d", "body2d", "body3d+hands3d", "body3d+hands2d", "body2d+hands2d", "body2d+hands3d"];
+
+    /// The body part alone (what a fusion without hands reads).
+    pub fn body_only(self) -> Self {
+        Self { body_dims: self.body_dims, hand_dims: None }
+    }
+
     /// Whether this selection reads the stored view `key` (the body view of its dims, the hand
     /// views of its hand dims).
     pub fn reads(&self, key: &ViewKey) -> bool {
@@ -129,18 +137,19 @@ impl FromStr for Selection {
     type Err = String;
     /// Parses `body3d`, `body2d`, `body3d+hands2d`, ...
     fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let bad = || format!("unknown selection {s:?}; valid: {}", Selection::NAMES.join(", "));
         let dims = |t: &str| match t {
             "2d" => Ok(2),
             "3d" => Ok(3),
-            _ => Err(format!("bad selection {s:?}: expected bodyNd[+handsNd] with N = 2 or 3")),
+            _ => Err(bad()),
         };
         let (body, hands) = match s.split_once('+') {
             Some((b, h)) => (b, Some(h)),
             None => (s, None),
         };
-        let body_dims = dims(body.strip_prefix("body").ok_or_else(|| format!("bad selection {s:?}"))?)?;
+        let body_dims = dims(body.strip_prefix("body").ok_or_else(bad)?)?;
         let hand_dims = match hands {
-            Some(h) => Some(dims(h.strip_prefix("hands").ok_or_else(|| format!("bad selection {s:?}"))?)?),
+            Some(h) => Some(dims(h.strip_prefix("hands").ok_or_else(bad)?)?),
             None => None,
         };
         Ok(Self { body_dims, hand_dims })
@@ -400,6 +409,24 @@ impl Dataset {
             .ok_or_else(|| DataError::Selection("this dataset has no hand views".into()))
     }
 
+    /// The selection an encoding uses: `asked`, or the dataset's default when none is asked
+    /// for; refused where the encoding needs hands and the selection has none, or where the
+    /// dataset cannot serve it. The one place this rule lives.
+    pub fn resolve_selection(&self, asked: Option<Selection>, with_hands: bool) -> Result<Selection> {
+        let sel = match asked {
+            Some(s) => s,
+            None => self.default_selection(with_hands)?,
+        };
+        if with_hands && sel.hand_dims.is_none() {
+            return Err(DataError::SelectionWithoutHands(sel));
+        }
+        let all = self.selections();
+        if !all.contains(&sel) {
+            return Err(DataError::SelectionUnavailable { selection: sel, available: all.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ") });
+        }
+        Ok(sel)
+    }
+
     /// Clip `index` as the encoder sees it under `sel`: 3D hand-centred hands are moved into
     /// the 3D body's frame (wrist on the body's wrist), other views are used as stored.
     pub fn clip(&self, index: usize, sel: Selection) -> Result<Clip> {
@@ -502,11 +529,7 @@ fn read_sequence(st: &SafeTensors<'_>, path: &Path, i: usize, info: &ClipInfo, k
     Sequence::new(view.layout, view.space, t, coords, conf).map_err(|e| bad(format!("view {key}: {e}")))
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same directory and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).map_err(|e| DataError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+/// [`skelfuse_core::io::write_atomic`] with the path in the error.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    skelfuse_core::io::write_atomic(path, bytes).map_err(|e| DataError::io(path, e))
 }

@@ -12,12 +12,22 @@ pub enum DataError {
     Json { path: PathBuf, source: serde_json::Error },
     #[error("{path}: {msg}")]
     Format { path: PathBuf, msg: String },
-    #[error("{0} already holds a dataset (pass --force to replace it)")]
+    /// The output directory of a save or import is taken (the caller may allow replacing it).
+    #[error("{0} already holds a dataset")]
     Exists(PathBuf),
     #[error("unknown clip {0}")]
     UnknownClip(String),
     #[error("{0}")]
     Selection(String),
+    /// An encoding with hands asked for a selection without hand views.
+    #[error("the encoding needs hands; the selection {0} has none")]
+    SelectionWithoutHands(crate::dataset::Selection),
+    /// A selection whose views the dataset does not store.
+    #[error("this dataset cannot serve the selection {selection}; it has {available}")]
+    SelectionUnavailable { selection: crate::dataset::Selection, available: String },
+    /// Files that did not parse; nothing was written (the caller may import the rest).
+    #[error("{} bad file(s); nothing was written:\n{}", .0.len(), .0.iter().map(|r| format!("  {r}")).collect::<Vec<_>>().join("\n"))]
+    BadFiles(Vec<String>),
     /// An import that cannot go ahead (bad files without --skip-bad, inconsistent clips).
     #[error("import failed: {0}")]
     Import(String),

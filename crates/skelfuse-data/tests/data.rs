@@ -51,7 +51,8 @@ fn saving_over_a_dataset_needs_overwrite_and_keeps_one_data_file() {
     let dir = temp_dir("overwrite");
     small(1).save(&dir, false).unwrap();
     let err = small(2).save(&dir, false).unwrap_err();
-    assert!(err.to_string().contains("--force"), "{err}");
+    assert!(matches!(&err, skelfuse_data::DataError::Exists(p) if p == &dir), "{err}");
+    assert!(err.to_string().contains("already holds a dataset") && !err.to_string().contains("--"), "a library names no flag: {err}");
     // The refused save left the first dataset intact.
     assert_eq!(Dataset::open(&dir).unwrap().clips, small(1).clips);
     small(2).save(&dir, true).unwrap();

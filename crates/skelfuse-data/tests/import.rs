@@ -14,7 +14,7 @@ fn shared() -> Option<PathBuf> {
     if p.is_dir() {
         Some(p)
     } else {
-        eprintln!("skipping: {} is absent (the real recordings are not here)", p.display());
+        skelfuse_core::testing::skip(&format!("{} is absent (the real recordings are not here)", p.display()));
         None
     }
 }
@@ -36,7 +36,7 @@ fn msr_action3d_cross_subject() {
     assert_eq!(parsed.errors.len(), 1, "the all-zero a13_s09_e02 is bad");
     assert!(parsed.errors[0].reason.contains("a13_s09_e02") && parsed.errors[0].reason.contains("zero"));
     let strict = finish(parsed.clone(), &ImportOptions::default()).unwrap_err().to_string();
-    assert!(strict.contains("a13_s09_e02") && strict.contains("--skip-bad"), "{strict}");
+    assert!(strict.contains("a13_s09_e02") && strict.contains("nothing was written"), "{strict}");
     let imported = finish(parsed, &skip_bad()).unwrap();
     let s = summarize(&imported.dataset);
     assert_eq!((s.clips, s.classes.len(), s.persons.len()), (566, 20, 10));

@@ -92,7 +92,7 @@ fn export_then_import_gives_the_same_skeletons() {
             assert_eq!(v["x"].as_f64().unwrap() as f32, c.joint(1, 2)[0]);
             assert_eq!(v["splits"], serde_json::json!(["test", "train", "val"]));
         } else {
-            eprintln!("skipping the Python read-back: SKELFUSE_PYTHON (a Python with numpy) is not set");
+            skelfuse_core::testing::skip("the Python read-back: SKELFUSE_PYTHON (a Python with numpy) is not set");
         }
     }
 }

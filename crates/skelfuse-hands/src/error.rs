@@ -2,8 +2,14 @@ use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
 pub enum HandsError {
-    #[error("no hand model at {path}: fetch and convert MediaPipe's hand models once with `scripts/hand-models.sh` (or point SKELFUSE_HAND_MODELS / --models at a folder holding palm_detection_{{full,lite}}.onnx and hand_landmark_{{full,lite}}.onnx)")]
+    #[error("no hand model at {path}: fetch and convert MediaPipe's hand models once with `scripts/hand-models.sh` (or point SKELFUSE_HAND_MODELS at a folder holding palm_detection_{{full,lite}}.onnx and hand_landmark_{{full,lite}}.onnx)")]
     MissingModels { path: PathBuf },
+    /// The ONNX Runtime library was asked for and ORT_DYLIB_PATH does not name it.
+    #[error("ONNX Runtime needs ORT_DYLIB_PATH naming libonnxruntime.so (e.g. pip install onnxruntime; it is in onnxruntime/capi/)")]
+    NoOrtLibrary,
+    /// The ONNX Runtime was asked for in a build without it.
+    #[error("this build has no ONNX Runtime support (the `ort` cargo feature)")]
+    OrtNotBuilt,
     #[error("{path}: {msg}")]
     Model { path: PathBuf, msg: String },
     #[error("{0}")]

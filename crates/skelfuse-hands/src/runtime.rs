@@ -49,12 +49,15 @@ enum Plan {
 fn ort_session(path: &Path) -> Result<Plan> {
     use std::sync::OnceLock;
     // One ONNX Runtime environment for the whole process.
-    static ENV: OnceLock<std::result::Result<ort::environment::Environment, String>> = OnceLock::new();
+    static ENV: OnceLock<std::result::Result<ort::environment::Environment, Option<String>>> = OnceLock::new();
     let env = ENV.get_or_init(|| {
-        let lib = std::env::var_os("ORT_DYLIB_PATH").ok_or_else(|| "--runtime ort needs ORT_DYLIB_PATH naming libonnxruntime.so (e.g. pip install onnxruntime; it is in onnxruntime/capi/)".to_string())?;
-        ort::init_from(&lib).map_err(|e| format!("{}: {e}", std::path::Path::new(&lib).display()))?.build().map_err(|e| e.to_string())
+        let lib = std::env::var_os("ORT_DYLIB_PATH").ok_or(None)?;
+        ort::init_from(&lib).map_err(|e| Some(format!("{}: {e}", std::path::Path::new(&lib).display())))?.build().map_err(|e| Some(e.to_string()))
     });
-    let env = env.as_ref().map_err(|e| HandsError::Inference(e.clone()))?;
+    let env = env.as_ref().map_err(|e| match e {
+        None => HandsError::NoOrtLibrary,
+        Some(msg) => HandsError::Inference(msg.clone()),
+    })?;
     let bad = |e: ort::Error| HandsError::Model { path: path.to_path_buf(), msg: e.to_string() };
     let session = ort::session::Session::builder(env).map_err(bad)?.commit_from_file(path).map_err(bad)?;
     Ok(Plan::Ort(std::sync::Mutex::new(session)))
@@ -91,7 +94,7 @@ fn load(path: &Path, shape: [usize; 4], runtime: Runtime) -> Result<Plan> {
         #[cfg(feature = "ort")]
         Runtime::Ort => return ort_session(path),
         #[cfg(not(feature = "ort"))]
-        Runtime::Ort => return Err(HandsError::Inference("this skelfuse was built without the ort feature (build with `cargo build --release -p skelfuse --features ort`)".into())),
+        Runtime::Ort => return Err(HandsError::OrtNotBuilt),
     }
     let bad = |e: TractError| HandsError::Model { path: path.to_path_buf(), msg: format!("{e:#}") };
     let plan = tract_onnx::onnx()

@@ -3,53 +3,7 @@
 //! (so at most two), filling missing frames from the most recent earlier frame, and moving 3D
 //! world landmarks into the body's metric frame.
 
-use serde::{Deserialize, Serialize};
-
-/// Which of the person's hands (anatomical side).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
-#[serde(rename_all = "lowercase")]
-pub enum HandSide {
-    Left,
-    Right,
-}
-
-/// One hand of one frame, as written to the hands file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Hand {
-    pub side: HandSide,
-    /// Detection score: the landmark model's hand presence (0-1).
-    pub score: f32,
-    /// 21 x (x, y, z): x, y in pixels of the input frame, z as MediaPipe scales it (in pixels,
-    /// relative to the wrist's depth).
-    pub landmarks: Vec<[f32; 3]>,
-    /// 21 x (x, y, z) in metres: MediaPipe's world landmarks (origin near the hand's centre), or,
-    /// where a 3D body was given, in the body skeleton's frame and unit of metres (see
-    /// [`into_body_frame`]).
-    pub world: Vec<[f32; 3]>,
-    /// Copied from an earlier frame because no hand was found for this side here.
-    pub filled: bool,
-}
-
-/// A frame of the hands file (one JSON line per frame).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FrameHands {
-    /// The frame's file name (or `frame_000123.png` for video frames).
-    pub frame: String,
-    /// Frame size in pixels.
-    #[serde(default)]
-    pub width: u32,
-    #[serde(default)]
-    pub height: u32,
-    /// `hand` (MediaPipe's hand-centred world landmarks) or `body` (moved into the 3D body's
-    /// frame, metres).
-    #[serde(default = "hand_frame")]
-    pub world_frame: String,
-    pub hands: Vec<Hand>,
-}
-
-fn hand_frame() -> String {
-    "hand".into()
-}
+pub use skelfuse_core::hands_file::{FrameHands, Hand, HandSide, WorldFrame};
 
 /// Body joints a frame's hands are matched to, in pixels of the frame; and, for 3D bodies, the
 /// wrists in metres of the body's frame.
@@ -182,7 +136,7 @@ mod tests {
 
     #[test]
     fn missing_frames_take_the_most_recent_earlier_hand() {
-        let f = |name: &str, hands: Vec<Hand>| FrameHands { frame: name.into(), width: 0, height: 0, world_frame: "hand".into(), hands };
+        let f = |name: &str, hands: Vec<Hand>| FrameHands { frame: name.into(), width: 0, height: 0, world_frame: WorldFrame::Hand, hands };
         let mut frames = vec![
             f("0", vec![]),
             f("1", vec![hand(HandSide::Left, [1.0, 0.0], 0.9)]),

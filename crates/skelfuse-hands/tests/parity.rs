@@ -20,8 +20,7 @@ fn setup() -> Option<(Pipeline, std::path::PathBuf)> {
 fn setup_with(runtime: Runtime) -> Option<(Pipeline, std::path::PathBuf)> {
     let dir = default_dir();
     if !dir.join("palm_detection_full.onnx").exists() || !dir.join("photos/bus.png").exists() {
-        assert!(std::env::var_os("CI").is_none(), "CI: no hand models or photos in {} (run scripts/hand-models.sh)", dir.display());
-        eprintln!("skipping: no hand models or photos in {} (run scripts/hand-models.sh)", dir.display());
+        skelfuse_core::testing::skip(&format!("no hand models or photos in {} (run scripts/hand-models.sh)", dir.display()));
         return None;
     }
     let models = Models::load_with(&dir, Variant::Full, runtime).unwrap();
@@ -39,7 +38,7 @@ fn skelfuse_finds_the_hands_mediapipe_finds() {
 #[test]
 fn on_onnx_runtime_too() {
     if std::env::var_os("ORT_DYLIB_PATH").is_none() {
-        eprintln!("skipping: ORT_DYLIB_PATH (libonnxruntime.so) is not set");
+        skelfuse_core::testing::skip("ORT_DYLIB_PATH (libonnxruntime.so) is not set");
         return;
     }
     let Some((pipeline, photos)) = setup_with(Runtime::Ort) else { return };
@@ -74,8 +73,9 @@ fn compare(pipeline: &Pipeline, photos: &std::path::Path) {
             let px = h.landmarks.iter().zip(&wl).map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs())).fold(0f32, f32::max);
             let m = h.world.iter().zip(&ww).map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0f32, f32::max)).fold(0f32, f32::max);
             assert_eq!(h.side, side, "{at}: MediaPipe says {}", w["label"]);
-            assert!(px <= 2.0, "{at}: landmarks {px} px from MediaPipe's");
-            assert!(m <= 0.005, "{at}: world landmarks {m} m from MediaPipe's");
+            // README states these tolerances.
+            assert!(px <= 0.1, "{at}: landmarks {px} px from MediaPipe's");
+            assert!(m <= 0.0002, "{at}: world landmarks {m} m from MediaPipe's");
             worst_px = worst_px.max(px);
             worst_m = worst_m.max(m);
             hands += 1;

@@ -10,7 +10,7 @@ use tch::{Device, Kind, Tensor};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct StepTiming {
-    pub arch: String,
+    pub arch: Arch,
     pub device: String,
     pub batch: i64,
     pub height: i64,
@@ -54,7 +54,7 @@ pub fn train_steps(arch: Arch, device: Device, batch: i64, channels: i64, height
     times.sort_by(f64::total_cmp);
     let med = times[times.len() / 2];
     Ok(StepTiming {
-        arch: arch.name().into(),
+        arch,
         device: format!("{device:?}"),
         batch,
         height,
@@ -68,8 +68,8 @@ pub fn train_steps(arch: Arch, device: Device, batch: i64, channels: i64, height
 
 #[derive(Debug, Clone, Serialize)]
 pub struct WindowLatency {
-    pub arch: String,
-    pub fusion: String,
+    pub arch: Arch,
+    pub fusion: skelfuse_core::encode::Fusion,
     pub size: usize,
     pub window: usize,
     pub windows: usize,
@@ -91,7 +91,7 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// window's input images (for a reference run on the same input).
 pub fn window_latency(
     model: &Model,
-    enc: &crate::train::EncoderState,
+    enc: &crate::encoder::EncoderState,
     ds: &skelfuse_data::Dataset,
     window: usize,
     windows: usize,
@@ -120,8 +120,8 @@ pub fn window_latency(
     let mean = total.iter().sum::<f64>() / total.len() as f64;
     Ok((
         WindowLatency {
-            arch: model.arch.name().into(),
-            fusion: enc.encode.fusion.to_string(),
+            arch: model.arch,
+            fusion: enc.encode.fusion,
             size: enc.encode.width,
             window,
             windows,
@@ -140,9 +140,9 @@ pub fn window_latency(
 pub struct PipelineTiming {
     /// `encode` or `input`.
     pub task: String,
-    pub fusion: String,
+    pub fusion: skelfuse_core::encode::Fusion,
     pub size: usize,
-    pub select: String,
+    pub select: skelfuse_data::Selection,
     pub threads: usize,
     /// Clips per pass (the training split).
     pub clips: usize,
@@ -162,9 +162,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// `encode`: clips/s of encoding the training split into tensors, one clip at a time on one
 /// thread (the dataset is loaded before timing). Median of `repeats` passes after a warm-up.
-pub fn encode_throughput(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<&str>, repeats: usize) -> Result<PipelineTiming> {
+pub fn encode_throughput(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<skelfuse_data::Selection>, repeats: usize) -> Result<PipelineTiming> {
     let ds = skelfuse_data::Dataset::open(dir)?;
-    let enc = crate::train::encoder_for(&ds, fusion, size, range, select)?;
+    let enc = crate::encoder::encoder_for(&ds, fusion, size, range, select)?;
     let idx: Vec<usize> = (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == "train").collect();
     let mut times = Vec::new();
     for r in 0..=repeats {
@@ -178,7 +178,7 @@ pub fn encode_throughput(dir: &std::path::Path, fusion: skelfuse_core::encode::F
         }
     }
     let med = median(times);
-    Ok(PipelineTiming { task: "encode".into(), fusion: fusion.to_string(), size, select: enc.selection.to_string(), threads: 1, clips: idx.len(), repeats, seconds_median: med, clips_per_s: idx.len() as f64 / med, later_epoch_s: None })
+    Ok(PipelineTiming { task: "encode".into(), fusion, size, select: enc.selection, threads: 1, clips: idx.len(), repeats, seconds_median: med, clips_per_s: idx.len() as f64 / med, later_epoch_s: None })
 }
 
 /// `input`: one training epoch's input pipeline with the model step left out, as `train` runs
@@ -186,18 +186,18 @@ pub fn encode_throughput(dir: &std::path::Path, fusion: skelfuse_core::encode::F
 /// shuffle, and cut every batch out of the encoded split. Median of `repeats` passes; also the
 /// input of a later epoch (reshuffle and cut batches from the kept encoding).
 #[allow(clippy::too_many_arguments)]
-pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<&str>, batch: usize, threads: usize, repeats: usize) -> Result<PipelineTiming> {
+pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<skelfuse_data::Selection>, batch: usize, threads: usize, repeats: usize) -> Result<PipelineTiming> {
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     let mut times = Vec::new();
     let mut later = Vec::new();
     let mut clips = 0;
-    let mut sel = String::new();
-    let threads = crate::train::encoding_threads(threads);
+    let mut sel = None;
+    let threads = crate::encoder::encoding_threads(threads);
     for r in 0..repeats.max(1) {
         let t0 = Instant::now();
         let ds = skelfuse_data::Dataset::open(dir)?;
-        let enc = crate::train::encoder_for(&ds, fusion, size, range, select)?;
+        let enc = crate::encoder::encoder_for(&ds, fusion, size, range, select)?;
         let (xs, ys) = enc.encode_split_with(&ds, "train", threads)?;
         let n = ys.len();
         let mut order: Vec<i64> = (0..n as i64).collect();
@@ -218,8 +218,8 @@ pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion,
         batches(&order);
         later.push(t1.elapsed().as_secs_f64());
         clips = n;
-        sel = enc.selection.to_string();
+        sel = Some(enc.selection);
     }
     let med = median(times);
-    Ok(PipelineTiming { task: "input".into(), fusion: fusion.to_string(), size, select: sel, threads, clips, repeats: repeats.max(1), seconds_median: med, clips_per_s: clips as f64 / med, later_epoch_s: Some(median(later)) })
+    Ok(PipelineTiming { task: "input".into(), fusion, size, select: sel.expect("at least one pass"), threads, clips, repeats: repeats.max(1), seconds_median: med, clips_per_s: clips as f64 / med, later_epoch_s: Some(median(later)) })
 }

@@ -13,6 +13,12 @@ pub enum NnError {
     Shape { path: PathBuf, key: String, expected: Vec<i64>, got: Vec<i64> },
     #[error("invalid setting: {0}")]
     Config(String),
+    /// `cuda` was asked for and libtorch sees no CUDA device.
+    #[error("libtorch sees no CUDA device")]
+    NoCuda,
+    /// A run directory that already holds a run was given to a fresh training.
+    #[error("{0} already holds a run")]
+    RunExists(PathBuf),
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
     #[error("{0}")]

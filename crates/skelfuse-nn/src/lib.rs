@@ -5,16 +5,22 @@
 //! - [`model`]: building a model by architecture name and running it.
 //! - [`schedule`]: PyTorch's one-cycle schedule; [`adam`]: PyTorch's Adam with saveable state.
 //! - [`metrics`]: top-1, mAcc, per-class recall, confusion.
-//! - [`train`]: configs, run directories, training, evaluation, resume.
+//! - [`config`]: the typed training config (fusion, architecture, device, selection).
+//! - [`encoder`]: the encoder state a run keeps, and encoding whole splits.
+//! - [`run_dir`]: a run directory's named files and the records in them.
+//! - [`train`]: the training loop, evaluation, resume, loading a run.
 //! - [`stream`]: live frames, ring buffer, windows encoded as in training.
 //! - [`sweep`]: grids of runs and their Table-1-style summary.
 
 pub mod adam;
 pub mod bench;
+pub mod config;
+pub mod encoder;
 pub mod error;
 pub mod metrics;
 pub mod model;
 pub mod resnet;
+pub mod run_dir;
 pub mod schedule;
 pub mod stream;
 pub mod sweep;

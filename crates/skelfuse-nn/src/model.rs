@@ -21,12 +21,15 @@ pub enum Arch {
 }
 
 impl Arch {
+    /// Every spelling (what `--help` and a parse error list).
+    pub const NAMES: &'static [&'static str] = &["resnet18", "resnet50", "swinv2_t"];
+
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "resnet18" => Ok(Arch::Resnet18),
             "resnet50" => Ok(Arch::Resnet50),
             "swinv2_t" => Ok(Arch::Swinv2T),
-            other => Err(NnError::Config(format!("unknown architecture {other:?}; known: resnet18, resnet50, swinv2_t"))),
+            other => Err(NnError::Config(format!("unknown architecture {other:?}; valid: resnet18, resnet50, swinv2_t"))),
         }
     }
 
@@ -52,6 +55,19 @@ impl Arch {
             Arch::Swinv2T => "head.fc.weight",
             _ => "fc.weight",
         }
+    }
+}
+
+impl std::fmt::Display for Arch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Arch {
+    type Err = NnError;
+    fn from_str(s: &str) -> Result<Self> {
+        Arch::parse(s)
     }
 }
 

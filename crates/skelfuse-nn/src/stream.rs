@@ -19,11 +19,23 @@
 //! A line that does not parse, has a wrong joint count or dims, holds NaN or infinity, or has
 //! a timestamp not after the previous one is rejected with a message and changes nothing.
 
-use crate::train::EncoderState;
+use crate::encoder::EncoderState;
 use serde::Deserialize;
 use skelfuse_core::{Clip, Part, Sequence};
 use skelfuse_data::dataset::{assemble, ViewKey};
 use std::collections::VecDeque;
+
+/// Why a stream could not start, or why a frame line was rejected (the stream goes on).
+#[derive(Debug, thiserror::Error)]
+pub enum StreamError {
+    #[error("the window and the stride must be at least 1 frame")]
+    ZeroWindow,
+    #[error("the run records no view layouts (normalization.json has no `views`); retrain it with this version")]
+    NoViews,
+    /// A rejected frame line: what is wrong with it.
+    #[error("{0}")]
+    Frame(String),
+}
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -72,12 +84,12 @@ pub struct Streamer {
 const PARTS: [Part; 3] = [Part::Body, Part::LeftHand, Part::RightHand];
 
 impl Streamer {
-    pub fn new(enc: EncoderState, window: usize, stride: usize) -> Result<Self, String> {
+    pub fn new(enc: EncoderState, window: usize, stride: usize) -> Result<Self, StreamError> {
         if window == 0 || stride == 0 {
-            return Err("--window and --stride must be at least 1".into());
+            return Err(StreamError::ZeroWindow);
         }
         if !enc.views.keys().any(|k| k.part == Part::Body) {
-            return Err("the run records no view layouts (normalization.json has no `views`); retrain it with this version".into());
+            return Err(StreamError::NoViews);
         }
         Ok(Self { enc, window, stride, ring: VecDeque::with_capacity(window), last_timestamp: None, since_window: 0 })
     }
@@ -123,7 +135,11 @@ impl Streamer {
     }
 
     /// Takes one JSON line; returns a window when one is due.
-    pub fn push(&mut self, line: &str) -> Result<Option<Window>, String> {
+    pub fn push(&mut self, line: &str) -> Result<Option<Window>, StreamError> {
+        self.push_frame(line).map_err(StreamError::Frame)
+    }
+
+    fn push_frame(&mut self, line: &str) -> Result<Option<Window>, String> {
         let f: FrameLine = serde_json::from_str(line).map_err(|e| format!("malformed frame: {e}"))?;
         if !f.timestamp.is_finite() {
             return Err(format!("timestamp {} is not finite", f.timestamp));

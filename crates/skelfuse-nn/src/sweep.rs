@@ -16,10 +16,13 @@
 //! ```
 //! Run ids spell the recipe: `<model>_<fusion>_lr<max_lr>_s<seed>`.
 
+use crate::config::TrainConfig;
 use crate::error::{NnError, Result};
-use crate::train::{EncoderState, EpochRecord, Results, TrainConfig};
+use crate::model::Arch;
+use crate::run_dir::{EpochRecord, Results, RunDir, RunStatus};
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::Fusion;
+use skelfuse_data::Selection;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -33,9 +36,9 @@ pub struct SweepConfig {
     #[serde(default)]
     pub epochs: Option<usize>,
     #[serde(default)]
-    pub select: Option<String>,
-    pub models: Vec<String>,
-    pub fusions: Vec<String>,
+    pub select: Option<Selection>,
+    pub models: Vec<Arch>,
+    pub fusions: Vec<Fusion>,
     pub max_lrs: Vec<f64>,
     pub seeds: Vec<u64>,
 }
@@ -64,23 +67,18 @@ impl SweepConfig {
             return Err(NnError::Config("a sweep needs at least one model, fusion, max_lr and seed".into()));
         }
         let mut runs = Vec::new();
-        for model in &self.models {
-            for fusion in &self.fusions {
-                let f: Fusion = fusion.parse()?;
+        for &model in &self.models {
+            for &f in &self.fusions {
                 for &lr in &self.max_lrs {
                     for &seed in &self.seeds {
                         let mut c = base.clone();
-                        c.model.arch = model.clone();
-                        c.encoding.fusion = f.name().into();
-                        if let Some(sel) = &self.select {
-                            c.data.select = Some(sel.clone());
+                        c.model.arch = model;
+                        c.encoding.fusion = f;
+                        if self.select.is_some() {
+                            c.data.select = self.select;
                         }
-                        c.encoding.scale = match f {
-                            Fusion::Stacked { scale } => Some(scale),
-                            _ => None,
-                        };
                         if !f.uses_hands() {
-                            c.data.select = c.data.select.as_ref().map(|s| s.split('+').next().unwrap_or(s).to_string());
+                            c.data.select = c.data.select.map(Selection::body_only);
                         }
                         c.optim.schedule.max_lr = lr;
                         c.seed = seed;
@@ -108,11 +106,10 @@ pub struct RunSummary {
     pub dir: PathBuf,
     /// `<model> <fusion> <input>`.
     pub setup: String,
-    pub model: String,
-    /// Fusion variant with its scale, e.g. `stacked-s8`.
-    pub fusion: String,
+    pub model: Arch,
+    pub fusion: Fusion,
     /// The views the run encoded, e.g. `body3d+hands2d`.
-    pub input: String,
+    pub input: Selection,
     pub max_lr: f64,
     pub seed: u64,
     pub results: Results,
@@ -128,36 +125,15 @@ pub fn collect(runs: &Path) -> Result<Vec<RunSummary>> {
     let mut dirs: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join("results.json").exists()).collect();
     dirs.sort();
     for dir in dirs {
-        let cfg = TrainConfig::from_toml(&dir.join("config.toml"))?;
-        let text = std::fs::read_to_string(dir.join("results.json")).map_err(|e| NnError::Io { path: dir.join("results.json"), source: e })?;
-        let results: Results = serde_json::from_str(&text).map_err(|e| NnError::File { path: dir.join("results.json"), msg: e.to_string() })?;
-        let fusion = cfg.fusion()?.to_string();
-        let input = match std::fs::read_to_string(dir.join("normalization.json")) {
-            Ok(t) => serde_json::from_str::<EncoderState>(&t)
-                .map_err(|e| NnError::File { path: dir.join("normalization.json"), msg: e.to_string() })?
-                .selection
-                .to_string(),
-            Err(_) => cfg.data.select.clone().unwrap_or_else(|| "default views".into()),
-        };
-        let history = read_history(&dir.join("metrics.jsonl"))?;
-        let model = cfg.model.arch.clone();
+        let rd = RunDir::new(&dir);
+        let cfg = rd.read_config()?;
+        let results = rd.read_results()?.expect("listed for its results.json");
+        let input = rd.read_encoder()?.selection;
+        let history = rd.read_history()?;
+        let (model, fusion) = (cfg.model.arch, cfg.encoding.fusion);
         out.push(RunSummary { setup: format!("{model} {fusion} {input}"), dir, model, fusion, input, max_lr: cfg.optim.schedule.max_lr, seed: cfg.seed, results, history });
     }
     Ok(out)
-}
-
-/// The epoch records of `metrics.jsonl` (none where the file is absent).
-pub fn read_history(path: &Path) -> Result<Vec<EpochRecord>> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(NnError::Io { path: path.to_path_buf(), source: e }),
-    };
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| serde_json::from_str(l).map_err(|e| NnError::File { path: path.to_path_buf(), msg: format!("line {}: {e}", i + 1) }))
-        .collect()
 }
 
 /// The run of `runs` with the best test mAcc (ties: best top-1); `None` when none has test
@@ -211,7 +187,7 @@ pub fn table(runs: &[RunSummary]) -> Vec<SetupRow> {
                 min_macc: m.first().copied(),
                 max_macc: m.last().copied(),
                 runs: rs.len(),
-                diverged: rs.iter().filter(|r| r.results.status == "diverged").count(),
+                diverged: rs.iter().filter(|r| r.results.status == RunStatus::Diverged).count(),
             }
         })
         .collect()

@@ -63,11 +63,29 @@ fn adam_equals_pytorch_adam_under_one_cycle() {
             assert!((a - b).abs() < 1e-6, "step {i}: {got:?} vs {want:?}");
         }
     }
-    // The state survives a save/load round trip.
+    // The state survives a save/load round trip: the step count and both moment buffers.
     let saved: BTreeMap<String, Tensor> = adam.state_tensors().into_iter().collect();
+    assert_eq!(saved.keys().map(String::as_str).collect::<Vec<_>>(), ["adam.p.m", "adam.p.v", "adam.step"]);
     let mut again = Adam::new(0.1);
     again.load_state(&saved);
     assert_eq!(again.step, 6);
+    let restored: BTreeMap<String, Tensor> = again.state_tensors().into_iter().collect();
+    assert_eq!(restored.len(), saved.len());
+    for (k, t) in &saved {
+        assert!(t.equal(&restored[k]), "{k} differs after the round trip");
+        if k != "adam.step" {
+            assert!(t.abs().sum(Kind::Float).double_value(&[]) > 0.0, "{k} is all zero: nothing was tested");
+        }
+    }
+    // And the next update from the restored state equals the original's.
+    let q = p.detach().copy().set_requires_grad(true);
+    (&q * Tensor::from_slice(&r.grads[0]).view([2, 3])).sum(Kind::Float).backward();
+    let mut params2 = BTreeMap::new();
+    params2.insert("p".to_string(), q.shallow_clone());
+    tch::no_grad(|| p.grad().copy_(&q.grad()));
+    adam.step(&params, 0.001, 0.9);
+    again.step(&params2, 0.001, 0.9);
+    assert!(p.detach().equal(&q.detach()), "an update after load_state differs from the uninterrupted one");
 }
 
 #[test]
@@ -89,18 +107,19 @@ fn shipped_configs_parse_and_validate_their_settings() {
             if in_paper {
                 // The paper's protocol: at least five max LRs x 3 repeats per setup.
                 assert!(s.max_lrs.len() >= 5 && s.seeds.len() >= 3, "{}", p.display());
-                let sel = s.select.clone().unwrap();
+                let sel = s.select.unwrap();
                 for r in &runs {
                     assert_eq!(r.config.optim.epochs, 100, "{}", p.display());
-                    let f = r.config.fusion().unwrap();
-                    let want = if f.uses_hands() { sel.clone() } else { sel.split('+').next().unwrap().to_string() };
-                    assert_eq!(r.config.data.select.as_deref(), Some(want.as_str()), "{}", p.display());
+                    let f = r.config.encoding.fusion;
+                    let want = if f.uses_hands() { sel } else { sel.body_only() };
+                    assert_eq!(r.config.data.select, Some(want), "{}", p.display());
+                    assert_eq!(want.hand_dims.is_some(), f.uses_hands() && sel.hand_dims.is_some(), "{}", p.display());
                 }
                 paper += 1;
             }
         } else if p.extension().is_some_and(|x| x == "toml") {
-            let mut cfg = skelfuse_nn::train::TrainConfig::from_toml(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-            cfg.device = "cpu".into();
+            let mut cfg = skelfuse_nn::config::TrainConfig::from_toml(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            cfg.device = skelfuse_nn::config::DeviceChoice::Cpu;
             cfg.validate().unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             n += 1;
         }

@@ -11,7 +11,7 @@ fn references() -> Option<&'static Path> {
     static DIR: OnceLock<Option<PathBuf>> = OnceLock::new();
     DIR.get_or_init(|| {
         let Some(py) = std::env::var_os("SKELFUSE_PYTHON") else {
-            eprintln!("skipping parity: SKELFUSE_PYTHON (a Python with torch, torchvision, safetensors) is not set; scripts/dev sets it");
+            skelfuse_core::testing::skip("parity: SKELFUSE_PYTHON (a Python with torch, torchvision, safetensors) is not set; scripts/dev sets it");
             return None;
         };
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("parity");
@@ -122,4 +122,9 @@ fn swinv2_t_on_a_small_stacked_input_matches_the_padded_timm_reference() {
 #[test]
 fn swinv2_t_with_the_multi3_embedding_matches_the_split_reference() {
     check("swinv2_multi3", Arch::Swinv2T);
+}
+
+#[test]
+fn swinv2_t_with_the_multi2_embedding_matches_the_split_reference() {
+    check("swinv2_multi2", Arch::Swinv2T);
 }

@@ -13,7 +13,7 @@ use tch::Tensor;
 #[test]
 fn the_reference_encodes_like_skelfuse() {
     let Some(py) = std::env::var_os("SKELFUSE_PYTHON") else {
-        eprintln!("skipping: SKELFUSE_PYTHON (a Python with torch, numpy, safetensors) is not set; scripts/dev sets it");
+        skelfuse_core::testing::skip("SKELFUSE_PYTHON (a Python with torch, numpy, safetensors) is not set; scripts/dev sets it");
         return;
     };
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("reference-pipeline");

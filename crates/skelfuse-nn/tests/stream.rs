@@ -6,24 +6,22 @@ use proptest::prelude::*;
 use skelfuse_core::synth::SynthConfig;
 use skelfuse_data::synth::synthetic_dataset;
 use skelfuse_data::Dataset;
-use skelfuse_nn::model::{Arch, Model};
 use skelfuse_nn::stream::{frame_line, Streamer};
-use skelfuse_nn::train::{encoder_state, TrainConfig};
+use skelfuse_nn::config::TrainConfig;
+use skelfuse_nn::encoder::encoder_state;
 use std::sync::OnceLock;
-use tch::{Device, Tensor};
 
 fn dataset() -> &'static Dataset {
     static DS: OnceLock<Dataset> = OnceLock::new();
     DS.get_or_init(|| synthetic_dataset(&SynthConfig { seed: 4, persons: 3, clips_per_class: 1, ..SynthConfig::default() }).unwrap())
 }
 
-fn config(fusion: &str, scale: Option<u8>, select: &str) -> TrainConfig {
+fn config(fusion: &str, select: &str) -> TrainConfig {
     let text = include_str!("../../../configs/synthetic-small.toml");
-    let mut cfg: TrainConfig = toml::from_str(text).unwrap();
-    cfg.encoding.fusion = fusion.into();
-    cfg.encoding.scale = scale;
+    let mut cfg = TrainConfig::from_toml_str(text).unwrap();
+    cfg.encoding.fusion = fusion.parse().unwrap();
     cfg.encoding.size = 32;
-    cfg.data.select = Some(select.into());
+    cfg.data.select = Some(select.parse().unwrap());
     cfg
 }
 
@@ -38,16 +36,14 @@ proptest! {
         variant in 0usize..4,
     ) {
         let ds = dataset();
-        let (fusion, scale, select) = [("body", None, "body3d"), ("stacked", Some(2), "body3d+hands3d"), ("naive", None, "body2d+hands2d"), ("stacked", Some(1), "body3d+hands2d")][variant];
-        let cfg = config(fusion, scale, select);
+        let (fusion, select) = [("body", "body3d"), ("stacked-s2", "body3d+hands3d"), ("naive", "body2d+hands2d"), ("stacked-s1", "body3d+hands2d")][variant];
+        let cfg = config(fusion, select);
         let enc = encoder_state(&cfg, ds).unwrap();
         let frames = ds.manifest.clips[clip].frames;
         let window = window.min(frames);
         let keys: Vec<_> = enc.views.keys().copied().collect();
         let views: Vec<_> = keys.iter().map(|k| (*k, &ds.clips[clip].views[k])).collect();
         let mut s = Streamer::new(enc.clone(), window, stride).unwrap();
-        tch::manual_seed(1);
-        let model = Model::new(Arch::Resnet18, enc.channels, enc.classes.len() as i64, 1, Device::Cpu).unwrap();
         let mut emitted = 0;
         for t in 0..frames {
             let line = frame_line(&views, t, t as f64 / 30.0);
@@ -59,12 +55,6 @@ proptest! {
                 for (a, b) in live.iter().zip(&offline) {
                     prop_assert!(a.equal(b), "window ending at frame {} differs", t);
                 }
-                if emitted <= 2 {
-                    let batch = |v: &[Tensor]| v.iter().map(|x| x.unsqueeze(0)).collect::<Vec<_>>();
-                    let pa = tch::no_grad(|| model.forward_t(&batch(&live), false).unwrap());
-                    let pb = tch::no_grad(|| model.forward_t(&batch(&offline), false).unwrap());
-                    prop_assert!(pa.equal(&pb));
-                }
             }
         }
         prop_assert_eq!(emitted, if frames >= window { (frames - window) / stride + 1 } else { 0 });
@@ -74,7 +64,7 @@ proptest! {
 #[test]
 fn bad_lines_are_rejected_and_change_nothing() {
     let ds = dataset();
-    let enc = encoder_state(&config("body", None, "body3d"), ds).unwrap();
+    let enc = encoder_state(&config("body", "body3d"), ds).unwrap();
     let keys: Vec<_> = enc.views.keys().copied().collect();
     let views: Vec<_> = keys.iter().map(|k| (*k, &ds.clips[0].views[k])).collect();
     let mut s = Streamer::new(enc, 3, 1).unwrap();
@@ -95,8 +85,8 @@ fn bad_lines_are_rejected_and_change_nothing() {
 #[test]
 fn split_encoding_is_the_same_on_any_number_of_threads_and_equals_clip_encoding() {
     let ds = dataset();
-    for (fusion, scale, select) in [("stacked", Some(2), "body3d+hands2d"), ("multi3", None, "body3d+hands3d"), ("body", None, "body2d")] {
-        let enc = encoder_state(&config(fusion, scale, select), ds).unwrap();
+    for (fusion, select) in [("stacked-s2", "body3d+hands2d"), ("multi3", "body3d+hands3d"), ("body", "body2d")] {
+        let enc = encoder_state(&config(fusion, select), ds).unwrap();
         let (one, labels) = enc.encode_split_with(ds, "train", 1).unwrap();
         let train: Vec<usize> = (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == "train").collect();
         assert_eq!(labels, train.iter().map(|&i| ds.manifest.clips[i].label).collect::<Vec<_>>());

@@ -1,8 +1,47 @@
 //! Command-line arguments.
 
+use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use skelfuse_core::encode::ValueRange;
+use skelfuse_core::encode::{Fusion, ValueRange};
+use skelfuse_data::Selection;
+use skelfuse_nn::config::DeviceChoice;
+use skelfuse_nn::model::Arch;
 use std::path::PathBuf;
+
+/// A parser that accepts exactly `names` (listed in `--help` and in the error for any other
+/// value, exit status 2) and turns the name into its typed value through `FromStr`.
+fn named<T>(names: &'static [&'static str]) -> impl TypedValueParser<Value = T>
+where
+    T: std::str::FromStr + Clone + Send + Sync + 'static,
+    T::Err: std::fmt::Display,
+{
+    PossibleValuesParser::new(names).map(|s| s.parse::<T>().unwrap_or_else(|e| panic!("listed name {s:?} does not parse: {e}")))
+}
+
+fn fusion() -> impl TypedValueParser<Value = Fusion> {
+    named(Fusion::NAMES)
+}
+
+fn selection() -> impl TypedValueParser<Value = Selection> {
+    named(Selection::NAMES)
+}
+
+fn arch() -> impl TypedValueParser<Value = Arch> {
+    named(Arch::NAMES)
+}
+
+fn device() -> impl TypedValueParser<Value = DeviceChoice> {
+    named(DeviceChoice::NAMES)
+}
+
+/// `WIDTHxHEIGHT` in pixels, both positive.
+fn image_size(s: &str) -> Result<(u32, u32), String> {
+    let parsed = s.split_once('x').and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)));
+    match parsed {
+        Some((w, h)) if w > 0 && h > 0 => Ok((w, h)),
+        _ => Err(format!("{s:?} is not WIDTHxHEIGHT in pixels (e.g. 1920x1080)")),
+    }
+}
 
 /// skelfuse: skeleton-based action recognition for assembly work, fusing body and hand
 /// skeletons into image encodings (Aganian et al., ICANN 2023).
@@ -130,20 +169,20 @@ pub struct EncodeArgs {
     /// Clip id, or #N for the N-th clip (0-based).
     #[arg(long)]
     pub clip: String,
-    /// Fusion variant: body, naive, stacked, multi2, multi3.
-    #[arg(long, value_parser = ["body", "naive", "stacked", "multi2", "multi3"])]
-    pub fusion: String,
-    /// Hand scale s of the stacked variant, 1..=8: the hand rows are resized to 42 s rows (default
-    /// 8, where each hand joint gets as many rows as a body joint at 256: 32 x 8).
+    /// Fusion variant; stacked-sN puts the hands below the body at N x 42 rows (stacked alone
+    /// is stacked-s8, where each hand joint gets as many rows as a body joint at 256: 32 x 8).
+    #[arg(long, value_parser = fusion())]
+    pub fusion: Fusion,
+    /// Hand scale s of a stacked fusion, 1..=8 (`--fusion stacked --scale 4` is
+    /// `--fusion stacked-s4`).
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=8))]
     pub scale: Option<u8>,
     /// Model input size N (images are N x N; stacked is (N + 42 s) x N).
     #[arg(long, default_value_t = 224)]
     pub size: usize,
-    /// Which stored views to encode, e.g. body3d, body2d, body3d+hands2d (default: 3D body
-    /// where stored, hands of the same dims).
-    #[arg(long)]
-    pub select: Option<String>,
+    /// Which stored views to encode (default: 3D body where stored, hands of the same dims).
+    #[arg(long, value_parser = selection())]
+    pub select: Option<Selection>,
     /// Value range of the images.
     #[arg(long, value_enum, default_value_t = RangeArg::Byte)]
     pub range: RangeArg,
@@ -178,27 +217,6 @@ pub struct DemoArgs {
     /// Skip training (only generate and encode).
     #[arg(long)]
     pub no_train: bool,
-}
-
-/// Recording formats `import` reads.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum FormatArg {
-    /// MSR Action3D `aXX_sYY_eZZ_skeleton3D.txt` (Kinect v1, 20 joints, 3D).
-    MsrAction3d,
-    /// MediaPipe Holistic MP_Data `<label>/<sequence>/<frame>.npy` (258 or 1662 values).
-    MediapipeNpy,
-    /// SFINGE3D dictionary `Dictionary/<class>/<n>.txt` (Leap Motion, 20 joints).
-    Sfinge3d,
-    /// Azure Kinect Body Tracking JSON (one file per recording) + --clip-list (ATTACH path).
-    AzureKinectJson,
-    /// OpenPose per-frame JSON, one folder per recording, + --clip-list.
-    Openpose,
-    /// IKEA ASM pose2d JSON + gt_segments.json (cross-environment split).
-    IkeaAsm,
-    /// NTU RGB+D .skeleton files.
-    Ntu,
-    /// PYSKL / MMAction2 annotation pickle (split + annotations).
-    Pyskl,
 }
 
 /// NTU RGB+D split protocol.
@@ -266,11 +284,66 @@ pub struct HandsArgs {
     pub quiet: bool,
 }
 
+/// `import`: one subcommand per recording format, each with its own options
+/// (`import --format F ...` is rewritten to `import F ...` before parsing).
 #[derive(Debug, Args)]
 pub struct ImportArgs {
-    /// Input format.
-    #[arg(long, value_enum)]
-    pub format: FormatArg,
+    #[command(subcommand)]
+    pub format: ImportFormat,
+}
+
+/// Recording formats `import` reads.
+#[derive(Debug, Subcommand)]
+pub enum ImportFormat {
+    /// MSR Action3D `aXX_sYY_eZZ_skeleton3D.txt` (Kinect v1, 20 joints, 3D).
+    MsrAction3d(ImportCommon),
+    /// MediaPipe Holistic MP_Data `<label>/<sequence>/<frame>.npy` (258 or 1662 values).
+    MediapipeNpy(ImportCommon),
+    /// SFINGE3D dictionary `Dictionary/<class>/<n>.txt` (Leap Motion, 20 joints).
+    Sfinge3d(ImportCommon),
+    /// Azure Kinect Body Tracking JSON (one file per recording) + --clip-list (ATTACH path).
+    AzureKinectJson(AzureArgs),
+    /// OpenPose per-frame JSON, one folder per recording, + --clip-list.
+    Openpose(OpenPoseArgs),
+    /// IKEA ASM pose2d JSON + gt_segments.json (cross-environment split).
+    IkeaAsm(IkeaArgs),
+    /// NTU RGB+D .skeleton files.
+    Ntu(NtuArgs),
+    /// PYSKL / MMAction2 annotation pickle (split + annotations).
+    Pyskl(PysklArgs),
+}
+
+impl ImportFormat {
+    /// The options every format has.
+    pub fn common(&self) -> &ImportCommon {
+        match self {
+            ImportFormat::MsrAction3d(c) | ImportFormat::MediapipeNpy(c) | ImportFormat::Sfinge3d(c) => c,
+            ImportFormat::AzureKinectJson(a) => &a.common,
+            ImportFormat::Openpose(a) => &a.common,
+            ImportFormat::IkeaAsm(a) => &a.common,
+            ImportFormat::Ntu(a) => &a.common,
+            ImportFormat::Pyskl(a) => &a.common,
+        }
+    }
+
+    /// The format's name as the command line spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ImportFormat::MsrAction3d(_) => "msr-action3d",
+            ImportFormat::MediapipeNpy(_) => "mediapipe-npy",
+            ImportFormat::Sfinge3d(_) => "sfinge3d",
+            ImportFormat::AzureKinectJson(_) => "azure-kinect-json",
+            ImportFormat::Openpose(_) => "openpose",
+            ImportFormat::IkeaAsm(_) => "ikea-asm",
+            ImportFormat::Ntu(_) => "ntu",
+            ImportFormat::Pyskl(_) => "pyskl",
+        }
+    }
+}
+
+/// Options of every import format.
+#[derive(Debug, Args)]
+pub struct ImportCommon {
     /// Input file or directory.
     #[arg(long)]
     pub input: PathBuf,
@@ -292,42 +365,108 @@ pub struct ImportArgs {
     /// Replace an existing --out.
     #[arg(long)]
     pub force: bool,
-    /// Clip list CSV `recording,start_frame,end_frame,label,person[,hand]` (end inclusive), for
-    /// azure-kinect-json and openpose.
-    #[arg(long)]
-    pub clip_list: Option<PathBuf>,
-    /// Class list, one name per line in label order; labels outside it are errors.
+    /// Class list, one name per line in label order; a label outside it is an error.
     #[arg(long)]
     pub classes: Option<PathBuf>,
-    /// azure-kinect-json: camera parameters JSON {fx, fy, cx, cy, width, height[, extrinsics]}
-    /// to also store the 2D projection into the colour image.
-    #[arg(long)]
-    pub camera_params: Option<PathBuf>,
-    /// openpose: the image size WIDTHxHEIGHT the pixel coordinates refer to.
-    #[arg(long, default_value = "1920x1080")]
-    pub image_size: String,
-    /// ikea-asm: camera view.
-    #[arg(long, default_value = "dev3")]
-    pub camera: String,
-    /// ikea-asm: pose method folder (keypoint_rcnn, keypoint_rcnn_ft, openpose).
-    #[arg(long, default_value = "keypoint_rcnn")]
-    pub pose_method: String,
-    /// ikea-asm: gt_segments.json (default: INPUT/gt_segments.json).
-    #[arg(long)]
-    pub segments: Option<PathBuf>,
-    /// ntu: split protocol.
-    #[arg(long, value_enum, default_value_t = ProtocolArg::Xsub)]
-    pub protocol: ProtocolArg,
-    /// Attach separately estimated hands (a skelfuse-hands JSON file) to the clips by
-    /// recording and frame.
+}
+
+/// Hands estimated separately, for formats whose clips are frames of a recording.
+#[derive(Debug, Args)]
+pub struct HandsAttach {
+    /// Attach separately estimated hands (a skelfuse-hands JSON file, or what `skelfuse hands`
+    /// writes: a `<recording>.jsonl` file or a folder of them) by recording and frame.
     #[arg(long)]
     pub hands: Option<PathBuf>,
-    /// pyskl: joint layout of the keypoints (default: from the joint count).
+}
+
+#[derive(Debug, Args)]
+pub struct AzureArgs {
+    #[command(flatten)]
+    pub common: ImportCommon,
+    /// Clip list CSV `recording,start_frame,end_frame,label,person[,hand]` (end inclusive).
     #[arg(long)]
-    pub layout: Option<String>,
-    /// pyskl: prefix of the split names to use (xsub, xview, xset; default the first found).
+    pub clip_list: PathBuf,
+    /// Camera parameters JSON {fx, fy, cx, cy, width, height[, extrinsics]} to also store the
+    /// 2D projection into the colour image.
+    #[arg(long)]
+    pub camera_params: Option<PathBuf>,
+    #[command(flatten)]
+    pub hands: HandsAttach,
+}
+
+#[derive(Debug, Args)]
+pub struct OpenPoseArgs {
+    #[command(flatten)]
+    pub common: ImportCommon,
+    /// Clip list CSV `recording,start_frame,end_frame,label,person[,hand]` (end inclusive).
+    #[arg(long)]
+    pub clip_list: PathBuf,
+    /// The image size WIDTHxHEIGHT the pixel coordinates refer to.
+    #[arg(long, value_parser = image_size, default_value = "1920x1080")]
+    pub image_size: (u32, u32),
+    #[command(flatten)]
+    pub hands: HandsAttach,
+}
+
+#[derive(Debug, Args)]
+pub struct IkeaArgs {
+    #[command(flatten)]
+    pub common: ImportCommon,
+    /// Camera view.
+    #[arg(long, default_value = "dev3")]
+    pub camera: String,
+    /// Pose method folder.
+    #[arg(long, value_parser = ["keypoint_rcnn", "keypoint_rcnn_ft", "openpose"], default_value = "keypoint_rcnn")]
+    pub pose_method: String,
+    /// gt_segments.json (default: INPUT/gt_segments.json).
+    #[arg(long)]
+    pub segments: Option<PathBuf>,
+    #[command(flatten)]
+    pub hands: HandsAttach,
+}
+
+#[derive(Debug, Args)]
+pub struct NtuArgs {
+    #[command(flatten)]
+    pub common: ImportCommon,
+    /// Split protocol.
+    #[arg(long, value_enum, default_value_t = ProtocolArg::Xsub)]
+    pub protocol: ProtocolArg,
+    #[command(flatten)]
+    pub hands: HandsAttach,
+}
+
+#[derive(Debug, Args)]
+pub struct PysklArgs {
+    #[command(flatten)]
+    pub common: ImportCommon,
+    /// Joint layout of the keypoints (default: from the joint count).
+    #[arg(long, value_parser = |s: &str| s.parse::<skelfuse_core::LayoutId>())]
+    pub layout: Option<skelfuse_core::LayoutId>,
+    /// Prefix of the split names to use (xsub, xview, xset; default the first found).
     #[arg(long)]
     pub pyskl_split: Option<String>,
+}
+
+/// `import --format F` (or `--format=F`) as `import F`, the subcommand form clap parses.
+pub fn rewrite_import_format(mut args: Vec<std::ffi::OsString>) -> Vec<std::ffi::OsString> {
+    if args.get(1).and_then(|a| a.to_str()) != Some("import") {
+        return args;
+    }
+    let pos = args.iter().position(|a| a.to_str().is_some_and(|s| s == "--format" || s.starts_with("--format=")));
+    if let Some(i) = pos {
+        let arg = args[i].to_str().unwrap_or_default().to_string();
+        let value = match arg.strip_prefix("--format=") {
+            Some(v) => Some(v.into()),
+            None if i + 1 < args.len() => Some(args.remove(i + 1)),
+            None => None,
+        };
+        if let Some(v) = value {
+            args.remove(i);
+            args.insert(2, v);
+        }
+    }
+    args
 }
 
 /// Formats `export` writes.
@@ -348,16 +487,16 @@ pub struct ExportArgs {
     /// Output file (the class names go to OUT.classes.txt beside it).
     #[arg(long)]
     pub out: PathBuf,
-    /// Which body view to write: body3d or body2d (default: 3D where stored).
-    #[arg(long)]
-    pub select: Option<String>,
+    /// Which body view to write (default: 3D where stored).
+    #[arg(long, value_parser = named::<Selection>(&["body3d", "body2d"]))]
+    pub select: Option<Selection>,
 }
 
 #[derive(Debug, Args)]
 pub struct ForwardArgs {
-    /// Architecture: resnet18, resnet50, swinv2_t.
-    #[arg(long)]
-    pub arch: String,
+    /// Architecture.
+    #[arg(long, value_parser = arch())]
+    pub arch: Arch,
     /// torchvision / timm state dict as safetensors (the head size is taken from it).
     #[arg(long)]
     pub weights: PathBuf,
@@ -369,26 +508,8 @@ pub struct ForwardArgs {
     pub output: PathBuf,
     /// Fusion variant the input was encoded with (multi2/multi3 need one input per image:
     /// `input.0`, `input.1`, ...).
-    #[arg(long, default_value = "body")]
-    pub fusion: String,
-}
-
-/// Where to train.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum DeviceArg {
-    Cpu,
-    Cuda,
-    Auto,
-}
-
-impl DeviceArg {
-    pub fn name(self) -> &'static str {
-        match self {
-            DeviceArg::Cpu => "cpu",
-            DeviceArg::Cuda => "cuda",
-            DeviceArg::Auto => "auto",
-        }
-    }
+    #[arg(long, value_parser = fusion(), default_value = "body")]
+    pub fusion: Fusion,
 }
 
 #[derive(Debug, Args)]
@@ -411,9 +532,10 @@ pub struct TrainArgs {
     /// Seed (overrides seed).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Device (overrides device).
-    #[arg(long, value_enum)]
-    pub device: Option<DeviceArg>,
+    /// Device (overrides device): cuda needs a libtorch that sees a GPU, auto takes it where
+    /// present.
+    #[arg(long, value_parser = device())]
+    pub device: Option<DeviceChoice>,
     /// Continue the run in this directory from its last finished epoch.
     #[arg(long, conflicts_with_all = ["config", "out", "data", "epochs", "max_lr", "seed"])]
     pub resume: Option<PathBuf>,
@@ -498,10 +620,9 @@ pub struct ReplayArgs {
     /// Frames per second to pace the output at (0: as fast as possible; default: the dataset's).
     #[arg(long)]
     pub fps: Option<f64>,
-    /// Views to write, e.g. body3d+hands3d (default: the views of --run, else the dataset's
-    /// richest selection).
-    #[arg(long)]
-    pub select: Option<String>,
+    /// Views to write (default: the views of --run, else the dataset's first selection).
+    #[arg(long, value_parser = selection())]
+    pub select: Option<Selection>,
     /// Take the views from this run's selection.
     #[arg(long)]
     pub run: Option<PathBuf>,
@@ -509,9 +630,8 @@ pub struct ReplayArgs {
 
 #[derive(Debug, Args)]
 pub struct BenchStepArgs {
-    /// resnet18, resnet50, swinv2_t.
-    #[arg(long)]
-    pub arch: String,
+    #[arg(long, value_parser = arch())]
+    pub arch: Arch,
     /// Input height and width.
     #[arg(long, default_value_t = 224)]
     pub size: i64,
@@ -528,8 +648,8 @@ pub struct BenchStepArgs {
     /// Timed steps (after one warm-up step).
     #[arg(long, default_value_t = 5)]
     pub steps: usize,
-    #[arg(long, value_enum, default_value_t = DeviceArg::Auto)]
-    pub device: DeviceArg,
+    #[arg(long, value_parser = device(), default_value = "auto")]
+    pub device: DeviceChoice,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -547,17 +667,17 @@ pub struct BenchPipelineArgs {
     /// Dataset directory.
     #[arg(long)]
     pub data: PathBuf,
-    /// Fusion variant: body, naive, stacked-sN, multi2, multi3.
-    #[arg(long, default_value = "body")]
-    pub fusion: String,
+    /// Fusion variant.
+    #[arg(long, value_parser = fusion(), default_value = "body")]
+    pub fusion: Fusion,
     /// Model input size.
     #[arg(long, default_value_t = 224)]
     pub size: usize,
     #[arg(long, value_enum, default_value_t = RangeArg::Byte)]
     pub range: RangeArg,
     /// Views to encode (default: the dataset's default for the fusion).
-    #[arg(long)]
-    pub select: Option<String>,
+    #[arg(long, value_parser = selection())]
+    pub select: Option<Selection>,
     /// Batch size (input task).
     #[arg(long, default_value_t = 32)]
     pub batch: usize,
@@ -571,15 +691,14 @@ pub struct BenchPipelineArgs {
 
 #[derive(Debug, Args)]
 pub struct BenchStreamArgs {
-    /// resnet18, resnet50, swinv2_t.
-    #[arg(long)]
-    pub arch: String,
+    #[arg(long, value_parser = arch())]
+    pub arch: Arch,
     /// Model input size.
     #[arg(long, default_value_t = 224)]
     pub size: usize,
-    /// Fusion variant (stacked-sN for a scale).
-    #[arg(long, default_value = "body")]
-    pub fusion: String,
+    /// Fusion variant.
+    #[arg(long, value_parser = fusion(), default_value = "body")]
+    pub fusion: Fusion,
     /// Frames per window.
     #[arg(long, default_value_t = 48)]
     pub window: usize,

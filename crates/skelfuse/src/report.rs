@@ -1,6 +1,8 @@
 //! `skelfuse report`: what a directory of runs shows. Writes into OUT
 //!
 //! - `table.md`, `table.json`: best test mAcc (top-1), median, min, max, runs, diverged per setup;
+//! - `runs.json`: every run's model, fusion, input, max LR, seed, status, best epoch, val and test
+//!   results;
 //! - `boxplot.svg|png`: test mAcc of every run, one box per model and fusion variant, grouped by
 //!   input (the views encoded), as the paper's Figures 4 and 5;
 //! - `curves-<setup>.svg|png`: training loss and validation mAcc per epoch of every run of a setup;
@@ -15,7 +17,6 @@ use anyhow::{anyhow, Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-use skelfuse_data::dataset::write_atomic;
 use skelfuse_nn::sweep::{best_run, by_setup, table, table_markdown, RunSummary, SetupRow, TABLE_HEADERS};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -45,13 +46,28 @@ pub struct ReportFiles {
     pub font: bool,
 }
 
+/// Every run's recipe and outcome (`runs.json`): the raw numbers behind the table.
+fn run_records(runs: &[RunSummary]) -> Vec<serde_json::Value> {
+    runs.iter()
+        .map(|r| {
+            serde_json::json!({
+                "run": r.dir.file_name().map(|n| n.to_string_lossy().into_owned()),
+                "setup": r.setup, "model": r.model, "fusion": r.fusion, "input": r.input,
+                "max_lr": r.max_lr, "seed": r.seed,
+                "status": r.results.status, "best_epoch": r.results.best_epoch, "epochs_done": r.results.epochs_done,
+                "val": r.results.val, "test": r.results.test,
+            })
+        })
+        .collect()
+}
+
 /// Writes the whole report of `runs` (read from `runs_dir`) into `out`.
 pub fn write_report(runs: &[RunSummary], source: &str, out: &Path) -> Result<ReportFiles> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let rows = table(runs);
     let mut files = ReportFiles { font: fonts().1, ..Default::default() };
     let mut put = |name: &str, bytes: &[u8]| -> Result<()> {
-        write_atomic(&out.join(name), bytes)?;
+        crate::cmd::write_atomic(&out.join(name), bytes)?;
         files.files.push(name.to_string());
         Ok(())
     };
@@ -63,6 +79,7 @@ pub fn write_report(runs: &[RunSummary], source: &str, out: &Path) -> Result<Rep
     );
     put("table.md", md.as_bytes())?;
     put("table.json", serde_json::to_string_pretty(&rows)?.as_bytes())?;
+    put("runs.json", serde_json::to_string_pretty(&run_records(runs))?.as_bytes())?;
 
     let svg = boxplot_svg(runs)?;
     put("boxplot.svg", svg.as_bytes())?;
@@ -143,9 +160,9 @@ struct BoxItem {
 
 fn boxplot_svg(runs: &[RunSummary]) -> Result<String> {
     // input -> (model fusion) -> runs
-    let mut groups: BTreeMap<&str, BTreeMap<(String, String), Vec<&RunSummary>>> = BTreeMap::new();
+    let mut groups: BTreeMap<String, BTreeMap<(String, String), Vec<&RunSummary>>> = BTreeMap::new();
     for r in runs {
-        groups.entry(&r.input).or_default().entry((r.model.clone(), r.fusion.clone())).or_default().push(r);
+        groups.entry(r.input.to_string()).or_default().entry((r.model.to_string(), r.fusion.to_string())).or_default().push(r);
     }
     let mut items: Vec<(f64, BoxItem)> = Vec::new();
     let mut group_spans: Vec<(String, f64, f64)> = Vec::new();
@@ -154,11 +171,11 @@ fn boxplot_svg(runs: &[RunSummary]) -> Result<String> {
         let start = x;
         for ((model, fusion), rs) in boxes {
             let values = rs.iter().filter_map(|r| r.results.test.as_ref().map(|t| 100.0 * t.macc)).collect();
-            let diverged = rs.iter().filter(|r| r.results.status == "diverged").count();
+            let diverged = rs.iter().filter(|r| r.results.status == skelfuse_nn::run_dir::RunStatus::Diverged).count();
             items.push((x, BoxItem { label: format!("{model} {fusion}"), model: model.clone(), values, diverged }));
             x += 1.0;
         }
-        group_spans.push(((*input).to_string(), start, x - 1.0));
+        group_spans.push((input.clone(), start, x - 1.0));
         x += 0.6;
     }
     let all: Vec<f64> = items.iter().flat_map(|(_, b)| b.values.iter().copied()).collect();
@@ -240,7 +257,7 @@ fn curves_svg(setup: &str, runs: &[&RunSummary]) -> Result<String> {
         // Losses above the divergence threshold would flatten every other curve.
         let losses: Vec<f64> = runs.iter().flat_map(|r| r.history.iter().map(|h| h.train_loss)).filter(|l| l.is_finite() && *l < 100.0).collect();
         let lmax = losses.iter().copied().fold(0.0, f64::max).max(1e-3) * 1.05;
-        let series = |r: &RunSummary, f: &dyn Fn(&skelfuse_nn::train::EpochRecord) -> f64, cap: f64| -> Vec<(i32, f64)> {
+        let series = |r: &RunSummary, f: &dyn Fn(&skelfuse_nn::run_dir::EpochRecord) -> f64, cap: f64| -> Vec<(i32, f64)> {
             r.history.iter().map(|h| (h.epoch as i32, f(h))).filter(|(_, v)| v.is_finite() && *v <= cap).collect()
         };
         draw_lines(&panels[0], "training loss", epochs, 0.0..lmax, runs, &|r| series(r, &|h| h.train_loss, lmax), SeriesLabelPosition::UpperRight)?;
@@ -268,7 +285,7 @@ fn draw_lines(
     chart.configure_mesh().x_desc("epoch").y_desc(y_desc).label_style((FONT, 12)).x_labels(epochs.clamp(2, 12)).draw().map_err(pe)?;
     for (k, r) in runs.iter().enumerate() {
         let c = PALETTE[k % PALETTE.len()];
-        let diverged = if r.results.status == "diverged" { ", diverged" } else { "" };
+        let diverged = if r.results.status == skelfuse_nn::run_dir::RunStatus::Diverged { ", diverged" } else { "" };
         let pts = points(r);
         chart.draw_series(pts.iter().map(|p| Circle::new(*p, 2, c.filled()))).map_err(pe)?;
         chart

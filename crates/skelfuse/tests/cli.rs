@@ -166,8 +166,7 @@ fn hand_models() -> Option<PathBuf> {
     if dir.join("hand_landmark_full.onnx").exists() && dir.join("photos/zidane.png").exists() {
         return Some(dir);
     }
-    assert!(std::env::var_os("CI").is_none(), "CI: no hand models in {} (scripts/hand-models.sh)", dir.display());
-    eprintln!("skipping: no hand models in {} (run scripts/hand-models.sh)", dir.display());
+    skelfuse_core::testing::skip(&format!("no hand models in {} (run scripts/hand-models.sh)", dir.display()));
     None
 }
 
@@ -243,12 +242,125 @@ fn hands_around_body_wrists_are_kept_filled_and_attach_to_clips() {
         let msg = ok(&["hands", "--frames", video.to_str().unwrap(), "--body", body_file.to_str().unwrap(), "--out", d.join("video.jsonl").to_str().unwrap(), "--max-dist", "60", "--crop", "400", "--quiet"]);
         assert!(msg.contains("12 frames, 10 hands found, 2 filled"), "{msg}");
     } else {
-        assert!(std::env::var_os("CI").is_none(), "CI: no ffmpeg (apt-get install ffmpeg)");
-        eprintln!("skipping the video case: no ffmpeg");
+        skelfuse_core::testing::skip("the video case: no ffmpeg (apt-get install ffmpeg)");
     }
 
     // Without the models: how to get them.
     let err = fails(&["hands", "--frames", frames.to_str().unwrap(), "--out", d.join("x.jsonl").to_str().unwrap(), "--models", "/nonexistent"]);
     assert!(err.contains("scripts/hand-models.sh"), "{err}");
     assert!(!d.join("x.jsonl").exists());
+}
+
+/// Exit status and stderr of a run expected to fail.
+fn refused(args: &[&str]) -> (i32, String) {
+    let out = common::run(args);
+    assert!(!out.status.success(), "skelfuse {args:?} should fail");
+    (out.status.code().unwrap_or(-1), String::from_utf8(out.stderr).unwrap())
+}
+
+#[test]
+fn invalid_parameter_values_are_refused_at_parse_time_with_the_valid_ones() {
+    let (code, err) = refused(&["encode", "--data", d(), "--clip", "#0", "--fusion", "stacked-s9"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("stacked-s9") && err.contains("stacked-s8") && err.contains("multi3"), "{err}");
+    let (code, err) = refused(&["encode", "--data", d(), "--clip", "#0", "--fusion", "body", "--select", "body4d"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("body3d+hands2d"), "{err}");
+    let (code, err) = refused(&["bench-step", "--arch", "resnet34"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("resnet50") && err.contains("swinv2_t"), "{err}");
+    let (code, err) = refused(&["bench-step", "--arch", "resnet18", "--device", "tpu"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("cuda") && err.contains("auto"), "{err}");
+    let (code, err) = refused(&["import", "--format", "openpose", "--input", "/tmp", "--out", "/tmp/never", "--clip-list", "x.csv", "--image-size", "1920by1080"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("WIDTHxHEIGHT"), "{err}");
+    let help = ok(&["encode", "--help"]);
+    assert!(help.contains("stacked-s4") && help.contains("body2d+hands3d"), "{help}");
+}
+
+#[test]
+fn one_fusion_spelling_works_wherever_a_fusion_is_named() {
+    let json = |args: &[&str]| -> Value { serde_json::from_str(&ok(&[&["encode", "--data", d(), "--clip", "#0", "--size", "64", "--json"], args].concat())).unwrap() };
+    let a = json(&["--fusion", "stacked-s4"]);
+    assert_eq!(a["fusion"], "stacked-s4");
+    assert_eq!(a["images"][0]["height"], 64 + 42 * 4);
+    // The synonym gives the same.
+    assert_eq!(json(&["--fusion", "stacked", "--scale", "4"]), a);
+    // The demo config names it so, and a sweep grid too.
+    let cfg = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml")).unwrap();
+    assert!(cfg.contains("fusion = \"stacked-s4\"") && !cfg.contains("scale ="), "{cfg}");
+    let t: Value = serde_json::from_str(&ok(&["bench-stream", "--arch", "resnet18", "--size", "32", "--fusion", "stacked-s2", "--window", "8", "--windows", "1"])).unwrap();
+    assert_eq!((t["fusion"].as_str(), t["arch"].as_str()), (Some("stacked-s2"), Some("resnet18")));
+}
+
+#[test]
+fn a_config_or_run_in_the_old_spelling_says_what_to_write() {
+    let dir = scratch().join("old-style");
+    std::fs::create_dir_all(&dir).unwrap();
+    let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml")).unwrap();
+    let write = |name: &str, text: String| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let old = write("old.toml", base.replace("fusion = \"stacked-s4\"", "fusion = \"stacked\"\nscale = 4"));
+    let err = fails(&["train", "--config", old.to_str().unwrap(), "--data", d()]);
+    assert!(err.contains("old.toml") && err.contains("fusion = \"stacked-s4\""), "{err}");
+    let bad_arch = write("arch.toml", base.replace("arch = \"resnet18\"", "arch = \"resnet34\""));
+    let err = fails(&["train", "--config", bad_arch.to_str().unwrap(), "--data", d()]);
+    assert!(err.contains("resnet34") && err.contains("resnet18") && err.contains("swinv2_t"), "{err}");
+    let bad_fusion = write("fusion.toml", base.replace("stacked-s4", "stacked-s9"));
+    let err = fails(&["train", "--config", bad_fusion.to_str().unwrap(), "--data", d()]);
+    assert!(err.contains("stacked-s9") && err.contains("stacked-s8"), "{err}");
+    // A run directory whose normalization.json writes the fusion as an object.
+    let run = dir.join("old-run");
+    std::fs::create_dir_all(&run).unwrap();
+    std::fs::write(run.join("config.toml"), &base).unwrap();
+    let enc = serde_json::json!({"selection": "body3d+hands3d", "encode": {"fusion": {"fusion": "stacked", "scale": 4}, "width": 64, "height": 64, "range": "byte"}, "stats": {}, "classes": [], "channels": 3});
+    std::fs::write(run.join("normalization.json"), enc.to_string()).unwrap();
+    std::fs::write(run.join("best.safetensors"), b"").unwrap();
+    let err = fails(&["predict", "--run", run.to_str().unwrap(), "--data", d(), "--clip", "#0"]);
+    assert!(err.contains("normalization.json") && err.contains("\"stacked-s4\""), "{err}");
+}
+
+#[test]
+fn import_options_belong_to_their_format() {
+    let out = scratch().join("never-2");
+    // An option of another format is refused when the arguments are parsed.
+    let (code, err) = refused(&["import", "--format", "msr-action3d", "--input", "/tmp", "--out", out.to_str().unwrap(), "--camera", "dev1"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--camera"), "{err}");
+    let (code, err) = refused(&["import", "pyskl", "--input", "/tmp/x.pkl", "--out", out.to_str().unwrap(), "--hands", "h.json"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(!out.exists());
+    // Each format's help lists its own options.
+    let help = ok(&["import", "openpose", "--help"]);
+    assert!(help.contains("--clip-list") && help.contains("--image-size") && !help.contains("--pose-method"), "{help}");
+    let help = ok(&["import", "--help"]);
+    assert!(help.contains("msr-action3d") && help.contains("ikea-asm"), "{help}");
+}
+
+#[test]
+fn classes_order_the_labels_of_every_format() {
+    let Some(data) = shared_data() else { return };
+    let dir = scratch().join("msr-classes");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let input = data.join("msr_action3d");
+    let first = dir.join("first");
+    ok(&["import", "msr-action3d", "--input", input.to_str().unwrap(), "--out", first.to_str().unwrap(), "--skip-bad"]);
+    let v: Value = serde_json::from_str(&ok(&["inspect", first.to_str().unwrap(), "--json"])).unwrap();
+    let mut names: Vec<String> = v["classes"].as_array().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect();
+    names.reverse();
+    let list = dir.join("classes.txt");
+    std::fs::write(&list, names.join("\n")).unwrap();
+    let second = dir.join("second");
+    ok(&["import", "--format", "msr-action3d", "--input", input.to_str().unwrap(), "--out", second.to_str().unwrap(), "--skip-bad", "--classes", list.to_str().unwrap()]);
+    let v: Value = serde_json::from_str(&ok(&["inspect", second.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(v["classes"], json!(names));
+    // A label missing from the list is an error naming it.
+    std::fs::write(&list, names[1..].join("\n")).unwrap();
+    let err = fails(&["import", "msr-action3d", "--input", input.to_str().unwrap(), "--out", dir.join("third").to_str().unwrap(), "--skip-bad", "--classes", list.to_str().unwrap()]);
+    assert!(err.contains(&names[0]) && err.contains("class list"), "{err}");
 }

@@ -24,8 +24,7 @@ fn setup() -> &'static (PathBuf, PathBuf) {
         let cfg = d.join("tiny.toml");
         let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml")).unwrap();
         let text = text
-            .replace("fusion = \"stacked\"", "fusion = \"body\"")
-            .replace("scale = 4\n", "")
+            .replace("fusion = \"stacked-s4\"", "fusion = \"body\"")
             .replace("size = 64", "size = 32")
             .replace("epochs = 12", "epochs = 5")
             .replace("batch_size = 16", "batch_size = 8")

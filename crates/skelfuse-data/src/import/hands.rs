@@ -30,6 +30,7 @@ use super::{parse_error, Parsed, Skipped};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
 use serde::Deserialize;
+use skelfuse_core::hands_file::{FrameHands as LineFrame, HandSide, WorldFrame};
 use skelfuse_core::{CoordSpace, LayoutId, LayoutKind, LengthUnit, Part, Sequence};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -66,29 +67,6 @@ struct Hand {
     score: f32,
 }
 
-/// A frame line of `skelfuse hands`.
-#[derive(Debug, Deserialize)]
-struct LineFrame {
-    #[allow(dead_code)]
-    frame: String,
-    #[serde(default)]
-    width: u32,
-    #[serde(default)]
-    height: u32,
-    #[serde(default)]
-    world_frame: Option<String>,
-    hands: Vec<LineHand>,
-}
-
-#[derive(Debug, Deserialize)]
-struct LineHand {
-    side: String,
-    score: f32,
-    landmarks: Vec<[f32; 3]>,
-    #[serde(default)]
-    world: Option<Vec<[f32; 3]>>,
-}
-
 /// Reads `skelfuse hands` JSON lines (the file stem is the recording) into the JSON form.
 fn from_lines(files: &[(String, std::path::PathBuf, Vec<u8>)]) -> Result<(HandFile, bool)> {
     let mut recordings = BTreeMap::new();
@@ -105,15 +83,19 @@ fn from_lines(files: &[(String, std::path::PathBuf, Vec<u8>)]) -> Result<(HandFi
                 return Err(parse_error(path, format!("line {}", k + 1), format!("frame size {}x{} differs from {width}x{height}", f.width, f.height)));
             }
             (width, height) = (f.width, f.height);
-            body_frame |= f.world_frame.as_deref() == Some("body");
+            body_frame |= f.world_frame == WorldFrame::Body;
             let mut fh = FrameHands { frame: frames.len(), left: None, right: None };
             for h in f.hands {
-                let hand = Some(Hand { image: h.landmarks.iter().map(|p| [p[0], p[1]]).collect(), world: h.world, score: h.score });
-                match h.side.as_str() {
-                    "left" if fh.left.is_none() => fh.left = hand,
-                    "right" if fh.right.is_none() => fh.right = hand,
-                    other => return Err(parse_error(path, format!("line {}", k + 1), format!("hand side {other:?} is not left or right, or is listed twice"))),
+                let world = (!h.world.is_empty()).then_some(h.world);
+                let hand = Some(Hand { image: h.landmarks.iter().map(|p| [p[0], p[1]]).collect(), world, score: h.score });
+                let slot = match h.side {
+                    HandSide::Left => &mut fh.left,
+                    HandSide::Right => &mut fh.right,
+                };
+                if slot.is_some() {
+                    return Err(parse_error(path, format!("line {}", k + 1), format!("the {:?} hand is listed twice", h.side)));
                 }
+                *slot = hand;
             }
             frames.push(fh);
         }

@@ -171,16 +171,22 @@ fn persons_of(clips: &[RawClip]) -> BTreeSet<String> {
     clips.iter().filter_map(|c| c.person.clone()).collect()
 }
 
+/// Replaces the class list of `parsed` by the names in `path` (one per line, label order);
+/// a clip whose label is not among them is an error naming the clip's source.
+pub fn apply_class_list(parsed: &mut Parsed, path: &Path) -> Result<()> {
+    let names = clip_list::read_class_list(path)?;
+    if let Some(c) = parsed.clips.iter().find(|c| !names.contains(&c.label)) {
+        return Err(DataError::Import(format!("{}: label {:?} is not in the class list {}", c.source, c.label, path.display())));
+    }
+    parsed.classes = names;
+    Ok(())
+}
+
 /// Assigns splits, carves validation, fits normalization and builds the dataset.
 pub fn finish(parsed: Parsed, opts: &ImportOptions) -> Result<Imported> {
     let Parsed { name, description, fps, classes, clips, split, errors } = parsed;
     if !errors.is_empty() && !opts.skip_bad {
-        let list: Vec<String> = errors.iter().map(|e| format!("  {}", e.reason)).collect();
-        return Err(DataError::Import(format!(
-            "{} bad file(s); nothing was written (pass --skip-bad to import the rest):\n{}",
-            errors.len(),
-            list.join("\n")
-        )));
+        return Err(DataError::BadFiles(errors.into_iter().map(|e| e.reason).collect()));
     }
     if clips.is_empty() {
         return Err(DataError::Import("no clip could be imported".into()));

@@ -31,7 +31,11 @@ impl NdArray {
     }
 
     /// The values as f32 (from float32, float64 or integer arrays, little-endian).
-    pub fn to_f32(&self) -> Result<Vec<f32>, String> {
+    pub fn to_f32(&self) -> Result<Vec<f32>, PickleError> {
+        self.values_f32().map_err(PickleError)
+    }
+
+    fn values_f32(&self) -> Result<Vec<f32>, String> {
         let n: usize = self.shape.iter().product();
         let kind = self.dtype.trim_start_matches(['<', '|', '=']);
         let size = match kind {
@@ -189,8 +193,17 @@ impl<'a> Reader<'a> {
     }
 }
 
+/// Why a pickle could not be read: what went wrong and at which byte (or in which array).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct PickleError(pub String);
+
 /// Parses a pickle. Errors say what went wrong and at which byte.
-pub fn load(bytes: &[u8]) -> Result<Value, String> {
+pub fn load(bytes: &[u8]) -> Result<Value, PickleError> {
+    load_ops(bytes).map_err(PickleError)
+}
+
+fn load_ops(bytes: &[u8]) -> Result<Value, String> {
     let mut r = Reader { b: bytes, pos: 0 };
     let mut stack: Vec<Value> = Vec::new();
     let mut marks: Vec<usize> = Vec::new();
@@ -624,6 +637,6 @@ mod tests {
             assert!(load(&bytes[..n]).is_err(), "prefix {n}");
         }
         let evil = b"\x80\x04cos\nsystem\n\x8c\x02ls\x85R.";
-        assert!(load(evil).unwrap_err().contains("os.system"));
+        assert!(load(evil).unwrap_err().to_string().contains("os.system"));
     }
 }

@@ -170,17 +170,17 @@ fn annotation(path: &Path, at: &str, a: &Value, opts: &PysklOptions, shape: (u32
     if m == 0 || t == 0 || !(2..=3).contains(&c) {
         return Err(bad("keypoint", format!("shape {:?}: needs a person, a frame and C of 2 or 3", kp.shape)));
     }
-    let layout = opts.layout.or_else(|| layout_for(v)).ok_or_else(|| bad("keypoint", format!("{v} joints: no default layout (pass --layout)")))?;
+    let layout = opts.layout.or_else(|| layout_for(v)).ok_or_else(|| bad("keypoint", format!("{v} joints: no built-in layout has this joint count, so the layout must be named")))?;
     if layout.num_joints() != v {
         return Err(bad("keypoint", format!("{v} joints, layout {layout} has {}", layout.num_joints())));
     }
-    let values = kp.to_f32().map_err(|e| bad("keypoint", e))?;
+    let values = kp.to_f32().map_err(|e| bad("keypoint", e.to_string()))?;
     let scores = match a.get("keypoint_score") {
         Some(Value::Array(s)) => {
             if s.shape != [m, t, v] {
                 return Err(bad("keypoint_score", format!("shape {:?}, keypoint is {:?}", s.shape, kp.shape)));
             }
-            Some(s.to_f32().map_err(|e| bad("keypoint_score", e))?)
+            Some(s.to_f32().map_err(|e| bad("keypoint_score", e.to_string()))?)
         }
         Some(Value::None) | None => None,
         Some(other) => return Err(bad("keypoint_score", format!("a {}, expected an array", other.kind()))),

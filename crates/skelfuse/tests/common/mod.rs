@@ -39,7 +39,7 @@ pub fn shared_data() -> Option<PathBuf> {
     if p.is_dir() {
         Some(p)
     } else {
-        eprintln!("skipping: {} is absent (the real recordings are not here)", p.display());
+        skelfuse_core::testing::skip(&format!("{} is absent (the real recordings are not here)", p.display()));
         None
     }
 }
@@ -51,8 +51,7 @@ pub fn shared_data() -> Option<PathBuf> {
 pub fn check_in_browser(page: &Path, images: usize) {
     let chromium = std::env::var_os("SKELFUSE_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
     if !chromium.exists() {
-        assert!(std::env::var_os("CI").is_none(), "CI: no Chromium at {} (apt-get install chromium)", chromium.display());
-        eprintln!("skipping the browser check: no Chromium at {} (apt-get install chromium, or set SKELFUSE_CHROMIUM)", chromium.display());
+        skelfuse_core::testing::skip(&format!("the browser check: no Chromium at {} (apt-get install chromium, or set SKELFUSE_CHROMIUM)", chromium.display()));
         return;
     }
     let page = std::fs::canonicalize(page).unwrap();

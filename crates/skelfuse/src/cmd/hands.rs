@@ -5,7 +5,7 @@ use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use skelfuse_hands::pipeline::{Options, Pipeline};
 use skelfuse_hands::runtime::{default_dir, Models, Runtime, Variant};
-use skelfuse_hands::select::{assign, fill_missing, into_body_frame, BodyWrists, FrameHands};
+use skelfuse_hands::select::{assign, fill_missing, into_body_frame, BodyWrists, FrameHands, HandSide, WorldFrame};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -126,7 +126,7 @@ mod tempdir {
     }
 }
 
-pub fn hands_cmd(a: HandsArgs) -> Result<()> {
+pub fn run(a: HandsArgs) -> Result<()> {
     let variant = match a.model {
         HandModelArg::Full => Variant::Full,
         HandModelArg::Lite => Variant::Lite,
@@ -171,14 +171,14 @@ pub fn hands_cmd(a: HandsArgs) -> Result<()> {
             }
         };
         let mut hands = assign(candidates, wrists.as_ref(), a.max_dist);
-        let mut world_frame = "hand";
+        let mut world_frame = WorldFrame::Hand;
         if let Some(w) = &wrists {
             if w.left_3d.is_some() || w.right_3d.is_some() {
-                world_frame = "body";
+                world_frame = WorldFrame::Body;
                 for h in &mut hands {
                     let anchor = match h.side {
-                        skelfuse_hands::select::HandSide::Left => w.left_3d,
-                        skelfuse_hands::select::HandSide::Right => w.right_3d,
+                        HandSide::Left => w.left_3d,
+                        HandSide::Right => w.right_3d,
                     };
                     match anchor {
                         Some(p) => h.world = into_body_frame(&h.world, p),
@@ -188,7 +188,7 @@ pub fn hands_cmd(a: HandsArgs) -> Result<()> {
             }
         }
         let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        frames.push(FrameHands { frame: name, width: img.width(), height: img.height(), world_frame: world_frame.into(), hands });
+        frames.push(FrameHands { frame: name, width: img.width(), height: img.height(), world_frame, hands });
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -200,7 +200,7 @@ pub fn hands_cmd(a: HandsArgs) -> Result<()> {
         text += &serde_json::to_string(f)?;
         text.push('\n');
     }
-    skelfuse_data::dataset::write_atomic(&a.out, text.as_bytes())?;
+    super::write_atomic(&a.out, text.as_bytes())?;
     let found: usize = frames.iter().map(|f| f.hands.iter().filter(|h| !h.filled).count()).sum();
     let filled: usize = frames.iter().map(|f| f.hands.iter().filter(|h| h.filled).count()).sum();
     let secs = t0.elapsed().as_secs_f64();

@@ -1,0 +1,189 @@
+//! A training run's configuration (one TOML file per experiment), typed: the fusion, the
+//! architecture, the device and the selection are values parsed once, with one spelling in
+//! TOML, on the command line, in run ids and in JSON.
+
+use crate::error::{NnError, Result};
+use crate::model::Arch;
+use crate::schedule::OneCycle;
+use serde::{Deserialize, Serialize};
+use skelfuse_core::encode::{Fusion, ValueRange};
+use skelfuse_data::Selection;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+/// Which data a run trains on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Dataset directory.
+    pub dir: PathBuf,
+    /// Views to encode (`body3d`, `body3d+hands2d`, ...); default: the dataset's default for
+    /// the fusion.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub select: Option<Selection>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EncodingConfig {
+    /// `body`, `naive`, `stacked-s1` .. `stacked-s8`, `multi2`, `multi3`.
+    pub fusion: Fusion,
+    /// Model input size (H = W).
+    pub size: usize,
+    /// `byte` (0-255, ResNet) or `unit` (0-1, Swin).
+    #[serde(default)]
+    pub range: ValueRange,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// `resnet18`, `resnet50`, `swinv2_t`.
+    pub arch: Arch,
+    /// torchvision / timm checkpoint (safetensors) to start from; none: random initialization.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimConfig {
+    #[serde(default = "default_epochs")]
+    pub epochs: usize,
+    pub batch_size: usize,
+    #[serde(default)]
+    pub weight_decay: f64,
+    /// One-cycle schedule; `max_lr` is the run's learning rate.
+    #[serde(default)]
+    pub schedule: OneCycle,
+    /// A training step whose loss is not finite or exceeds this stops the run as diverged
+    /// (cross-entropy of a uniform guess is ln(classes), about 2 to 4).
+    #[serde(default = "default_divergence_loss")]
+    pub divergence_loss: f64,
+}
+
+fn default_epochs() -> usize {
+    100
+}
+
+fn default_divergence_loss() -> f64 {
+    100.0
+}
+
+/// Where a run trains: `cpu`, `cuda` (an error where libtorch sees no GPU) or `auto` (the GPU
+/// where present).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceChoice {
+    Cpu,
+    Cuda,
+    #[default]
+    Auto,
+}
+
+impl DeviceChoice {
+    /// Every spelling (what `--help` and a parse error list).
+    pub const NAMES: &'static [&'static str] = &["cpu", "cuda", "auto"];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            DeviceChoice::Cpu => "cpu",
+            DeviceChoice::Cuda => "cuda",
+            DeviceChoice::Auto => "auto",
+        }
+    }
+
+    /// The libtorch device; [`NnError::NoCuda`] for `cuda` where libtorch sees no GPU.
+    pub fn resolve(self) -> Result<tch::Device> {
+        match self {
+            DeviceChoice::Cpu => Ok(tch::Device::Cpu),
+            DeviceChoice::Cuda if tch::Cuda::is_available() => Ok(tch::Device::Cuda(0)),
+            DeviceChoice::Cuda => Err(NnError::NoCuda),
+            DeviceChoice::Auto => Ok(tch::Device::cuda_if_available()),
+        }
+    }
+}
+
+impl fmt::Display for DeviceChoice {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for DeviceChoice {
+    type Err = NnError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "cpu" => Ok(DeviceChoice::Cpu),
+            "cuda" => Ok(DeviceChoice::Cuda),
+            "auto" => Ok(DeviceChoice::Auto),
+            other => Err(NnError::Config(format!("unknown device {other:?}; valid: cpu, cuda, auto"))),
+        }
+    }
+}
+
+/// A training run's full configuration (one TOML file per experiment).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub name: String,
+    pub data: DataConfig,
+    pub encoding: EncodingConfig,
+    pub model: ModelConfig,
+    pub optim: OptimConfig,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default)]
+    pub device: DeviceChoice,
+}
+
+impl TrainConfig {
+    /// Reads a config file; an old-style one (`encoding.scale`, or `fusion` as a table) is
+    /// refused with what to write instead.
+    pub fn from_toml(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| NnError::Io { path: path.to_path_buf(), source: e })?;
+        Self::from_toml_str(&text).map_err(|msg| NnError::File { path: path.to_path_buf(), msg })
+    }
+
+    /// Parses a config's text; the error says what is wrong and, for an old-style config, what
+    /// to write instead.
+    pub fn from_toml_str(text: &str) -> std::result::Result<Self, String> {
+        if let Ok(table) = toml::from_str::<toml::Table>(text) {
+            if let Some(enc) = table.get("encoding").and_then(|e| e.as_table()) {
+                if let Some(scale) = enc.get("scale") {
+                    let fusion = enc.get("fusion").and_then(|f| f.as_str()).unwrap_or("stacked");
+                    return Err(format!(
+                        "invalid config: encoding.scale is not read any more; name the scale in the fusion: fusion = \"{fusion}-s{scale}\" and remove scale"
+                    ));
+                }
+            }
+        }
+        toml::from_str(text).map_err(|e| format!("invalid config: {e}"))
+    }
+
+    /// Checks every setting that the types alone do not, before any work starts.
+    pub fn validate(&self) -> Result<()> {
+        let (fusion, arch) = (self.encoding.fusion, self.model.arch);
+        if fusion.image_names().len() > 1 && arch != Arch::Swinv2T {
+            return Err(NnError::Config(format!("fusion {fusion} feeds several images, which only swinv2_t takes (not {arch})")));
+        }
+        if let Some(sel) = self.data.select {
+            if fusion.uses_hands() && sel.hand_dims.is_none() {
+                return Err(NnError::Config(format!("fusion {fusion} encodes hands; data.select = {sel} has none")));
+            }
+        }
+        let o = &self.optim;
+        if o.epochs == 0 || o.batch_size < 2 {
+            return Err(NnError::Config(format!("epochs {} and batch_size {} must be at least 1 and 2", o.epochs, o.batch_size)));
+        }
+        let s = &o.schedule;
+        if !(s.max_lr.is_finite() && s.max_lr > 0.0) || !(0.0..1.0).contains(&s.pct_start) {
+            return Err(NnError::Config(format!("max_lr {} must be positive and pct_start {} in [0, 1)", s.max_lr, s.pct_start)));
+        }
+        if self.encoding.size < 32 {
+            return Err(NnError::Config(format!("encoding size {} is below 32 (ResNet's downsampling)", self.encoding.size)));
+        }
+        Ok(())
+    }
+}

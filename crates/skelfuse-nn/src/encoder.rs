@@ -1,0 +1,146 @@
+//! The encoder a run keeps: selection, encoding, normalization statistics and classes, so that
+//! training, evaluation, prediction and streaming encode alike; and encoding whole splits.
+
+use crate::config::TrainConfig;
+use crate::error::Result;
+use serde::{Deserialize, Serialize};
+use skelfuse_core::encode::{encode, encode_into, EncodeConfig, Fusion, ValueRange};
+use skelfuse_core::normalize::NormStats;
+use skelfuse_data::{Dataset, Selection, ViewInfo, ViewKey};
+use std::collections::BTreeMap;
+use tch::Tensor;
+
+/// The encoder state a run keeps, so evaluation and prediction encode exactly as training did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EncoderState {
+    pub selection: Selection,
+    pub encode: EncodeConfig,
+    pub stats: NormStats,
+    pub classes: Vec<String>,
+    /// Channels of the encoded images.
+    pub channels: i64,
+    /// Layout and coordinate space of each view the selection reads (what a live stream must
+    /// deliver).
+    #[serde(default)]
+    pub views: BTreeMap<ViewKey, ViewInfo>,
+}
+
+impl EncoderState {
+    /// Encodes clip `i` of `ds` into one `[C, H, W]` tensor per image.
+    pub fn encode_clip(&self, ds: &Dataset, i: usize) -> Result<Vec<Tensor>> {
+        self.encode(&ds.clip(i, self.selection)?)
+    }
+
+    /// Encodes frames `start..start + len` of clip `i` of `ds` (a window of a recorded clip,
+    /// cut from the stored views before the hand placement, as a live stream sees it).
+    pub fn encode_window(&self, ds: &Dataset, i: usize, start: usize, len: usize) -> Result<Vec<Tensor>> {
+        let mut clip = ds.clip_raw(i, self.selection)?;
+        let cut = |s: &skelfuse_core::Sequence| s.slice(start, start + len);
+        clip.body = cut(&clip.body)?;
+        clip.left_hand = clip.left_hand.as_ref().map(cut).transpose()?;
+        clip.right_hand = clip.right_hand.as_ref().map(cut).transpose()?;
+        self.encode(&skelfuse_data::dataset::assemble(clip, self.selection)?)
+    }
+
+    /// Encodes an assembled clip into one `[C, H, W]` tensor per image.
+    pub fn encode(&self, clip: &skelfuse_core::Clip) -> Result<Vec<Tensor>> {
+        let images = encode(clip, &self.stats, &self.encode)?;
+        Ok(images.iter().map(|im| Tensor::from_slice(&im.data).view([im.channels as i64, im.height as i64, im.width as i64])).collect())
+    }
+
+    /// Encodes the clips of `split`: one `[N, C, H, W]` tensor per image, and the labels.
+    /// Clips are encoded on `threads` threads (0: as many as the machine has), each writing its
+    /// clips' rows of the output tensors directly; the result does not depend on the thread
+    /// count.
+    pub fn encode_split_with(&self, ds: &Dataset, split: &str, threads: usize) -> Result<(Vec<Tensor>, Vec<usize>)> {
+        let idx: Vec<usize> = (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == split).collect();
+        let labels: Vec<usize> = idx.iter().map(|&i| ds.manifest.clips[i].label).collect();
+        let Some(&first) = idx.first() else {
+            return Ok((Vec::new(), labels));
+        };
+        let shapes: Vec<(usize, usize, usize)> = encode(&ds.clip(first, self.selection)?, &self.stats, &self.encode)?.iter().map(|im| (im.channels, im.height, im.width)).collect();
+        let sizes: Vec<usize> = shapes.iter().map(|(c, h, w)| c * h * w).collect();
+        let n = idx.len() as i64;
+        // The output tensors themselves are the buffers: encoded values are copied once, into
+        // their rows.
+        let tensors: Vec<Tensor> = shapes.iter().map(|&(c, h, w)| Tensor::empty([n, c as i64, h as i64, w as i64], (tch::Kind::Float, tch::Device::Cpu))).collect();
+        let mut buffers: Vec<&mut [f32]> = tensors
+            .iter()
+            .zip(&sizes)
+            .map(|(t, &size)| {
+                // SAFETY: `t` is a freshly allocated, contiguous CPU float tensor of exactly
+                // `size * n` elements, alive (and not otherwise accessed) until the slices are
+                // dropped at the end of this function's encoding block.
+                unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, size * idx.len()) }
+            })
+            .collect();
+        let threads = encoding_threads(threads).min(idx.len());
+        let per = idx.len().div_ceil(threads);
+        {
+            // Per image kind, the rows of each thread's clips.
+            let mut parts: Vec<Vec<&mut [f32]>> = (0..threads).map(|_| Vec::new()).collect();
+            for (buf, &size) in buffers.iter_mut().zip(&sizes) {
+                for (t, chunk) in buf.chunks_mut(per * size).enumerate() {
+                    parts[t].push(chunk);
+                }
+            }
+            let results: Vec<Result<()>> = std::thread::scope(|scope| {
+                let handles: Vec<_> = parts
+                    .into_iter()
+                    .zip(idx.chunks(per))
+                    .map(|(mut outs, clips)| {
+                        let sizes = &sizes;
+                        scope.spawn(move || -> Result<()> {
+                            for (k, &i) in clips.iter().enumerate() {
+                                let mut rows: Vec<&mut [f32]> = outs.iter_mut().zip(sizes).map(|(o, &size)| &mut o[k * size..(k + 1) * size]).collect();
+                                encode_into(&ds.clip(i, self.selection)?, &self.stats, &self.encode, &mut rows)?;
+                            }
+                            Ok(())
+                        })
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().expect("encoding thread panicked")).collect()
+            });
+            results.into_iter().collect::<Result<Vec<()>>>()?;
+        }
+        drop(buffers);
+        Ok((tensors, labels))
+    }
+
+    /// [`Self::encode_split_with`] on every core.
+    pub fn encode_split(&self, ds: &Dataset, split: &str) -> Result<(Vec<Tensor>, Vec<usize>)> {
+        self.encode_split_with(ds, split, 0)
+    }
+}
+
+/// The encoding threads a request of `threads` means: 0 is one per core.
+pub fn encoding_threads(threads: usize) -> usize {
+    if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    }
+}
+
+/// The encoder of a training config on a dataset.
+pub fn encoder_state(cfg: &TrainConfig, ds: &Dataset) -> Result<EncoderState> {
+    encoder_for(ds, cfg.encoding.fusion, cfg.encoding.size, cfg.encoding.range, cfg.data.select)
+}
+
+/// The encoder of `fusion` at `size` x `size` for the views `select` (default: the dataset's
+/// default for the fusion), with the dataset's statistics for them.
+pub fn encoder_for(ds: &Dataset, fusion: Fusion, size: usize, range: ValueRange, select: Option<Selection>) -> Result<EncoderState> {
+    let selection = ds.resolve_selection(select, fusion.uses_hands())?;
+    let encode = EncodeConfig::new(fusion, size, range)?;
+    let stats = ds.stats(selection)?.clone();
+    let body_dims = selection.body_dims as i64;
+    let channels = if fusion.uses_hands() { body_dims.max(selection.hand_dims.unwrap_or(0) as i64) } else { body_dims };
+    let views = ds
+        .manifest
+        .views
+        .iter()
+        .filter(|(k, _)| selection.reads(k))
+        .map(|(k, v)| (*k, *v))
+        .collect();
+    Ok(EncoderState { selection, encode, stats, classes: ds.manifest.classes.clone(), channels, views })
+}

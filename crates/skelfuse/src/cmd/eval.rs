@@ -1,0 +1,21 @@
+//! `skelfuse eval`: a run's best model on a split.
+
+use crate::cli::EvalArgs;
+use anyhow::Result;
+use skelfuse_nn::run_dir::RunDir;
+
+pub fn run(a: EvalArgs) -> Result<()> {
+    let cfg = RunDir::new(&a.run).read_config()?;
+    let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
+    let ds = super::open(&data)?;
+    let m = skelfuse_nn::train::evaluate_run_split(&a.run, &ds, &a.split, None)?;
+    if a.json {
+        println!("{}", serde_json::json!({"split": a.split, "top1": m.top1, "macc": m.macc, "per_class": m.per_class, "confusion": m.confusion, "samples": m.samples}));
+    } else {
+        println!("{} on {} ({} clips): mAcc {:.4}  top-1 {:.4}", a.run.display(), a.split, m.samples, m.macc, m.top1);
+        for (c, r) in ds.manifest.classes.iter().zip(&m.per_class) {
+            println!("  {c:24} {}", r.map(|v| format!("{v:.3}")).unwrap_or_else(|| "-".into()));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,37 @@
+//! `skelfuse forward`: a checkpoint in eval mode on a tensor file (the parity tests' entry).
+
+use crate::cli::ForwardArgs;
+use anyhow::{bail, Context, Result};
+use skelfuse_nn::model::{classes_in, Model};
+
+pub fn run(a: ForwardArgs) -> Result<()> {
+    let (arch, fusion) = (a.arch, a.fusion);
+    let n_images = fusion.image_names().len();
+    let tensors: std::collections::BTreeMap<String, tch::Tensor> = tch::Tensor::read_safetensors(&a.input)
+        .with_context(|| format!("reading {}", a.input.display()))?
+        .into_iter()
+        .collect();
+    let names: Vec<String> = if n_images == 1 { vec!["input".into()] } else { (0..n_images).map(|i| format!("input.{i}")).collect() };
+    let mut inputs = Vec::new();
+    for n in &names {
+        let t = tensors.get(n).ok_or_else(|| anyhow::anyhow!("{}: no tensor named {n} (has {})", a.input.display(), tensors.keys().cloned().collect::<Vec<_>>().join(", ")))?;
+        if t.dim() != 4 {
+            bail!("{}: {n} has shape {:?}; expected [batch, channels, height, width]", a.input.display(), t.size());
+        }
+        inputs.push(t.to_kind(tch::Kind::Float));
+    }
+    let classes = classes_in(&a.weights, arch)?;
+    let mut model = Model::new(arch, inputs[0].size()[1], classes, n_images, tch::Device::Cpu)?;
+    let report = model.load(&a.weights)?;
+    let logits = tch::no_grad(|| model.forward_t(&inputs, false))?;
+    tch::Tensor::write_safetensors(&[("logits", &logits)], &a.output).with_context(|| format!("writing {}", a.output.display()))?;
+    println!(
+        "{arch}: {} tensors loaded ({} adapted, {} ignored), logits {:?} written to {}",
+        report.copied,
+        report.adapted.len(),
+        report.ignored.len(),
+        logits.size(),
+        a.output.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,32 @@
+//! `skelfuse inspect`: what a dataset holds.
+
+use crate::cli::InspectArgs;
+use anyhow::Result;
+use skelfuse_data::summary::summarize;
+
+pub fn run(a: InspectArgs) -> Result<()> {
+    let ds = super::open(&a.dir)?;
+    let s = summarize(&ds);
+    if a.json {
+        println!("{}", serde_json::to_string(&s)?);
+        return Ok(());
+    }
+    println!("{} (format version {}) in {}", s.name, s.format_version, a.dir.display());
+    println!("clips: {}   frames per clip: {}..{} (mean {:.1}) at {} fps", s.clips, s.frames.min, s.frames.max, s.frames.mean, s.fps);
+    println!("classes ({}):", s.classes.len());
+    for (i, c) in s.class_counts.iter().enumerate() {
+        println!("  {i:3} {:24} {:5} clips", c.name, c.clips);
+    }
+    println!("persons ({}): {}", s.persons.len(), s.persons.join(" "));
+    println!("splits:");
+    for (split, persons) in &s.splits {
+        println!("  {split:6} {:5} clips  persons {}", s.split_clips[split], persons.join(" "));
+    }
+    println!("views:");
+    for v in &s.views {
+        println!("  {:14} {:18} {:2} joints  {}D  {}", v.view, v.layout, v.joints, v.dims, v.space);
+    }
+    println!("selections: {}", s.selections.join(", "));
+    println!("normalization: {}", s.normalization.as_deref().unwrap_or("not fitted"));
+    Ok(())
+}

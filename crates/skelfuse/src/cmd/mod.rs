@@ -1,0 +1,38 @@
+//! One module per command; each exposes `run(args)`. Helpers used by several commands live
+//! here.
+
+pub mod bench;
+pub mod demo;
+pub mod encode;
+pub mod eval;
+pub mod export;
+pub mod forward;
+pub mod hands;
+pub mod import;
+pub mod inspect;
+pub mod predict;
+pub mod replay;
+pub mod report;
+pub mod stream;
+pub mod sweep;
+pub mod synth;
+pub mod train;
+
+use anyhow::{Context, Result};
+use skelfuse_data::Dataset;
+use std::path::Path;
+
+/// Opens a dataset directory, naming it in the error.
+pub fn open(dir: &Path) -> Result<Dataset> {
+    Dataset::open(dir).with_context(|| format!("cannot read the dataset in {}", dir.display()))
+}
+
+/// [`skelfuse_core::io::write_atomic`], naming the path in the error.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    skelfuse_core::io::write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
+}
+
+/// The demo's training config, `configs/synthetic-small.toml`, built in.
+pub fn builtin_config() -> skelfuse_nn::config::TrainConfig {
+    skelfuse_nn::config::TrainConfig::from_toml_str(include_str!("../../../../configs/synthetic-small.toml")).expect("the built-in config parses")
+}

@@ -1,0 +1,44 @@
+//! `skelfuse predict`: a run's best model on one clip (or a window of it).
+
+use crate::cli::PredictArgs;
+use anyhow::{bail, Result};
+use skelfuse_nn::model::Model;
+
+/// The `top` most probable classes (at least one) for one sample's images `[C, H, W]`.
+pub fn ranked(model: &Model, classes: &[String], images: Vec<tch::Tensor>, top: usize) -> Result<Vec<(String, f32)>> {
+    let batch: Vec<tch::Tensor> = images.into_iter().map(|t| t.unsqueeze(0)).collect();
+    let probs = tch::no_grad(|| model.forward_t(&batch, false))?.softmax(-1, tch::Kind::Float).squeeze_dim(0);
+    let p: Vec<f32> = Vec::<f32>::try_from(probs)?;
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by(|&x, &y| p[y].total_cmp(&p[x]));
+    Ok(order.into_iter().take(top.max(1)).map(|k| (classes[k].clone(), p[k])).collect())
+}
+
+pub fn run(a: PredictArgs) -> Result<()> {
+    let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, tch::Device::Cpu)?;
+    let ds = super::open(&a.data)?;
+    let i = ds.find_clip(&a.clip)?;
+    let images = match a.start {
+        Some(start) => {
+            let n = ds.manifest.clips[i].frames;
+            let len = a.frames.unwrap_or(n.saturating_sub(start));
+            if start + len > n || len == 0 {
+                bail!("--start {start} --frames {len}: clip {} has {n} frames", ds.manifest.clips[i].id);
+            }
+            enc.encode_window(&ds, i, start, len)?
+        }
+        None => enc.encode_clip(&ds, i)?,
+    };
+    let top = ranked(&model, &enc.classes, images, a.top)?;
+    let id = &ds.manifest.clips[i].id;
+    if a.json {
+        let t: Vec<_> = top.iter().map(|(c, p)| serde_json::json!({"class": c, "probability": p})).collect();
+        println!("{}", serde_json::json!({"clip": id, "top": t}));
+    } else {
+        println!("clip {id} (labelled {}):", ds.manifest.classes[ds.manifest.clips[i].label]);
+        for (c, p) in &top {
+            println!("  {p:.4}  {c}");
+        }
+    }
+    Ok(())
+}

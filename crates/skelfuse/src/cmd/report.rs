@@ -1,0 +1,24 @@
+//! `skelfuse report`: the Table-1-style table, plots and index.html of one or more run folders.
+
+use crate::cli::ReportArgs;
+use anyhow::{bail, Result};
+use skelfuse_nn::sweep::{collect, table, table_markdown};
+
+pub fn run(a: ReportArgs) -> Result<()> {
+    let mut runs = Vec::new();
+    for dir in &a.runs {
+        let found = collect(dir)?;
+        if found.is_empty() {
+            bail!("{}: no run directory with a results.json", dir.display());
+        }
+        runs.extend(found);
+    }
+    let names: Vec<String> = a.runs.iter().map(|d| d.display().to_string()).collect();
+    let files = crate::report::write_report(&runs, &names.join(", "), &a.out)?;
+    print!("{}", table_markdown(&table(&runs)));
+    if !files.font {
+        eprintln!("note: the PNGs were drawn without text (no system font); the SVGs have it");
+    }
+    println!("wrote {} files into {} (open {})", files.files.len(), a.out.display(), a.out.join("index.html").display());
+    Ok(())
+}

@@ -1,0 +1,49 @@
+//! `skelfuse synth`: the synthetic assembly dataset.
+
+use crate::cli::{SynthArgs, SynthParams};
+use anyhow::{bail, Result};
+use skelfuse_core::synth::SynthConfig;
+use skelfuse_data::summary::summarize;
+use skelfuse_data::synth::synthetic_dataset;
+use skelfuse_data::Dataset;
+use std::path::Path;
+use std::time::Instant;
+
+/// The generator's config from the command line's parameters.
+pub fn config(p: &SynthParams) -> Result<SynthConfig> {
+    let (seed, persons, clips_per_class) = (p.seed, p.persons, p.clips_per_class);
+    if persons < 6 {
+        eprintln!("note: {persons} persons; the splits will hold very few persons each");
+    }
+    if persons < 3 {
+        bail!("--persons must be at least 3 (train, val and test need one person each)");
+    }
+    if clips_per_class == 0 {
+        bail!("--clips-per-class must be at least 1");
+    }
+    Ok(SynthConfig { seed, persons, clips_per_class, ..SynthConfig::default() })
+}
+
+/// Generates the dataset and saves it to `out` (replacing one there only with `force`).
+pub fn make(out: &Path, cfg: &SynthConfig, force: bool) -> Result<Dataset> {
+    eprintln!(
+        "generating the synthetic assembly dataset: seed {}, {} persons, {} clips per class and person",
+        cfg.seed, cfg.persons, cfg.clips_per_class
+    );
+    let t0 = Instant::now();
+    let ds = synthetic_dataset(cfg)?;
+    eprintln!("  {} clips in {:.2}s; writing {}", ds.len(), t0.elapsed().as_secs_f64(), out.display());
+    ds.save(out, force)?;
+    Ok(ds)
+}
+
+pub fn run(a: SynthArgs) -> Result<()> {
+    let cfg = config(&a.params)?;
+    let ds = make(&a.out, &cfg, a.force)?;
+    let s = summarize(&ds);
+    println!("wrote {} clips, {} classes, {} persons to {}", s.clips, s.classes.len(), s.persons.len(), a.out.display());
+    for (split, persons) in &s.splits {
+        println!("  {split:5} {:4} clips  persons {}", s.split_clips[split], persons.join(" "));
+    }
+    Ok(())
+}
