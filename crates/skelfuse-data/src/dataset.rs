@@ -69,8 +69,14 @@ impl fmt::Display for ViewKey {
 }
 
 impl FromStr for ViewKey {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
+    type Err = DataError;
+    fn from_str(s: &str) -> Result<Self> {
+        Self::parse(s).map_err(DataError::Selection)
+    }
+}
+
+impl ViewKey {
+    fn parse(s: &str) -> std::result::Result<Self, String> {
         let (part, dims) = s.rsplit_once('_').ok_or_else(|| format!("bad view name {s:?}"))?;
         let part = match part {
             "body" => Part::Body,
@@ -134,9 +140,15 @@ impl Selection {
 }
 
 impl FromStr for Selection {
-    type Err = String;
-    /// Parses `body3d`, `body2d`, `body3d+hands2d`, ...
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
+    type Err = DataError;
+    /// Parses `body3d`, `body2d`, `body3d+hands2d`, ... ([`Selection::NAMES`]).
+    fn from_str(s: &str) -> Result<Self> {
+        Self::parse(s).map_err(DataError::Selection)
+    }
+}
+
+impl Selection {
+    fn parse(s: &str) -> std::result::Result<Self, String> {
         let bad = || format!("unknown selection {s:?}; valid: {}", Selection::NAMES.join(", "));
         let dims = |t: &str| match t {
             "2d" => Ok(2),
