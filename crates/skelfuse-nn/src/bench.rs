@@ -182,11 +182,12 @@ pub fn encode_throughput(dir: &std::path::Path, fusion: skelfuse_core::encode::F
 }
 
 /// `input`: one training epoch's input pipeline with the model step left out, as `train` runs
-/// it: open the dataset (read the data file), encode the training split on `threads` threads,
-/// shuffle, and cut every batch out of the encoded split. Median of `repeats` passes; also the
-/// input of a later epoch (reshuffle and cut batches from the kept encoding).
+/// it: open the dataset (read the data file), shuffle the training split, and take every batch
+/// from the streaming loader (encoded ahead on `threads` threads). Median of `repeats` passes;
+/// also a later epoch's input (reshuffle, the loader encodes again: the dataset stays open).
 #[allow(clippy::too_many_arguments)]
 pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<skelfuse_data::Selection>, batch: usize, threads: usize, repeats: usize) -> Result<PipelineTiming> {
+    use crate::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     let mut times = Vec::new();
@@ -194,30 +195,21 @@ pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion,
     let mut clips = 0;
     let mut sel = None;
     let threads = crate::encoder::encoding_threads(threads);
+    let loader = LoaderConfig { threads, ..LoaderConfig::default() };
     for r in 0..repeats.max(1) {
         let t0 = Instant::now();
         let ds = skelfuse_data::Dataset::open(dir)?;
         let enc = crate::encoder::encoder_for(&ds, fusion, size, range, select)?;
-        let (xs, ys) = enc.encode_split_with(&ds, "train", threads)?;
-        let n = ys.len();
-        let mut order: Vec<i64> = (0..n as i64).collect();
+        let mut order = split_clips(&ds, "train");
         order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(r as u64));
-        let labels = Tensor::from_slice(&ys.iter().map(|&y| y as i64).collect::<Vec<_>>());
-        let batches = |order: &[i64]| {
-            for chunk in order.chunks(batch) {
-                let idx = Tensor::from_slice(chunk);
-                let b: Vec<Tensor> = xs.iter().map(|t| t.index_select(0, &idx)).collect();
-                let _ = std::hint::black_box((b, labels.index_select(0, &idx)));
-            }
-        };
-        batches(&order);
+        let pass = |order: &[usize]| for_each_batch(&ds, &enc, &batches_of(order, batch), loader, &mut |_, b| Ok(std::hint::black_box(b).labels.numel() > 0));
+        pass(&order)?;
         times.push(t0.elapsed().as_secs_f64());
-        // A later epoch: the split stays encoded, so only the batches are cut.
         order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(r as u64 + 1000));
         let t1 = Instant::now();
-        batches(&order);
+        pass(&order)?;
         later.push(t1.elapsed().as_secs_f64());
-        clips = n;
+        clips = order.len();
         sel = Some(enc.selection);
     }
     let med = median(times);

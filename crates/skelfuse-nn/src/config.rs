@@ -61,6 +61,10 @@ pub struct OptimConfig {
     /// (cross-entropy of a uniform guess is ln(classes), about 2 to 4).
     #[serde(default = "default_divergence_loss")]
     pub divergence_loss: f64,
+    /// Stop after this many optimizer steps (smoke runs, benchmarks), then validate, test and
+    /// write the results as usual; the schedule keeps the length of `epochs`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<usize>,
 }
 
 fn default_epochs() -> usize {
@@ -174,6 +178,9 @@ impl TrainConfig {
             }
         }
         let o = &self.optim;
+        if o.max_steps == Some(0) {
+            return Err(NnError::Config("max_steps must be at least 1".into()));
+        }
         if o.epochs == 0 || o.batch_size < 2 {
             return Err(NnError::Config(format!("epochs {} and batch_size {} must be at least 1 and 2", o.epochs, o.batch_size)));
         }

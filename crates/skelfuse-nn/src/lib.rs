@@ -8,6 +8,7 @@
 //! - [`config`]: the typed training config (fusion, architecture, device, selection).
 //! - [`encoder`]: the encoder state a run keeps, and encoding whole splits.
 //! - [`run_dir`]: a run directory's named files and the records in them.
+//! - [`loader`]: the streaming input pipeline (batches encoded ahead on worker threads).
 //! - [`train`]: the training loop, evaluation, resume, loading a run.
 //! - [`stream`]: live frames, ring buffer, windows encoded as in training.
 //! - [`sweep`]: grids of runs and their Table-1-style summary.
@@ -17,6 +18,7 @@ pub mod bench;
 pub mod config;
 pub mod encoder;
 pub mod error;
+pub mod loader;
 pub mod metrics;
 pub mod model;
 pub mod resnet;

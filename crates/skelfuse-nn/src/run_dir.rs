@@ -105,6 +105,13 @@ pub struct EpochRecord {
     pub val_top1: f64,
     pub val_macc: f64,
     pub seconds: f64,
+    /// Seconds the training steps waited for the loader's next batch (input-bound share:
+    /// `input_wait_s / seconds`).
+    #[serde(default)]
+    pub input_wait_s: f64,
+    /// Optimizer steps of this epoch where fewer than a full epoch's (a run cut by `max_steps`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steps: Option<usize>,
 }
 
 /// `state.json`.
@@ -162,6 +169,9 @@ pub struct Results {
     pub val: Option<SplitResult>,
     pub test: Option<SplitResult>,
     pub classes: Vec<String>,
+    /// The step limit that ended the run early (`optim.max_steps`), where it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<usize>,
 }
 
 pub(crate) fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<()> {

@@ -2,6 +2,10 @@
 //! test evaluation, divergence, and resuming a killed run; loading and evaluating a finished
 //! run.
 //!
+//! Batches come from the streaming loader ([`crate::loader`]): each epoch's seeded order is cut
+//! into batches that worker threads encode ahead of the step, so memory does not grow with the
+//! dataset; `metrics.jsonl` records the time the step waited for input.
+//!
 //! A run killed at any point resumes from its last finished epoch ([`train`] with `resume`),
 //! with the same shuffling (seeded per epoch), schedule position and optimizer state: it ends
 //! with the metrics of an uninterrupted run. The files are those of [`RunDir`].
@@ -10,6 +14,7 @@ use crate::adam::Adam;
 use crate::config::TrainConfig;
 use crate::encoder::{encoder_state, EncoderState};
 use crate::error::{NnError, Result};
+use crate::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
 use crate::metrics::Metrics;
 use crate::model::Model;
 use crate::run_dir::{read_json, save_tensors, write_json, EpochRecord, Results, RunDir, RunState, RunStatus, SplitResult};
@@ -46,25 +51,24 @@ fn load_model_tensors(model: &Model, tensors: &BTreeMap<String, Tensor>, path: &
     Ok(())
 }
 
-/// Evaluates `model` on encoded images; returns metrics and the softmax probabilities.
-pub fn evaluate(model: &Model, images: &[Tensor], labels: &[usize], classes: usize, batch: usize) -> Result<(Metrics, Tensor)> {
-    let n = labels.len() as i64;
+/// Evaluates `model` on `clips` of `ds`, encoded by `enc` in batches of `batch` through the
+/// streaming loader; returns the metrics and the softmax probabilities `[N, classes]`.
+pub fn evaluate(model: &Model, ds: &Dataset, enc: &EncoderState, clips: &[usize], batch: usize, loader: LoaderConfig) -> Result<(Metrics, Tensor)> {
+    let classes = enc.classes.len();
+    let labels: Vec<usize> = clips.iter().map(|&i| ds.manifest.clips[i].label).collect();
     let mut probs = Vec::new();
     let device = model.vs.device();
-    tch::no_grad(|| -> Result<()> {
-        let mut start = 0;
-        while start < n {
-            let len = (batch as i64).min(n - start);
-            let xs: Vec<Tensor> = images.iter().map(|t| t.narrow(0, start, len).to_device(device)).collect();
+    tch::no_grad(|| {
+        for_each_batch(ds, enc, &batches_of(clips, batch), loader, &mut |_, b| {
+            let xs: Vec<Tensor> = b.images.iter().map(|t| t.to_device(device)).collect();
             probs.push(model.forward_t(&xs, false)?.softmax(-1, Kind::Float).to_device(Device::Cpu));
-            start += len;
-        }
-        Ok(())
+            Ok(true)
+        })
     })?;
     let probs = if probs.is_empty() { Tensor::zeros([0, classes as i64], (Kind::Float, Device::Cpu)) } else { Tensor::cat(&probs, 0) };
-    let pred: Vec<i64> = if n > 0 { Vec::<i64>::try_from(probs.argmax(-1, false))? } else { Vec::new() };
+    let pred: Vec<i64> = if labels.is_empty() { Vec::new() } else { Vec::<i64>::try_from(probs.argmax(-1, false))? };
     let pred: Vec<usize> = pred.into_iter().map(|p| p as usize).collect();
-    Ok((Metrics::compute(labels, &pred, classes), probs))
+    Ok((Metrics::compute(&labels, &pred, classes), probs))
 }
 
 /// Trains from scratch into `run` (which must not hold a run yet) or, with `resume`, continues
@@ -85,13 +89,12 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
     }
     let device = cfg.device.resolve()?;
     let classes = enc.classes.len();
-    let (train_x, train_y) = enc.encode_split(&ds, "train")?;
-    let (val_x, val_y) = enc.encode_split(&ds, "val")?;
-    if train_y.len() < 2 || val_y.is_empty() {
-        return Err(NnError::Config(format!("{} training and {} validation clips; training needs at least 2 and 1", train_y.len(), val_y.len())));
+    let train_clips = split_clips(&ds, "train");
+    let val_clips = split_clips(&ds, "val");
+    if train_clips.len() < 2 || val_clips.is_empty() {
+        return Err(NnError::Config(format!("{} training and {} validation clips; training needs at least 2 and 1", train_clips.len(), val_clips.len())));
     }
-    let train_x: Vec<Tensor> = train_x.iter().map(|t| t.to_device(device)).collect();
-    let train_t = Tensor::from_slice(&train_y.iter().map(|&y| y as i64).collect::<Vec<_>>()).to_device(device);
+    let loader = LoaderConfig::default();
 
     tch::manual_seed(cfg.seed as i64);
     let mut model = Model::new(cfg.model.arch, enc.channels, classes as i64, enc.encode.fusion.image_names().len(), device)?;
@@ -114,7 +117,7 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
         write_json(&rd.state(), &state)?;
         let _ = std::fs::remove_file(rd.metrics());
     }
-    let n = train_y.len();
+    let n = train_clips.len();
     let bs = cfg.optim.batch_size.min(n);
     // A last batch of one sample is dropped (batch norm needs two).
     let steps = n / bs + usize::from(n % bs >= 2);
@@ -122,18 +125,30 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
     let params: BTreeMap<String, Tensor> = model.vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
     progress(&Progress::Start { epochs: cfg.optim.epochs, steps_per_epoch: steps, first_epoch: state.epochs_done });
     let mut diverged: Option<String> = None;
+    let mut stopped_at: Option<usize> = None;
     for epoch in state.epochs_done..cfg.optim.epochs {
+        if cfg.optim.max_steps.is_some_and(|m| epoch * steps >= m) {
+            stopped_at = cfg.optim.max_steps;
+            break;
+        }
         let t0 = Instant::now();
-        let mut order: Vec<i64> = (0..n as i64).collect();
+        let mut order: Vec<usize> = (0..n).collect();
         order.shuffle(&mut ChaCha8Rng::seed_from_u64(cfg.seed ^ ((epoch as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15))));
+        // This epoch's batches; with max_steps, only the steps left.
+        let mut this_epoch = steps;
+        if let Some(m) = cfg.optim.max_steps {
+            if epoch * steps + steps > m {
+                this_epoch = m - epoch * steps;
+                stopped_at = Some(m);
+            }
+        }
+        let batches: Vec<Vec<usize>> = (0..this_epoch).map(|step| order[step * bs..((step + 1) * bs).min(n)].iter().map(|&o| train_clips[o]).collect()).collect();
         let mut loss_sum = 0.0;
         let mut lr = 0.0;
-        for step in 0..steps {
-            let lo = step * bs;
-            let hi = ((step + 1) * bs).min(n);
-            let idx = Tensor::from_slice(&order[lo..hi]).to_device(device);
-            let xs: Vec<Tensor> = train_x.iter().map(|t| t.index_select(0, &idx)).collect();
-            let ys = train_t.index_select(0, &idx);
+        let mut done = 0;
+        let pass = for_each_batch(&ds, &enc, &batches, loader, &mut |step, batch| {
+            let xs: Vec<Tensor> = batch.images.iter().map(|t| t.to_device(device)).collect();
+            let ys = batch.labels.to_device(device);
             let logits = model.forward_t(&xs, true)?;
             let loss = logits.cross_entropy_for_logits(&ys);
             let lv = loss.double_value(&[]);
@@ -145,7 +160,7 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
                     cfg.optim.divergence_loss,
                     cfg.optim.schedule.max_lr
                 ));
-                break;
+                return Ok(false);
             }
             for p in params.values() {
                 let mut g = p.grad();
@@ -158,17 +173,29 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
             lr = l;
             adam.step(&params, l, b1.unwrap_or(cfg.optim.schedule.max_momentum));
             loss_sum += lv;
+            done += 1;
             progress(&Progress::Step { epoch, step, loss: lv, lr });
-        }
+            Ok(true)
+        })?;
         if diverged.is_some() {
             break;
         }
-        let (val, _) = evaluate(&model, &val_x, &val_y, classes, bs.max(32))?;
+        let train_wait = pass.input_wait.as_secs_f64();
+        let (val, _) = evaluate(&model, &ds, &enc, &val_clips, bs.max(32), loader)?;
         if !val.top1.is_finite() {
             diverged = Some(format!("validation produced non-finite outputs at epoch {}", epoch + 1));
             break;
         }
-        let rec = EpochRecord { epoch: epoch + 1, train_loss: loss_sum / steps as f64, lr, val_top1: val.top1, val_macc: val.macc, seconds: t0.elapsed().as_secs_f64() };
+        let rec = EpochRecord {
+            epoch: epoch + 1,
+            train_loss: loss_sum / done.max(1) as f64,
+            lr,
+            val_top1: val.top1,
+            val_macc: val.macc,
+            seconds: t0.elapsed().as_secs_f64(),
+            input_wait_s: train_wait,
+            steps: (done != steps).then_some(done),
+        };
         let is_best = state.best_val.as_ref().is_none_or(|b| val.better_than(b));
         if is_best {
             save_tensors(&rd.best(), &model_tensors(&model))?;
@@ -187,6 +214,9 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
         state.epochs_done = epoch + 1;
         write_json(&rd.state(), &state)?;
         progress(&Progress::Epoch(rec));
+        if stopped_at.is_some() {
+            break;
+        }
     }
     let results = match diverged {
         Some(msg) => Results {
@@ -197,6 +227,7 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
             val: state.best_val.as_ref().map(|m| SplitResult::from_metrics(m, false)),
             test: None,
             classes: enc.classes.clone(),
+            max_steps: None,
         },
         None => {
             let test = evaluate_run_split(run, &ds, "test", Some(&model))?;
@@ -208,6 +239,7 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
                 val: state.best_val.as_ref().map(|m| SplitResult::from_metrics(m, false)),
                 test: Some(SplitResult::from_metrics(&test, true)),
                 classes: enc.classes.clone(),
+                max_steps: stopped_at,
             }
         }
     };
@@ -236,9 +268,9 @@ pub fn load_run(run: &Path, device: Device) -> Result<(TrainConfig, EncoderState
 pub fn evaluate_run_split(run: &Path, ds: &Dataset, split: &str, model: Option<&Model>) -> Result<Metrics> {
     let device = model.map(|m| m.vs.device()).unwrap_or(Device::Cpu);
     let (cfg, enc, best) = load_run(run, device)?;
-    let (x, y) = enc.encode_split(ds, split)?;
-    if y.is_empty() {
+    let clips = split_clips(ds, split);
+    if clips.is_empty() {
         return Err(NnError::Config(format!("split {split:?} has no clips")));
     }
-    Ok(evaluate(&best, &x, &y, enc.classes.len(), cfg.optim.batch_size.max(32))?.0)
+    Ok(evaluate(&best, ds, &enc, &clips, cfg.optim.batch_size.max(32), LoaderConfig::default())?.0)
 }

@@ -103,3 +103,44 @@ fn split_encoding_is_the_same_on_any_number_of_threads_and_equals_clip_encoding(
         }
     }
 }
+
+#[test]
+fn the_streaming_loader_gives_the_in_memory_batches_in_order_on_any_thread_count() {
+    use skelfuse_nn::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
+    let ds = dataset();
+    for (fusion, select) in [("stacked-s2", "body3d+hands2d"), ("multi3", "body3d+hands3d"), ("body", "body2d")] {
+        let enc = encoder_state(&config(fusion, select), ds).unwrap();
+        let (split, labels) = enc.encode_split(ds, "train").unwrap();
+        let clips = split_clips(ds, "train");
+        // A shuffled order, cut into batches of 5 (the last one shorter), as an epoch does.
+        let mut order: Vec<usize> = (0..clips.len()).collect();
+        order.reverse();
+        order.swap(0, 3);
+        let batches: Vec<Vec<usize>> = batches_of(&order, 5).into_iter().map(|b| b.into_iter().map(|o| clips[o]).collect()).collect();
+        for (threads, depth) in [(1, 1), (2, 1), (3, 2)] {
+            let mut seen = 0;
+            let stats = for_each_batch(ds, &enc, &batches, LoaderConfig { threads, depth }, &mut |k, b| {
+                assert_eq!(k, seen, "batches arrive in order");
+                let rows: Vec<i64> = batches_of(&order, 5)[k].iter().map(|&o| o as i64).collect();
+                let idx = tch::Tensor::from_slice(&rows);
+                for (img, whole) in b.images.iter().zip(&split) {
+                    assert!(img.equal(&whole.index_select(0, &idx)), "{fusion}: batch {k} on {threads} threads differs from the in-memory split");
+                }
+                let want: Vec<i64> = rows.iter().map(|&r| labels[r as usize] as i64).collect();
+                assert_eq!(Vec::<i64>::try_from(&b.labels).unwrap(), want);
+                seen += 1;
+                Ok(true)
+            })
+            .unwrap();
+            assert_eq!((seen, stats.batches), (batches.len(), batches.len()));
+        }
+        // The consumer can stop early; the workers then stop too.
+        let mut taken = 0;
+        let stats = for_each_batch(ds, &enc, &batches, LoaderConfig { threads: 2, depth: 1 }, &mut |_, _| {
+            taken += 1;
+            Ok(taken < 2)
+        })
+        .unwrap();
+        assert_eq!((taken, stats.batches), (2, 2));
+    }
+}

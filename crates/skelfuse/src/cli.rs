@@ -529,6 +529,10 @@ pub struct TrainArgs {
     /// Maximum learning rate of the one-cycle schedule (overrides optim.schedule.max_lr).
     #[arg(long)]
     pub max_lr: Option<f64>,
+    /// Stop after N optimizer steps, then validate, test and write the results (overrides
+    /// optim.max_steps; the schedule keeps its full length). For smoke runs and benchmarks.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_steps: Option<u64>,
     /// Seed (overrides seed).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -537,7 +541,7 @@ pub struct TrainArgs {
     #[arg(long, value_parser = device())]
     pub device: Option<DeviceChoice>,
     /// Continue the run in this directory from its last finished epoch.
-    #[arg(long, conflicts_with_all = ["config", "out", "data", "epochs", "max_lr", "seed"])]
+    #[arg(long, conflicts_with_all = ["config", "out", "data", "epochs", "max_lr", "max_steps", "seed"])]
     pub resume: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]

@@ -67,6 +67,27 @@ fn a_small_run_learns_and_eval_reproduces_its_test_metrics() {
 }
 
 #[test]
+fn max_steps_stops_early_then_validates_tests_and_records_it() {
+    let (data, cfg) = setup();
+    let out = scratch().join("run-max-steps");
+    let _ = std::fs::remove_dir_all(&out);
+    let msg = ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--max-steps", "3", "--quiet"]);
+    assert!(msg.contains("stopped after 3 steps"), "{msg}");
+    let r = results(&out);
+    assert_eq!((r["status"].as_str(), r["max_steps"].as_u64(), r["epochs_done"].as_u64()), (Some("ok"), Some(3), Some(1)));
+    assert!(r["test"]["macc"].as_f64().is_some());
+    let lines: Vec<Value> = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 1);
+    assert_eq!(lines[0]["steps"], 3);
+    assert!(lines[0]["input_wait_s"].as_f64().unwrap() >= 0.0);
+    // The schedule keeps its full length: the learning rate after 3 of 5 epochs' steps is still
+    // in the warm-up, far below max_lr.
+    assert!(lines[0]["lr"].as_f64().unwrap() < 0.002 / 2.0, "{}", lines[0]);
+    let o = run(&["train", "--config", cfg.to_str().unwrap(), "--max-steps", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
 fn a_too_high_learning_rate_diverges_visibly() {
     let (data, cfg) = setup();
     let out = scratch().join("run-div");

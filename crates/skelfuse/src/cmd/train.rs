@@ -41,8 +41,8 @@ pub fn run_training(cfg: &TrainConfig, out: &Path, resume: bool, quiet: bool) ->
                 return;
             }
             bar.println(format!(
-                "epoch {:3}: loss {:.4}  val top-1 {:.3}  mAcc {:.3}  ({:.1}s)",
-                r.epoch, r.train_loss, r.val_top1, r.val_macc, r.seconds
+                "epoch {:3}: loss {:.4}  val top-1 {:.3}  mAcc {:.3}  ({:.1}s, {:.1}s waiting for input)",
+                r.epoch, r.train_loss, r.val_top1, r.val_macc, r.seconds, r.input_wait_s
             ));
         }
     });
@@ -54,10 +54,11 @@ pub fn run_training(cfg: &TrainConfig, out: &Path, resume: bool, quiet: bool) ->
 pub fn print_results(run: &Path, r: &Results) {
     match (r.status, &r.test) {
         (RunStatus::Ok, Some(t)) => println!(
-            "{}: ok, best epoch {} of {}; val mAcc {:.3}; test mAcc {:.3} (top-1 {:.3})",
+            "{}: ok, best epoch {} of {}{}; val mAcc {:.3}; test mAcc {:.3} (top-1 {:.3})",
             run.display(),
             r.best_epoch.unwrap_or(0),
             r.epochs_done,
+            r.max_steps.map(|m| format!(" (stopped after {m} steps)")).unwrap_or_default(),
             r.val.as_ref().map(|v| v.macc).unwrap_or(0.0),
             t.macc,
             t.top1
@@ -86,6 +87,9 @@ pub fn run(a: TrainArgs) -> Result<ExitCode> {
             }
             if let Some(lr) = a.max_lr {
                 cfg.optim.schedule.max_lr = lr;
+            }
+            if let Some(m) = a.max_steps {
+                cfg.optim.max_steps = Some(usize::try_from(m)?);
             }
             if let Some(s) = a.seed {
                 cfg.seed = s;

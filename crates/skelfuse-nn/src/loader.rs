@@ -1,0 +1,138 @@
+//! The streaming input pipeline: batches of clips encoded on worker threads ahead of the
+//! consumer (the training step, or evaluation), in a fixed order, with a bounded number of
+//! batches in flight. Memory does not grow with the dataset: at most `threads * (depth + 1)`
+//! encoded batches exist at any time, plus the one being consumed.
+//!
+//! Batch `k` is encoded by worker `k % threads` and handed over through that worker's bounded
+//! channel; the consumer takes batch 0, 1, 2, ... in turn, so the order (and therefore every
+//! number computed from the batches) does not depend on the thread count or on timing.
+
+use crate::encoder::EncoderState;
+use crate::error::{NnError, Result};
+use skelfuse_core::encode::encode_into;
+use skelfuse_data::Dataset;
+use std::sync::mpsc::{sync_channel, Receiver};
+use std::time::{Duration, Instant};
+use tch::{Device, Kind, Tensor};
+
+/// How the loader runs.
+#[derive(Debug, Clone, Copy)]
+pub struct LoaderConfig {
+    /// Encoding threads (0: one per core).
+    pub threads: usize,
+    /// Ready batches each thread may hold ahead of the consumer (at least 1).
+    pub depth: usize,
+}
+
+impl Default for LoaderConfig {
+    fn default() -> Self {
+        Self { threads: 0, depth: 2 }
+    }
+}
+
+/// One batch: one `[B, C, H, W]` CPU tensor per image of the fusion, and the labels `[B]`.
+pub struct Batch {
+    pub images: Vec<Tensor>,
+    pub labels: Tensor,
+}
+
+/// What a pass over the batches cost the consumer.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PassStats {
+    /// Time the consumer waited for a batch that was not encoded yet.
+    pub input_wait: Duration,
+    pub batches: usize,
+}
+
+/// Encodes clips `batch` of `ds` (indices) into one batch.
+fn encode_batch(ds: &Dataset, enc: &EncoderState, shapes: &[(usize, usize, usize)], batch: &[usize]) -> Result<Batch> {
+    let n = batch.len();
+    let tensors: Vec<Tensor> = shapes.iter().map(|&(c, h, w)| Tensor::empty([n as i64, c as i64, h as i64, w as i64], (Kind::Float, Device::Cpu))).collect();
+    {
+        let sizes: Vec<usize> = shapes.iter().map(|(c, h, w)| c * h * w).collect();
+        let mut buffers: Vec<&mut [f32]> = tensors
+            .iter()
+            .zip(&sizes)
+            .map(|(t, &size)| {
+                // SAFETY: `t` is a freshly allocated, contiguous CPU float tensor of exactly
+                // `size * n` elements, not otherwise accessed until these slices are dropped at
+                // the end of this block.
+                unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, size * n) }
+            })
+            .collect();
+        for (k, &i) in batch.iter().enumerate() {
+            let mut rows: Vec<&mut [f32]> = buffers.iter_mut().zip(&sizes).map(|(b, &size)| &mut b[k * size..(k + 1) * size]).collect();
+            encode_into(&ds.clip(i, enc.selection)?, &enc.stats, &enc.encode, &mut rows)?;
+        }
+    }
+    let labels: Vec<i64> = batch.iter().map(|&i| ds.manifest.clips[i].label as i64).collect();
+    Ok(Batch { images: tensors, labels: Tensor::from_slice(&labels) })
+}
+
+/// The image shapes `enc` produces on `ds` (from its first clip).
+pub fn image_shapes(ds: &Dataset, enc: &EncoderState) -> Result<Vec<(usize, usize, usize)>> {
+    if ds.is_empty() {
+        return Err(NnError::Config("the dataset has no clips".into()));
+    }
+    Ok(enc.encode(&ds.clip(0, enc.selection)?)?.iter().map(|t| {
+        let s = t.size();
+        (s[0] as usize, s[1] as usize, s[2] as usize)
+    }).collect())
+}
+
+/// Encodes `batches` (clip indices of `ds`, in consumption order) ahead of `consume`, which gets
+/// each batch in order with its position; `consume` returning `Ok(false)` ends the pass early
+/// (the workers stop). An encoding error ends the pass with that error.
+pub fn for_each_batch(
+    ds: &Dataset,
+    enc: &EncoderState,
+    batches: &[Vec<usize>],
+    cfg: LoaderConfig,
+    consume: &mut dyn FnMut(usize, Batch) -> Result<bool>,
+) -> Result<PassStats> {
+    let mut stats = PassStats::default();
+    if batches.is_empty() {
+        return Ok(stats);
+    }
+    let shapes = image_shapes(ds, enc)?;
+    let threads = crate::encoder::encoding_threads(cfg.threads).min(batches.len()).max(1);
+    std::thread::scope(|scope| -> Result<PassStats> {
+        let mut receivers: Vec<Receiver<Result<Batch>>> = Vec::with_capacity(threads);
+        for w in 0..threads {
+            let (tx, rx) = sync_channel::<Result<Batch>>(cfg.depth.max(1));
+            receivers.push(rx);
+            let shapes = &shapes;
+            scope.spawn(move || {
+                for batch in batches.iter().skip(w).step_by(threads) {
+                    let b = encode_batch(ds, enc, shapes, batch);
+                    let failed = b.is_err();
+                    if tx.send(b).is_err() || failed {
+                        break; // the consumer stopped, or this error ends the pass
+                    }
+                }
+            });
+        }
+        for k in 0..batches.len() {
+            let t0 = Instant::now();
+            let b = receivers[k % threads].recv().map_err(|_| NnError::Config("an encoding thread ended early".into()))??;
+            stats.input_wait += t0.elapsed();
+            stats.batches += 1;
+            if !consume(k, b)? {
+                break;
+            }
+        }
+        // Dropping the receivers makes any worker still sending stop.
+        drop(receivers);
+        Ok(stats)
+    })
+}
+
+/// The clips of `split`, in manifest order.
+pub fn split_clips(ds: &Dataset, split: &str) -> Vec<usize> {
+    (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == split).collect()
+}
+
+/// `clips` cut into batches of `size` (the last one shorter).
+pub fn batches_of(clips: &[usize], size: usize) -> Vec<Vec<usize>> {
+    clips.chunks(size.max(1)).map(<[usize]>::to_vec).collect()
+}
