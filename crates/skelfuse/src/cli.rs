@@ -60,7 +60,9 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Encode one clip into model input image(s) with the training split's statistics.
     Encode(EncodeArgs),
-    /// Import recordings in one of the field's formats into a dataset directory.
+    /// Import recordings in one of the field's formats into a dataset directory
+    /// (`import FORMAT ...` or `import --format FORMAT ...`; `import FORMAT --help` lists that
+    /// format's options).
     Import(ImportArgs),
     /// Estimate hand skeletons in frames with MediaPipe's palm and hand landmark models
     /// (scripts/hand-models.sh fetches them), around the body's wrists where a body is given.
