@@ -202,7 +202,10 @@ pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion,
         let enc = crate::encoder::encoder_for(&ds, fusion, size, range, select)?;
         let mut order = split_clips(&ds, "train");
         order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(r as u64));
-        let pass = |order: &[usize]| for_each_batch(&ds, &enc, &batches_of(order, batch), loader, &mut |_, b| Ok(std::hint::black_box(b).labels.numel() > 0));
+        let pass = |order: &[usize]| for_each_batch(&ds, &enc, &batches_of(order, batch), loader, &mut |_, b| {
+            std::hint::black_box(b);
+            Ok(true)
+        });
         pass(&order)?;
         times.push(t0.elapsed().as_secs_f64());
         order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(r as u64 + 1000));

@@ -58,22 +58,13 @@ impl EncoderState {
         let Some(&first) = idx.first() else {
             return Ok((Vec::new(), labels));
         };
-        let shapes: Vec<(usize, usize, usize)> = encode(&ds.clip(first, self.selection)?, &self.stats, &self.encode)?.iter().map(|im| (im.channels, im.height, im.width)).collect();
-        let sizes: Vec<usize> = shapes.iter().map(|(c, h, w)| c * h * w).collect();
-        let n = idx.len() as i64;
+        let shapes = self.image_shapes(ds, first)?;
         // The output tensors themselves are the buffers: encoded values are copied once, into
         // their rows.
-        let tensors: Vec<Tensor> = shapes.iter().map(|&(c, h, w)| Tensor::empty([n, c as i64, h as i64, w as i64], (tch::Kind::Float, tch::Device::Cpu))).collect();
-        let mut buffers: Vec<&mut [f32]> = tensors
-            .iter()
-            .zip(&sizes)
-            .map(|(t, &size)| {
-                // SAFETY: `t` is a freshly allocated, contiguous CPU float tensor of exactly
-                // `size * n` elements, alive (and not otherwise accessed) until the slices are
-                // dropped at the end of this function's encoding block.
-                unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, size * idx.len()) }
-            })
-            .collect();
+        let (tensors, sizes) = empty_images(&shapes, idx.len());
+        // SAFETY: `tensors` come fresh from `empty_images` with these sizes and count, and
+        // nothing else touches them until the slices are dropped below.
+        let mut buffers = unsafe { image_buffers(&tensors, &sizes, idx.len()) };
         let threads = encoding_threads(threads).min(idx.len());
         let per = idx.len().div_ceil(threads);
         {
@@ -107,10 +98,32 @@ impl EncoderState {
         Ok((tensors, labels))
     }
 
+    /// The `(channels, height, width)` of each image this encoder makes of `ds`'s clips (from
+    /// clip `i`).
+    pub fn image_shapes(&self, ds: &Dataset, i: usize) -> Result<Vec<(usize, usize, usize)>> {
+        Ok(encode(&ds.clip(i, self.selection)?, &self.stats, &self.encode)?.iter().map(|im| (im.channels, im.height, im.width)).collect())
+    }
+
     /// [`Self::encode_split_with`] on every core.
     pub fn encode_split(&self, ds: &Dataset, split: &str) -> Result<(Vec<Tensor>, Vec<usize>)> {
         self.encode_split_with(ds, split, 0)
     }
+}
+
+/// Fresh contiguous CPU float tensors `[n, C, H, W]`, one per image shape, and the elements of
+/// one image (`C * H * W`) of each: what encoding writes straight into.
+pub(crate) fn empty_images(shapes: &[(usize, usize, usize)], n: usize) -> (Vec<Tensor>, Vec<usize>) {
+    let tensors = shapes.iter().map(|&(c, h, w)| Tensor::empty([n as i64, c as i64, h as i64, w as i64], (tch::Kind::Float, tch::Device::Cpu))).collect();
+    (tensors, shapes.iter().map(|(c, h, w)| c * h * w).collect())
+}
+
+/// The elements of `tensors` as mutable slices, `sizes[k] * n` of tensor `k`.
+///
+/// # Safety
+/// `tensors` and `sizes` must come from one [`empty_images`] call with this `n`, and nothing
+/// else may read or write the tensors while the slices live.
+pub(crate) unsafe fn image_buffers<'a>(tensors: &'a [Tensor], sizes: &[usize], n: usize) -> Vec<&'a mut [f32]> {
+    tensors.iter().zip(sizes).map(|(t, &size)| unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, size * n) }).collect()
 }
 
 /// The encoding threads a request of `threads` means: 0 is one per core.

@@ -7,13 +7,13 @@
 //! channel; the consumer takes batch 0, 1, 2, ... in turn, so the order (and therefore every
 //! number computed from the batches) does not depend on the thread count or on timing.
 
-use crate::encoder::EncoderState;
+use crate::encoder::{empty_images, image_buffers, EncoderState};
 use crate::error::{NnError, Result};
 use skelfuse_core::encode::encode_into;
 use skelfuse_data::Dataset;
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::time::{Duration, Instant};
-use tch::{Device, Kind, Tensor};
+use tch::Tensor;
 
 /// How the loader runs.
 #[derive(Debug, Clone, Copy)]
@@ -46,20 +46,11 @@ pub struct PassStats {
 
 /// Encodes clips `batch` of `ds` (indices) into one batch.
 fn encode_batch(ds: &Dataset, enc: &EncoderState, shapes: &[(usize, usize, usize)], batch: &[usize]) -> Result<Batch> {
-    let n = batch.len();
-    let tensors: Vec<Tensor> = shapes.iter().map(|&(c, h, w)| Tensor::empty([n as i64, c as i64, h as i64, w as i64], (Kind::Float, Device::Cpu))).collect();
+    let (tensors, sizes) = empty_images(shapes, batch.len());
     {
-        let sizes: Vec<usize> = shapes.iter().map(|(c, h, w)| c * h * w).collect();
-        let mut buffers: Vec<&mut [f32]> = tensors
-            .iter()
-            .zip(&sizes)
-            .map(|(t, &size)| {
-                // SAFETY: `t` is a freshly allocated, contiguous CPU float tensor of exactly
-                // `size * n` elements, not otherwise accessed until these slices are dropped at
-                // the end of this block.
-                unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, size * n) }
-            })
-            .collect();
+        // SAFETY: `tensors` come fresh from `empty_images` with these sizes and count, and
+        // nothing else touches them until the slices are dropped at the end of this block.
+        let mut buffers = unsafe { image_buffers(&tensors, &sizes, batch.len()) };
         for (k, &i) in batch.iter().enumerate() {
             let mut rows: Vec<&mut [f32]> = buffers.iter_mut().zip(&sizes).map(|(b, &size)| &mut b[k * size..(k + 1) * size]).collect();
             encode_into(&ds.clip(i, enc.selection)?, &enc.stats, &enc.encode, &mut rows)?;
@@ -67,17 +58,6 @@ fn encode_batch(ds: &Dataset, enc: &EncoderState, shapes: &[(usize, usize, usize
     }
     let labels: Vec<i64> = batch.iter().map(|&i| ds.manifest.clips[i].label as i64).collect();
     Ok(Batch { images: tensors, labels: Tensor::from_slice(&labels) })
-}
-
-/// The image shapes `enc` produces on `ds` (from its first clip).
-pub fn image_shapes(ds: &Dataset, enc: &EncoderState) -> Result<Vec<(usize, usize, usize)>> {
-    if ds.is_empty() {
-        return Err(NnError::Config("the dataset has no clips".into()));
-    }
-    Ok(enc.encode(&ds.clip(0, enc.selection)?)?.iter().map(|t| {
-        let s = t.size();
-        (s[0] as usize, s[1] as usize, s[2] as usize)
-    }).collect())
 }
 
 /// Encodes `batches` (clip indices of `ds`, in consumption order) ahead of `consume`, which gets
@@ -91,10 +71,10 @@ pub fn for_each_batch(
     consume: &mut dyn FnMut(usize, Batch) -> Result<bool>,
 ) -> Result<PassStats> {
     let mut stats = PassStats::default();
-    if batches.is_empty() {
+    let Some(&first) = batches.iter().flatten().next() else {
         return Ok(stats);
-    }
-    let shapes = image_shapes(ds, enc)?;
+    };
+    let shapes = enc.image_shapes(ds, first)?;
     let threads = crate::encoder::encoding_threads(cfg.threads).min(batches.len()).max(1);
     std::thread::scope(|scope| -> Result<PassStats> {
         let mut receivers: Vec<Receiver<Result<Batch>>> = Vec::with_capacity(threads);

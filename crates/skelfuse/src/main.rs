@@ -82,6 +82,9 @@ fn hint(err: &anyhow::Error) -> Option<&'static str> {
                 _ => {}
             }
         }
+        if let Some(skelfuse_nn::stream::StreamError::ZeroWindow) = cause.downcast_ref() {
+            return Some("pass --window and --stride of at least 1");
+        }
         if let Some(e) = cause.downcast_ref::<HandsError>() {
             match e {
                 HandsError::NoOrtLibrary => return Some("--runtime ort loads ONNX Runtime at run time: set ORT_DYLIB_PATH, or use --runtime tract"),

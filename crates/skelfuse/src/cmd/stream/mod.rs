@@ -11,10 +11,7 @@ use std::io::Write;
 pub fn run(a: StreamArgs) -> Result<()> {
     let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, tch::Device::Cpu)?;
     // Validate the window settings once, before any input.
-    skelfuse_nn::stream::Streamer::new(enc.clone(), a.window, a.stride).map_err(|e| match e {
-        skelfuse_nn::stream::StreamError::ZeroWindow => anyhow::anyhow!("--window and --stride must be at least 1"),
-        e => e.into(),
-    })?;
+    skelfuse_nn::stream::Streamer::new(enc.clone(), a.window, a.stride)?;
     let mailbox = Mailbox::default();
     let settings = ReaderSettings { enc: enc.clone(), window: a.window, stride: a.stride, no_drop: a.no_drop, listen: a.listen.clone() };
     let reader = server::spawn_reader(settings, mailbox.clone());
