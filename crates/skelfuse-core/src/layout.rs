@@ -5,6 +5,15 @@
 //! format draws a graph with cycles (COCO-17's face and torso), the tree is a documented spanning
 //! tree of that graph. Mirror pairs are derived from the joint names (`left` <-> `right`, any
 //! case), so they cannot drift from the names.
+//!
+//! Besides the built-in layouts, a layout can be defined at run time from a TOML file or a
+//! dataset's manifest ([`LayoutDef`], [`LayoutId::define`]). A custom layout serializes as its
+//! whole definition (a built-in one as its name), so whatever stores a [`LayoutId`] (a manifest,
+//! a run's normalization.json) opens on another machine without the file.
+
+mod custom;
+
+pub use custom::{registered, LayoutDef, Wrists, MAX_JOINTS};
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -26,42 +35,39 @@ pub enum LayoutKind {
     Hand,
 }
 
-/// The supported joint layouts. The serialized name (`as_str`) is what manifests and the CLI use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+/// A joint layout: one of the built-in ones, or one defined at run time. The name (`as_str`) is
+/// what the CLI uses; serialized, a built-in layout is its name and a custom one its definition.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum LayoutId {
     /// Azure Kinect Body Tracking SDK, 32 joints, millimetres.
-    #[serde(rename = "azure_kinect_32")]
     AzureKinect32,
     /// COCO-17 keypoints (Keypoint R-CNN, IKEA ASM).
-    #[serde(rename = "coco_17")]
     Coco17,
     /// OpenPose BODY_25.
-    #[serde(rename = "openpose_body_25")]
     OpenPoseBody25,
     /// OpenPose COCO-18.
-    #[serde(rename = "openpose_coco_18")]
     OpenPoseCoco18,
     /// MediaPipe Hand, 21 landmarks.
-    #[serde(rename = "mediapipe_hand_21")]
     MediaPipeHand21,
     /// MediaPipe Pose (BlazePose), 33 landmarks.
-    #[serde(rename = "mediapipe_pose_33")]
     MediaPipePose33,
     /// NTU RGB+D / Kinect v2, 25 joints.
-    #[serde(rename = "ntu_25")]
     Ntu25,
     /// Kinect v1, 20 joints, in MSR Action3D's file order (not the Kinect SDK's enum order).
-    #[serde(rename = "kinect_v1_20")]
     KinectV1_20,
     /// Leap Motion hand, 20 joints, in SFINGE3D's file order.
-    #[serde(rename = "leap_motion_20")]
     LeapMotion20,
+    /// A layout defined at run time ([`LayoutId::define`]): an index into this process's
+    /// registry, not stable across processes (serialize the id, not the index).
+    Custom(u16),
 }
 
 /// A layout's static description.
 #[derive(Debug)]
 pub struct Layout {
     pub id: LayoutId,
+    /// The layout's name ([`LayoutId::as_str`]).
+    pub name: &'static str,
     pub kind: LayoutKind,
     /// `(name, parent)` per joint, in the source format's order. The parent of the root is `None`.
     joints: &'static [(&'static str, Option<usize>)],
@@ -72,6 +78,7 @@ pub struct Layout {
 }
 
 impl LayoutId {
+    /// The built-in layouts.
     pub const ALL: [LayoutId; 9] = [
         LayoutId::AzureKinect32,
         LayoutId::Coco17,
@@ -86,6 +93,14 @@ impl LayoutId {
 
     pub fn as_str(self) -> &'static str {
         match self {
+            LayoutId::Custom(i) => custom::get(i).name,
+            b => b.builtin_name(),
+        }
+    }
+
+    /// A built-in layout's name (`""` for a custom one).
+    const fn builtin_name(self) -> &'static str {
+        match self {
             LayoutId::AzureKinect32 => "azure_kinect_32",
             LayoutId::Coco17 => "coco_17",
             LayoutId::OpenPoseBody25 => "openpose_body_25",
@@ -95,6 +110,7 @@ impl LayoutId {
             LayoutId::Ntu25 => "ntu_25",
             LayoutId::KinectV1_20 => "kinect_v1_20",
             LayoutId::LeapMotion20 => "leap_motion_20",
+            LayoutId::Custom(_) => "",
         }
     }
 
@@ -109,11 +125,88 @@ impl LayoutId {
             LayoutId::Ntu25 => &NTU_25,
             LayoutId::KinectV1_20 => &KINECT_V1_20,
             LayoutId::LeapMotion20 => &LEAP_MOTION_20,
+            LayoutId::Custom(i) => custom::get(i),
         }
     }
 
     pub fn num_joints(self) -> usize {
         self.layout().num_joints()
+    }
+
+    pub fn is_builtin(self) -> bool {
+        !matches!(self, LayoutId::Custom(_))
+    }
+
+    /// Checks `def` and registers it; the same definition again gives the same id. Refused: a
+    /// built-in layout's name, or a name already used by a different definition.
+    pub fn define(def: LayoutDef) -> Result<LayoutId, String> {
+        custom::define(def)
+    }
+
+    /// Reads, checks and registers a layout TOML file; errors name the file and the key.
+    pub fn from_file(path: &std::path::Path) -> Result<LayoutId, String> {
+        let def = LayoutDef::from_toml_file(path)?;
+        Self::define(def).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// What a `--layout` argument names: a layout TOML file (a path ending in `.toml`, or any
+    /// existing file) or a layout's name.
+    pub fn resolve(arg: &str) -> Result<LayoutId, String> {
+        let path = std::path::Path::new(arg);
+        if arg.ends_with(".toml") || path.is_file() {
+            Self::from_file(path)
+        } else {
+            arg.parse()
+        }
+    }
+
+    /// The layout as data (the form of a layout file), built-in or custom.
+    pub fn def(self) -> LayoutDef {
+        if let LayoutId::Custom(i) = self {
+            return custom::def_of(i);
+        }
+        let l = self.layout();
+        let names: Vec<String> = l.names().map(str::to_string).collect();
+        let parents = (0..l.num_joints()).map(|j| l.parent(j).map(|p| names[p].clone()).unwrap_or_default()).collect();
+        LayoutDef {
+            name: l.name.to_string(),
+            kind: l.kind,
+            wrists: l.wrists.map(|(a, b)| Wrists { left: names[a].clone(), right: names[b].clone() }),
+            wrist: l.hand_wrist.map(|w| names[w].clone()),
+            joints: names,
+            parents,
+        }
+    }
+}
+
+impl Serialize for LayoutId {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            LayoutId::Custom(_) => self.def().serialize(s),
+            _ => s.serialize_str(self.as_str()),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for LayoutId {
+    /// A built-in or registered layout's name, or a layout definition (registered on reading).
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = LayoutId;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a layout name or a layout definition")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<LayoutId, E> {
+                v.parse().map_err(E::custom)
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<LayoutId, A::Error> {
+                let def = LayoutDef::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
+                let name = def.name.clone();
+                LayoutId::define(def).map_err(|e| serde::de::Error::custom(format!("layout {name:?}: {e}")))
+            }
+        }
+        d.deserialize_any(V)
     }
 }
 
@@ -130,9 +223,11 @@ impl FromStr for LayoutId {
             .iter()
             .copied()
             .find(|l| l.as_str() == s)
+            .or_else(|| custom::find(s))
             .ok_or_else(|| {
-                let names: Vec<_> = LayoutId::ALL.iter().map(|l| l.as_str()).collect();
-                format!("unknown layout {s:?}; known: {}", names.join(", "))
+                let mut names: Vec<String> = LayoutId::ALL.iter().map(|l| l.as_str().to_string()).collect();
+                names.extend(custom::registered());
+                format!("unknown layout {s:?}; known: {} (or a layout file NAME.toml)", names.join(", "))
             })
     }
 }
@@ -237,6 +332,7 @@ const fn p(i: usize) -> Option<usize> {
 /// Azure Kinect Body Tracking, 32 joints (learn.microsoft.com, body-joints).
 static AZURE_KINECT_32: Layout = Layout {
     id: LayoutId::AzureKinect32,
+    name: LayoutId::AzureKinect32.builtin_name(),
     kind: LayoutKind::Body,
     joints: &[
         ("PELVIS", None),
@@ -280,6 +376,7 @@ static AZURE_KINECT_32: Layout = Layout {
 /// from the nose, hips from the shoulders of the same side.
 static COCO_17: Layout = Layout {
     id: LayoutId::Coco17,
+    name: LayoutId::Coco17.builtin_name(),
     kind: LayoutKind::Body,
     joints: &[
         ("nose", None),
@@ -307,6 +404,7 @@ static COCO_17: Layout = Layout {
 /// OpenPose BODY_25, tree of OpenPose's own pose pairs, rooted at the neck.
 static OPENPOSE_BODY_25: Layout = Layout {
     id: LayoutId::OpenPoseBody25,
+    name: LayoutId::OpenPoseBody25.builtin_name(),
     kind: LayoutKind::Body,
     joints: &[
         ("nose", p(1)),
@@ -342,6 +440,7 @@ static OPENPOSE_BODY_25: Layout = Layout {
 /// OpenPose COCO-18, tree of OpenPose's own pose pairs, rooted at the neck.
 static OPENPOSE_COCO_18: Layout = Layout {
     id: LayoutId::OpenPoseCoco18,
+    name: LayoutId::OpenPoseCoco18.builtin_name(),
     kind: LayoutKind::Body,
     joints: &[
         ("nose", p(1)),
@@ -370,6 +469,7 @@ static OPENPOSE_COCO_18: Layout = Layout {
 /// MediaPipe Hand, 21 landmarks; every finger chain starts at the wrist.
 static MEDIAPIPE_HAND_21: Layout = Layout {
     id: LayoutId::MediaPipeHand21,
+    name: LayoutId::MediaPipeHand21.builtin_name(),
     kind: LayoutKind::Hand,
     joints: &[
         ("WRIST", None),
@@ -402,6 +502,7 @@ static MEDIAPIPE_HAND_21: Layout = Layout {
 /// nose, hips from the shoulders of the same side, hand and foot points from wrist and ankle.
 static MEDIAPIPE_POSE_33: Layout = Layout {
     id: LayoutId::MediaPipePose33,
+    name: LayoutId::MediaPipePose33.builtin_name(),
     kind: LayoutKind::Body,
     joints: &[
         ("nose", None),
@@ -446,6 +547,7 @@ static MEDIAPIPE_POSE_33: Layout = Layout {
 /// the wrist), rooted at SpineBase.
 static NTU_25: Layout = Layout {
     id: LayoutId::Ntu25,
+    name: LayoutId::Ntu25.builtin_name(),
     kind: LayoutKind::Body,
     joints: &[
         ("SpineBase", None),
@@ -482,6 +584,7 @@ static NTU_25: Layout = Layout {
 /// highest, 16-19 the lowest), rooted at the hip centre.
 static KINECT_V1_20: Layout = Layout {
     id: LayoutId::KinectV1_20,
+    name: LayoutId::KinectV1_20.builtin_name(),
     kind: LayoutKind::Body,
     joints: &[
         ("left_shoulder", p(2)),
@@ -514,6 +617,7 @@ static KINECT_V1_20: Layout = Layout {
 /// the wrist.
 static LEAP_MOTION_20: Layout = Layout {
     id: LayoutId::LeapMotion20,
+    name: LayoutId::LeapMotion20.builtin_name(),
     kind: LayoutKind::Hand,
     joints: &[
         ("palm", None),

@@ -84,6 +84,9 @@ pub enum Command {
     Hands(HandsArgs),
     /// Export a dataset to another toolkit's format (PYSKL / MMAction2 pickle).
     Export(ExportArgs),
+    /// List the built-in joint layouts, or print one (or a layout file) as a layout TOML file
+    /// to start a custom layout from.
+    Layouts(LayoutsArgs),
     /// Run a model in eval mode on the tensor `input` of a safetensors file; writes `logits`.
     Forward(ForwardArgs),
     /// Train a model on a dataset (one TOML config per experiment); writes a run directory.
@@ -387,6 +390,9 @@ pub enum ImportFormat {
     Ntu(NtuArgs),
     /// PYSKL / MMAction2 annotation pickle (split + annotations).
     Pyskl(PysklArgs),
+    /// One array per recording (`<recording>.npy` or `.csv`) in any joint layout (--layout NAME
+    /// or FILE.toml), cut into clips by per-frame labels (`<recording>.txt`) or --segments.
+    Arrays(ArraysArgs),
 }
 
 impl ImportFormat {
@@ -399,6 +405,7 @@ impl ImportFormat {
             ImportFormat::IkeaAsm(a) => &a.common,
             ImportFormat::Ntu(a) => &a.common,
             ImportFormat::Pyskl(a) => &a.common,
+            ImportFormat::Arrays(a) => &a.common,
         }
     }
 
@@ -413,6 +420,7 @@ impl ImportFormat {
             ImportFormat::IkeaAsm(_) => "ikea-asm",
             ImportFormat::Ntu(_) => "ntu",
             ImportFormat::Pyskl(_) => "pyskl",
+            ImportFormat::Arrays(_) => "arrays",
         }
     }
 }
@@ -429,7 +437,8 @@ pub struct ImportCommon {
     /// Import what parses and list the bad files, instead of stopping.
     #[arg(long)]
     pub skip_bad: bool,
-    /// Custom split: CSV lines `key,split`, key a clip id or person id, split train/val/test.
+    /// Custom split: CSV lines `key,split`, key a clip id, recording or person id, split
+    /// train/val/test.
     #[arg(long)]
     pub split_file: Option<PathBuf>,
     /// Seed of the validation carve and of per-class random splits.
@@ -516,12 +525,89 @@ pub struct NtuArgs {
 pub struct PysklArgs {
     #[command(flatten)]
     pub common: ImportCommon,
-    /// Joint layout of the keypoints (default: from the joint count).
-    #[arg(long, value_parser = |s: &str| s.parse::<skelfuse_core::LayoutId>())]
+    /// Joint layout of the keypoints: a built-in name (`skelfuse layouts`) or a layout TOML file
+    /// (default: the built-in layout with that joint count).
+    #[arg(long, value_parser = layout_arg)]
     pub layout: Option<skelfuse_core::LayoutId>,
     /// Prefix of the split names to use (xsub, xview, xset; default the first found).
     #[arg(long)]
     pub pyskl_split: Option<String>,
+}
+
+/// What an array recording's coordinates are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum UnitArg {
+    /// 3D, millimetres.
+    Mm,
+    /// 3D, metres.
+    M,
+    /// 2D image pixels (needs --image-size).
+    Px,
+    /// 2D image coordinates normalized to [0, 1].
+    Normalized,
+}
+
+/// Which frame 3D coordinates are in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SpaceArg {
+    /// The sensor's camera frame.
+    Camera,
+    /// A world or room frame.
+    World,
+}
+
+#[derive(Debug, Args)]
+pub struct ArraysArgs {
+    #[command(flatten)]
+    pub common: ImportCommon,
+    /// Joint layout of the arrays: a built-in name (`skelfuse layouts`) or a layout TOML file.
+    #[arg(long, value_parser = layout_arg)]
+    pub layout: skelfuse_core::LayoutId,
+    /// Axes of each array: t,j,c ([T, J, C], or [T, J*C] as a table), cj,t ([C*J, T]: every
+    /// joint's x, then y, then z) or jc,t ([J*C, T]). C or Fortran order as the .npy header says.
+    #[arg(long, default_value = "t,j,c", value_parser = |s: &str| s.parse::<skelfuse_data::import::arrays::Axes>())]
+    pub array_axes: skelfuse_data::import::arrays::Axes,
+    /// Unit of the coordinates (a further value per joint is its confidence).
+    #[arg(long, value_enum)]
+    pub unit: UnitArg,
+    /// Frame of 3D coordinates.
+    #[arg(long, value_enum, default_value_t = SpaceArg::Camera)]
+    pub space: SpaceArg,
+    /// The image size WIDTHxHEIGHT that pixel coordinates refer to (--unit px).
+    #[arg(long, value_parser = image_size)]
+    pub image_size: Option<(u32, u32)>,
+    /// Folder of the per-frame label files `<recording>.txt` (default: beside the arrays).
+    #[arg(long, conflicts_with = "segments")]
+    pub labels: Option<PathBuf>,
+    /// Segments CSV `recording,start,end,label[,person]` (0-based frames, end inclusive)
+    /// instead of per-frame labels.
+    #[arg(long)]
+    pub segments: Option<PathBuf>,
+    /// CSV `recording,person` (default: the segments' person column, else each recording is its
+    /// own person, so the seeded split is recording-disjoint).
+    #[arg(long)]
+    pub persons: Option<PathBuf>,
+    /// Shortest clip kept when cutting per-frame labels, in frames.
+    #[arg(long, default_value_t = 5)]
+    pub min_frames: usize,
+    /// A label whose frames are no action (dropped); may be given several times.
+    #[arg(long)]
+    pub background: Vec<String>,
+    /// Frame rate of the recordings.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f32,
+}
+
+/// A `--layout` value: a built-in layout's name or a layout TOML file.
+pub fn layout_arg(s: &str) -> Result<skelfuse_core::LayoutId, String> {
+    skelfuse_core::LayoutId::resolve(s)
+}
+
+#[derive(Debug, Args)]
+pub struct LayoutsArgs {
+    /// Print this layout (a built-in name, or a layout TOML file to check) as a layout TOML file.
+    #[arg(long, value_parser = layout_arg)]
+    pub show: Option<skelfuse_core::LayoutId>,
 }
 
 /// `import --format F` (or `--format=F`) as `import F`, the subcommand form clap parses.

@@ -56,6 +56,12 @@ pub fn read_clip_list(path: &Path) -> Result<Vec<ClipSpec>> {
 
 /// Parses a clip list's bytes; errors name `path`.
 pub fn parse_clip_list(path: &Path, bytes: &[u8]) -> Result<Vec<ClipSpec>> {
+    parse_clip_list_with(path, bytes, true)
+}
+
+/// [`parse_clip_list`]; without `person_required`, the person column may be left out
+/// (`recording,start,end,label`) and is then empty.
+pub fn parse_clip_list_with(path: &Path, bytes: &[u8], person_required: bool) -> Result<Vec<ClipSpec>> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)
@@ -67,11 +73,14 @@ pub fn parse_clip_list(path: &Path, bytes: &[u8]) -> Result<Vec<ClipSpec>> {
         let rec = rec.map_err(|e| parse_error(path, format!("record {}", i + 1), e))?;
         let line = rec.position().map(|p| p.line() as usize).unwrap_or(i + 1);
         let at = format!("line {line}");
-        if i == 0 && rec.get(0) == Some("recording") {
+        if i == 0 && rec.get(0).is_some_and(|r| r.eq_ignore_ascii_case("recording")) {
             continue;
         }
-        if rec.len() != 5 && rec.len() != 6 {
+        if person_required && rec.len() != 5 && rec.len() != 6 {
             return Err(parse_error(path, &at, format!("{} fields, expected recording,start_frame,end_frame,label,person[,hand]", rec.len())));
+        }
+        if !person_required && !(4..=5).contains(&rec.len()) {
+            return Err(parse_error(path, &at, format!("{} fields, expected recording,start,end,label[,person]", rec.len())));
         }
         let num = |k: usize, name: &str| -> Result<usize> {
             let v = &rec[k];
@@ -89,7 +98,7 @@ pub fn parse_clip_list(path: &Path, bytes: &[u8]) -> Result<Vec<ClipSpec>> {
         if rec[3].is_empty() || rec[0].is_empty() {
             return Err(parse_error(path, &at, "empty recording or label"));
         }
-        out.push(ClipSpec { line, recording: rec[0].to_string(), start, end, label: rec[3].to_string(), person: rec[4].to_string(), hand });
+        out.push(ClipSpec { line, recording: rec[0].to_string(), start, end, label: rec[3].to_string(), person: rec.get(4).unwrap_or_default().to_string(), hand });
     }
     if out.is_empty() {
         return Err(parse_error(path, "file", "no clips listed"));

@@ -9,6 +9,7 @@
 //! Bad files: every parse error names the file and the line, frame or field. By default the
 //! import stops with all errors listed; with `skip_bad` the bad files are skipped and reported.
 
+pub mod arrays;
 pub mod azure;
 pub mod clip_list;
 pub mod hands;
@@ -319,9 +320,12 @@ fn plan_splits(clips: &[RawClip], classes: &[String], split: SplitRule, opts: &I
         (Some(path), _) => {
             let map = read_split_file(path)?;
             for (i, c) in clips.iter().enumerate() {
-                let s = map.get(&c.id).or_else(|| c.person.as_ref().and_then(|p| map.get(p)));
+                let s = map
+                    .get(&c.id)
+                    .or_else(|| c.origin.as_ref().and_then(|o| map.get(&o.recording)))
+                    .or_else(|| c.person.as_ref().and_then(|p| map.get(p)));
                 assign[i] = s.cloned().ok_or_else(|| {
-                    parse_error(path, "keys", format!("neither clip {} nor its person is listed", c.id))
+                    parse_error(path, "keys", format!("neither clip {} nor its recording or person is listed", c.id))
                 })?;
             }
             note = format!("custom split from {}", path.display());

@@ -175,7 +175,10 @@ fn annotation(path: &Path, at: &str, a: &Value, opts: &PysklOptions, shape: (u32
     if m == 0 || t == 0 || !(2..=3).contains(&c) {
         return Err(bad("keypoint", format!("shape {:?}: needs a person, a frame and C of 2 or 3", kp.shape)));
     }
-    let layout = opts.layout.or_else(|| layout_for(v)).ok_or_else(|| bad("keypoint", format!("{v} joints: no built-in layout has this joint count, so the layout must be named")))?;
+    let layout = opts.layout.or_else(|| layout_for(v)).ok_or_else(|| bad("keypoint", format!("{v} joints: no built-in layout has this joint count, so the layout must be named (--layout NAME or --layout FILE.toml)")))?;
+    if layout.layout().kind != skelfuse_core::LayoutKind::Body {
+        return Err(bad("keypoint", format!("layout {layout} is a hand layout; the keypoints are a body's")));
+    }
     if layout.num_joints() != v {
         return Err(bad("keypoint", format!("{v} joints, layout {layout} has {}", layout.num_joints())));
     }

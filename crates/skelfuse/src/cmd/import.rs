@@ -1,6 +1,6 @@
 //! `skelfuse import`: recordings in one of the field's formats into a dataset directory.
 
-use crate::cli::{ImportArgs, ImportFormat, ProtocolArg};
+use crate::cli::{ImportArgs, ImportFormat, ProtocolArg, SpaceArg, UnitArg};
 use anyhow::{bail, Result};
 use skelfuse_data::import::{self, ClipSink, ImportOptions};
 use skelfuse_data::summary::summarize;
@@ -18,7 +18,11 @@ pub fn run(a: ImportArgs) -> Result<()> {
     eprintln!("reading {} as {}", c.input.display(), f.name());
     let classes = c.classes.clone();
     // Formats whose class list comes from the files take --classes afterwards.
-    let relabel = matches!(f, ImportFormat::MsrAction3d(_) | ImportFormat::MediapipeNpy(_) | ImportFormat::Sfinge3d(_) | ImportFormat::Ntu(_));
+    let relabel = matches!(f, ImportFormat::MsrAction3d(_) | ImportFormat::MediapipeNpy(_) | ImportFormat::Sfinge3d(_) | ImportFormat::Ntu(_) | ImportFormat::Arrays(_));
+    let arrays = match f {
+        ImportFormat::Arrays(o) => Some(arrays_options(o)?),
+        _ => None,
+    };
     let hands = match f {
         ImportFormat::AzureKinectJson(o) => o.hands.hands.as_ref(),
         ImportFormat::Openpose(o) => o.hands.hands.as_ref(),
@@ -57,6 +61,7 @@ pub fn run(a: ImportArgs) -> Result<()> {
                 let opts = import::pyskl::PysklOptions { layout: o.layout, split_prefix: o.pyskl_split.clone(), classes: classes.clone() };
                 import::pyskl::import_into(&input, &opts, sink)
             }
+            ImportFormat::Arrays(_) => import::arrays::import_into(&input, arrays.as_ref().expect("built above"), sink),
         }
     };
     let opts = ImportOptions { skip_bad: c.skip_bad, split_file: c.split_file.clone(), seed: c.seed, val_fraction: c.val_fraction, ..ImportOptions::default() };
@@ -81,4 +86,31 @@ pub fn run(a: ImportArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+fn arrays_options(o: &crate::cli::ArraysArgs) -> Result<import::arrays::ArraysOptions> {
+    use import::arrays::Unit;
+    let unit = match (o.unit, o.image_size) {
+        (UnitArg::Px, Some((width, height))) => Unit::Px { width, height },
+        (UnitArg::Px, None) => bail!("--unit px needs --image-size WIDTHxHEIGHT"),
+        (_, Some(_)) => bail!("--image-size goes with --unit px"),
+        (UnitArg::Mm, None) => Unit::Mm,
+        (UnitArg::M, None) => Unit::M,
+        (UnitArg::Normalized, None) => Unit::Normalized,
+    };
+    if !(o.fps > 0.0 && o.fps.is_finite()) {
+        bail!("--fps {} is not a positive frame rate", o.fps);
+    }
+    Ok(import::arrays::ArraysOptions {
+        layout: o.layout,
+        axes: o.array_axes,
+        unit,
+        world: o.space == SpaceArg::World,
+        labels: o.labels.clone(),
+        segments: o.segments.clone(),
+        persons: o.persons.clone(),
+        min_frames: o.min_frames,
+        background: o.background.clone(),
+        fps: o.fps,
+    })
 }

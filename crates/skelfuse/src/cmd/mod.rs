@@ -10,6 +10,7 @@ pub mod forward;
 pub mod hands;
 pub mod import;
 pub mod inspect;
+pub mod layouts;
 pub mod predict;
 pub mod replay;
 pub mod report;

@@ -1,0 +1,29 @@
+//! `skelfuse layouts`: the built-in joint layouts, and any layout as a layout TOML file.
+
+use crate::cli::LayoutsArgs;
+use anyhow::Result;
+use skelfuse_core::{LayoutId, LayoutKind};
+
+pub fn run(a: LayoutsArgs) -> Result<()> {
+    if let Some(id) = a.show {
+        print!("{}", id.def().to_toml());
+        return Ok(());
+    }
+    println!("{:20} {:5} {:>6}  wrists", "layout", "kind", "joints");
+    for id in LayoutId::ALL {
+        let l = id.layout();
+        let kind = match l.kind {
+            LayoutKind::Body => "body",
+            LayoutKind::Hand => "hand",
+        };
+        let wrists = match (l.wrists, l.hand_wrist) {
+            (Some((a, b)), _) => format!("{}, {}", l.name(a), l.name(b)),
+            (None, Some(w)) => l.name(w).to_string(),
+            (None, None) => "-".into(),
+        };
+        println!("{:20} {:5} {:>6}  {wrists}", id.as_str(), kind, l.num_joints());
+    }
+    println!("\n`skelfuse layouts --show NAME > my.toml` writes one as a layout file to edit;");
+    println!("`--layout my.toml` uses it (import arrays, import pyskl).");
+    Ok(())
+}
