@@ -6,6 +6,7 @@ use skelfuse_core::layout::{LayoutDef, LayoutId};
 use skelfuse_core::Part;
 use skelfuse_data::dataset::ViewKey;
 use skelfuse_data::import::arrays::{self, ArraysOptions, Axes, Unit};
+use skelfuse_data::import::labelled::{self, Labelling};
 use skelfuse_data::import::{finish, ImportOptions};
 use skelfuse_data::Dataset;
 use std::path::{Path, PathBuf};
@@ -90,11 +91,7 @@ fn options(axes: Axes) -> ArraysOptions {
         axes,
         unit: Unit::Mm,
         world: false,
-        labels: None,
-        segments: None,
-        persons: None,
-        min_frames: 3,
-        background: vec!["idle".into()],
+        labelling: Labelling { min_frames: 3, background: vec!["idle".into()], ..Labelling::default() },
         fps: 30.0,
     }
 }
@@ -213,7 +210,8 @@ fn segments_persons_and_a_split_file_by_recording() {
     std::fs::write(&persons, "r0,anna\nr1,anna\nr2,ben\nr3,cleo\n").unwrap();
     let split = dir.join("split.csv");
     std::fs::write(&split, "r0,train\nr1,train\nr2,val\nr3,test\n").unwrap();
-    let opts = ArraysOptions { segments: Some(seg.clone()), persons: Some(persons), ..options(Axes::CjT) };
+    let base = options(Axes::CjT);
+    let opts = ArraysOptions { labelling: Labelling { segments: Some(seg.clone()), persons: Some(persons), ..base.labelling.clone() }, ..base };
     let parsed = arrays::import(&data, &opts).unwrap();
     assert_eq!(parsed.clips.len(), 8);
     assert_eq!(parsed.clips[2].person.as_deref(), Some("anna"));
@@ -224,7 +222,8 @@ fn segments_persons_and_a_split_file_by_recording() {
     assert!(splits.contains(&("r1_10-19", "train")) && splits.contains(&("r2_0-9", "val")) && splits.contains(&("r3_10-19", "test")), "{splits:?}");
     // A segment past the recording's end names the segments file and its line.
     std::fs::write(&seg, "r0,0,9,lift\nr1,15,25,lift\n").unwrap();
-    let opts = ArraysOptions { segments: Some(seg.clone()), ..options(Axes::CjT) };
+    let base = options(Axes::CjT);
+    let opts = ArraysOptions { labelling: Labelling { segments: Some(seg.clone()), ..base.labelling.clone() }, ..base };
     let parsed = arrays::import(&data, &opts).unwrap();
     let reason = &parsed.errors[0].reason;
     assert!(reason.contains("segments.csv") && reason.contains("line 2") && reason.contains("outside recording r1"), "{reason}");
@@ -301,10 +300,10 @@ fn bad_recordings_are_refused_naming_the_file_and_place() {
 #[test]
 fn frame_labels_cut_into_runs() {
     let l: Vec<String> = "a a a b b c c c c a".split(' ').map(String::from).collect();
-    let (segs, short) = arrays::segments(&l, 3, &["c".into()]);
+    let (segs, short) = labelled::segments(&l, 3, &["c".into()]);
     assert_eq!(segs, vec![(0, 2, "a".to_string())]);
     assert_eq!(short, 2, "b (2 frames) and the last a (1 frame)");
-    let (segs, _) = arrays::segments(&l, 1, &[]);
+    let (segs, _) = labelled::segments(&l, 1, &[]);
     assert_eq!(segs.len(), 4);
     assert_eq!(segs[3], (9, 9, "a".to_string()));
 }
@@ -330,7 +329,7 @@ proptest! {
                 let _ = arrays::sequence_of(p, LayoutId::Coco17, skelfuse_core::CoordSpace::ImageNormalized, t, c, &v);
             }
         }
-        let _ = arrays::parse_frame_labels(p, &text, 3, p);
+        let _ = labelled::parse_frame_labels(p, &text, 3, p);
     }
 
     /// Fuzz near the formats: headers with odd shapes and dtypes, number tables.

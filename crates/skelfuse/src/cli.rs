@@ -393,6 +393,9 @@ pub enum ImportFormat {
     /// One array per recording (`<recording>.npy` or `.csv`) in any joint layout (--layout NAME
     /// or FILE.toml), cut into clips by per-frame labels (`<recording>.txt`) or --segments.
     Arrays(ArraysArgs),
+    /// BVH motion capture (`<recording>.bvh`): joint positions by forward kinematics, the body
+    /// and each hand's finger joints mapped to views by layouts; labels as for `arrays`.
+    Bvh(BvhArgs),
 }
 
 impl ImportFormat {
@@ -406,6 +409,7 @@ impl ImportFormat {
             ImportFormat::Ntu(a) => &a.common,
             ImportFormat::Pyskl(a) => &a.common,
             ImportFormat::Arrays(a) => &a.common,
+            ImportFormat::Bvh(a) => &a.common,
         }
     }
 
@@ -421,6 +425,7 @@ impl ImportFormat {
             ImportFormat::Ntu(_) => "ntu",
             ImportFormat::Pyskl(_) => "pyskl",
             ImportFormat::Arrays(_) => "arrays",
+            ImportFormat::Bvh(_) => "bvh",
         }
     }
 }
@@ -576,7 +581,48 @@ pub struct ArraysArgs {
     /// The image size WIDTHxHEIGHT that pixel coordinates refer to (--unit px).
     #[arg(long, value_parser = image_size)]
     pub image_size: Option<(u32, u32)>,
-    /// Folder of the per-frame label files `<recording>.txt` (default: beside the arrays).
+    #[command(flatten)]
+    pub labelling: LabellingArgs,
+    /// Frame rate of the recordings.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f32,
+}
+
+/// What a BVH file's lengths are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BvhUnitArg {
+    Cm,
+    Mm,
+    M,
+    Inch,
+}
+
+#[derive(Debug, Args)]
+pub struct BvhArgs {
+    #[command(flatten)]
+    pub common: ImportCommon,
+    /// The body's layout (a built-in name or a layout TOML file); its joint names are BVH joint
+    /// names (an End Site is `<parent>_end`).
+    #[arg(long, value_parser = layout_arg)]
+    pub layout: skelfuse_core::LayoutId,
+    /// A hand layout (kind = "hand") for the left hand's joints: adds left_hand_3d.
+    #[arg(long, value_parser = layout_arg)]
+    pub left_hand_layout: Option<skelfuse_core::LayoutId>,
+    /// A hand layout for the right hand's joints: adds right_hand_3d.
+    #[arg(long, value_parser = layout_arg)]
+    pub right_hand_layout: Option<skelfuse_core::LayoutId>,
+    /// Unit of the file's offsets and positions (many exporters write cm).
+    #[arg(long, value_enum)]
+    pub unit: BvhUnitArg,
+    #[command(flatten)]
+    pub labelling: LabellingArgs,
+}
+
+/// Labels of recordings labelled frame by frame (`arrays`, `bvh`).
+#[derive(Debug, Args)]
+pub struct LabellingArgs {
+    /// Folder of the per-frame label files `<recording>.txt`, one label per line per frame
+    /// (default: beside the recordings).
     #[arg(long, conflicts_with = "segments")]
     pub labels: Option<PathBuf>,
     /// Segments CSV `recording,start,end,label[,person]` (0-based frames, end inclusive)
@@ -593,9 +639,18 @@ pub struct ArraysArgs {
     /// A label whose frames are no action (dropped); may be given several times.
     #[arg(long)]
     pub background: Vec<String>,
-    /// Frame rate of the recordings.
-    #[arg(long, default_value_t = 30.0)]
-    pub fps: f32,
+}
+
+impl LabellingArgs {
+    pub fn labelling(&self) -> skelfuse_data::import::labelled::Labelling {
+        skelfuse_data::import::labelled::Labelling {
+            labels: self.labels.clone(),
+            segments: self.segments.clone(),
+            persons: self.persons.clone(),
+            min_frames: self.min_frames,
+            background: self.background.clone(),
+        }
+    }
 }
 
 /// A `--layout` value: a built-in layout's name or a layout TOML file.

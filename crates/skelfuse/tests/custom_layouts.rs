@@ -226,3 +226,33 @@ fn a_bad_layout_file_or_array_stops_the_import_before_anything_is_written() {
     let err = fails(&["import", "arrays", "--input", i, "--out", o, "--layout", "ntu_25", "--unit", "px"]);
     assert!(err.contains("--image-size"), "{err}");
 }
+
+#[test]
+fn a_bvh_take_imports_through_the_cli_with_its_frame_rate() {
+    let d = scratch().join("bvh");
+    let _ = std::fs::remove_dir_all(&d);
+    let rec = d.join("takes");
+    std::fs::create_dir_all(&rec).unwrap();
+    let header = "HIERARCHY\nROOT hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n JOINT arm_left\n {\n  OFFSET 10 40 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n  End Site\n  {\n   OFFSET 25 0 0\n  }\n }\n JOINT arm_right\n {\n  OFFSET -10 40 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n  End Site\n  {\n   OFFSET -25 0 0\n  }\n }\n}\nMOTION\n";
+    for take in 0..3 {
+        let mut text = format!("{header}Frames: 40\nFrame Time: 0.016667\n");
+        let mut labels = String::new();
+        for f in 0..40 {
+            let a = (f * (take + 1)) as f64;
+            text += &format!("0 90 0 0 0 0 {a} 0 0 {} 0 0\n", -a);
+            labels += if f < 20 { "raise\n" } else { "lower\n" };
+        }
+        std::fs::write(rec.join(format!("take{take}.bvh")), text).unwrap();
+        std::fs::write(rec.join(format!("take{take}.txt")), labels).unwrap();
+    }
+    let layout = d.join("arms.toml");
+    std::fs::write(&layout, "name = \"bvh_arms_5\"\njoints = [\"hips\", \"arm_left\", \"arm_left_end\", \"arm_right\", \"arm_right_end\"]\nparents = [\"\", \"hips\", \"arm_left\", \"hips\", \"arm_right\"]\nwrists = { left = \"arm_left_end\", right = \"arm_right_end\" }\n").unwrap();
+    let data = d.join("data");
+    let out = ok(&["import", "bvh", "--input", rec.to_str().unwrap(), "--out", data.to_str().unwrap(), "--layout", layout.to_str().unwrap(), "--unit", "cm"]);
+    assert!(out.contains("imported 6 clips, 2 classes, 3 persons"), "{out}");
+    let info: Value = serde_json::from_str(&ok(&["inspect", data.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(info["layouts"]["body"], "bvh_arms_5", "{info}");
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(data.join("manifest.json")).unwrap()).unwrap();
+    assert!((manifest["fps"].as_f64().unwrap() - 60.0).abs() < 0.01, "{}", manifest["fps"]);
+    assert_eq!(manifest["views"]["body_3d"]["space"], serde_json::json!({"frame": "world", "unit": "mm"}));
+}

@@ -9,22 +9,16 @@
 //! - Values: C is the view's dimensions (3 for `mm`/`m`, 2 for `px`/`normalized`), or one more
 //!   for a confidence channel (0 = missing). A joint whose coordinates are all 0 is missing.
 //!   NaN or infinite values are errors naming the frame and joint.
-//! - Labels: `<recording>.txt` beside the array (or in `--labels DIR`) with one label per line
-//!   per frame, cut into clips where the label changes; segments shorter than `min_frames`
-//!   and background labels are dropped. Or a segments CSV `recording,start,end,label[,person]`
-//!   (0-based frames, `end` inclusive).
-//! - Persons: a CSV `recording,person` where given; otherwise the segments list's person
-//!   column, else the recording itself (so a seeded split is recording-disjoint). The split is
-//!   seeded person-disjoint, or `--split-file` with recording, person or clip keys.
+//! - Labels, persons and the split: [`super::labelled`].
 
-use super::clip_list::{parse_clip_list_with, ClipSpec};
-use super::{natural_key, parse_error, walk, ClipSink, Origin, Parsed, RawClip, Skipped, SplitRule};
+use super::labelled::{import_labelled, Labelling};
+use super::{parse_error, ClipSink, Parsed, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
 use skelfuse_core::{CoordSpace, LayoutId, LayoutKind, LengthUnit, Part, Sequence};
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::fmt;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::str::FromStr;
 
 /// How an array's axes map to frames, joints and coordinates.
@@ -93,16 +87,8 @@ pub struct ArraysOptions {
     pub unit: Unit,
     /// 3D coordinates are world (not camera) coordinates.
     pub world: bool,
-    /// Folder of the `<recording>.txt` label files (default: beside the arrays).
-    pub labels: Option<PathBuf>,
-    /// Segments CSV `recording,start,end,label[,person]` instead of per-frame labels.
-    pub segments: Option<PathBuf>,
-    /// CSV `recording,person`.
-    pub persons: Option<PathBuf>,
-    /// Shortest clip kept when cutting per-frame labels.
-    pub min_frames: usize,
-    /// Labels whose segments are dropped.
-    pub background: Vec<String>,
+    /// Where the labels and persons come from.
+    pub labelling: Labelling,
     pub fps: f32,
 }
 
@@ -278,60 +264,6 @@ pub fn sequence_of(path: &Path, layout: LayoutId, space: CoordSpace, t: usize, c
     Sequence::new(layout, space, t, coords, conf).map_err(|e| parse_error(path, "data", e))
 }
 
-/// Reads per-frame labels (one per line) for a recording of `frames` frames.
-pub fn parse_frame_labels(path: &Path, text: &str, frames: usize, recording: &Path) -> Result<Vec<String>> {
-    let mut lines: Vec<&str> = text.lines().map(str::trim).collect();
-    while lines.last() == Some(&"") {
-        lines.pop();
-    }
-    if let Some(i) = lines.iter().position(|l| l.is_empty()) {
-        return Err(parse_error(path, format!("line {}", i + 1), "empty label"));
-    }
-    if lines.len() != frames {
-        return Err(parse_error(path, "file", format!("{} labels, but recording {} has {frames} frames (one label per frame)", lines.len(), recording.display())));
-    }
-    Ok(lines.into_iter().map(String::from).collect())
-}
-
-/// Runs of equal labels as `(start, end inclusive, label)`, without background labels; the
-/// second value counts runs dropped for being shorter than `min_frames`.
-pub fn segments(labels: &[String], min_frames: usize, background: &[String]) -> (Vec<(usize, usize, String)>, usize) {
-    let (mut out, mut short) = (Vec::new(), 0);
-    let mut start = 0;
-    for i in 1..=labels.len() {
-        if i == labels.len() || labels[i] != labels[start] {
-            if !background.contains(&labels[start]) {
-                if i - start >= min_frames.max(1) {
-                    out.push((start, i - 1, labels[start].clone()));
-                } else {
-                    short += 1;
-                }
-            }
-            start = i;
-        }
-    }
-    (out, short)
-}
-
-/// Reads a `recording,person` CSV.
-pub fn read_persons(path: &Path) -> Result<BTreeMap<String, String>> {
-    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-    let mut out = BTreeMap::new();
-    for (n, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') || (n == 0 && line.eq_ignore_ascii_case("recording,person")) {
-            continue;
-        }
-        let (r, p) = line.split_once(',').ok_or_else(|| parse_error(path, format!("line {}", n + 1), "expected `recording,person`"))?;
-        let (r, p) = (r.trim(), p.trim());
-        if r.is_empty() || p.is_empty() {
-            return Err(parse_error(path, format!("line {}", n + 1), "empty recording or person"));
-        }
-        out.insert(r.to_string(), p.to_string());
-    }
-    Ok(out)
-}
-
 /// Reads one recording file (`.npy` or a table) into the layout's view.
 pub fn read_recording(path: &Path, opts: &ArraysOptions) -> Result<Sequence> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
@@ -354,126 +286,22 @@ fn describe_unit(unit: Unit, world: bool) -> String {
     }
 }
 
-fn is_recording(p: &Path) -> bool {
-    p.extension().is_some_and(|x| x == "npy" || x == "csv")
-}
-
 /// Imports every `<recording>.npy` / `.csv` under `input`, streaming each clip to `sink`.
 pub fn import_into(input: &Path, opts: &ArraysOptions, sink: &mut dyn ClipSink) -> Result<Parsed> {
     if opts.layout.layout().kind != LayoutKind::Body {
         return Err(DataError::Import(format!("layout {} is a hand layout; the arrays are a body view", opts.layout)));
     }
-    let side_files: BTreeSet<PathBuf> = [&opts.segments, &opts.persons].into_iter().flatten().filter_map(|p| p.canonicalize().ok()).collect();
-    let files: Vec<PathBuf> = walk(input, &is_recording)?
-        .into_iter()
-        .filter(|p| !p.canonicalize().is_ok_and(|c| side_files.contains(&c)))
-        .collect();
-    if files.is_empty() {
-        return Err(parse_error(input, "directory", "no <recording>.npy or <recording>.csv file found"));
-    }
-    let mut by_name: BTreeMap<String, PathBuf> = BTreeMap::new();
-    for f in &files {
-        let stem = f.file_stem().and_then(|s| s.to_str()).unwrap_or_default().to_string();
-        if let Some(prev) = by_name.insert(stem.clone(), f.clone()) {
-            return Err(parse_error(f, "file name", format!("recording {stem:?} also in {}", prev.display())));
-        }
-    }
-    let persons = opts.persons.as_deref().map(read_persons).transpose()?;
-    let mut specs: Option<BTreeMap<String, Vec<ClipSpec>>> = None;
-    if let Some(seg) = &opts.segments {
-        let bytes = std::fs::read(seg).map_err(|e| DataError::io(seg, e))?;
-        let mut map: BTreeMap<String, Vec<ClipSpec>> = BTreeMap::new();
-        for s in parse_clip_list_with(seg, &bytes, false)? {
-            if !by_name.contains_key(&s.recording) {
-                return Err(parse_error(seg, format!("line {}", s.line), format!("recording {:?} has no .npy or .csv file in {}", s.recording, input.display())));
-            }
-            map.entry(s.recording.clone()).or_default().push(s);
-        }
-        specs = Some(map);
-    }
     let key = ViewKey::new(Part::Body, opts.unit.space(opts.world).dims());
-    let (mut errors, mut labels_seen, mut short, mut no_clips) = (Vec::new(), BTreeSet::new(), 0usize, 0usize);
-    let mut names: Vec<&String> = by_name.keys().collect();
-    names.sort_by_key(|n| natural_key(n));
-    for rec in names {
-        let path = &by_name[rec];
-        type Cut = (usize, usize, String, Option<String>);
-        let mut read = || -> Result<(Sequence, Vec<Cut>)> {
-            let seq = read_recording(path, opts)?;
-            let cuts = match &specs {
-                Some(map) => {
-                    let seg = opts.segments.as_deref().expect("specs come from --segments");
-                    let mut v = Vec::new();
-                    for s in map.get(rec).map(Vec::as_slice).unwrap_or_default() {
-                        if s.end >= seq.frames() {
-                            return Err(parse_error(seg, format!("line {}", s.line), format!("frames {}..={} lie outside recording {rec} ({} frames)", s.start, s.end, seq.frames())));
-                        }
-                        v.push((s.start, s.end, s.label.clone(), (!s.person.is_empty()).then(|| s.person.clone())));
-                    }
-                    v
-                }
-                None => {
-                    let dir = opts.labels.as_deref().unwrap_or_else(|| path.parent().unwrap_or(input));
-                    let lp = dir.join(format!("{rec}.txt"));
-                    let text = std::fs::read_to_string(&lp).map_err(|e| DataError::io(&lp, e))?;
-                    let labels = parse_frame_labels(&lp, &text, seq.frames(), path)?;
-                    let (segs, s) = segments(&labels, opts.min_frames, &opts.background);
-                    short += s;
-                    segs.into_iter().map(|(a, b, l)| (a, b, l, None)).collect()
-                }
-            };
-            Ok((seq, cuts))
-        };
-        let (seq, cuts) = match read() {
-            Ok(r) => r,
-            Err(e) => {
-                errors.push(Skipped { path: path.clone(), reason: e.to_string() });
-                continue;
-            }
-        };
-        if cuts.is_empty() {
-            no_clips += 1;
-        }
-        for (a, b, label, person) in cuts {
-            let clip = seq.slice(a, b + 1).map_err(|e| parse_error(path, format!("frames {a}..={b}"), e))?;
-            let person = persons.as_ref().and_then(|m| m.get(rec).cloned()).or(person).unwrap_or_else(|| rec.clone());
-            labels_seen.insert(label.clone());
-            sink.push(RawClip {
-                id: format!("{rec}_{a}-{b}"),
-                label,
-                person: Some(person),
-                source: format!("{} frames {a}..={b}", path.display()),
-                origin: Some(Origin { recording: rec.clone(), start: a }),
-                views: BTreeMap::from([(key, clip)]),
-            })?;
-        }
-    }
-    if let Some(m) = &persons {
-        if let Some(r) = by_name.keys().find(|r| !m.contains_key(*r)) {
-            let p = opts.persons.as_deref().expect("persons come from --persons");
-            return Err(parse_error(p, "recordings", format!("recording {r:?} has no person")));
-        }
-    }
-    let mut classes: Vec<String> = labels_seen.into_iter().collect();
-    classes.sort_by_key(|c| natural_key(c));
-    let labelled = match &opts.segments {
-        Some(s) => format!("segments {}", s.display()),
-        None => format!("per-frame labels (clips of at least {} frames; {short} shorter runs dropped)", opts.min_frames.max(1)),
-    };
+    let mut read = |path: &Path| -> Result<BTreeMap<ViewKey, Sequence>> { Ok(BTreeMap::from([(key, read_recording(path, opts)?)])) };
+    let done = import_labelled(input, &opts.labelling, &["npy", "csv"], &mut read, sink)?;
     Ok(Parsed {
         name: input.file_name().and_then(|n| n.to_str()).unwrap_or("arrays").to_string(),
-        description: format!(
-            "array recordings ({} layout, axes {}, {}), {labelled}{}",
-            opts.layout,
-            opts.axes,
-            describe_unit(opts.unit, opts.world),
-            if no_clips > 0 { format!("; {no_clips} recording(s) without a clip") } else { String::new() }
-        ),
+        description: format!("array recordings ({} layout, axes {}, {}), {}", opts.layout, opts.axes, describe_unit(opts.unit, opts.world), done.note),
         fps: opts.fps,
-        classes,
+        classes: done.classes,
         clips: Vec::new(),
         split: SplitRule::PersonRandom,
-        errors,
+        errors: done.errors,
     })
 }
 

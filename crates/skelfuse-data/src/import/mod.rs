@@ -11,9 +11,11 @@
 
 pub mod arrays;
 pub mod azure;
+pub mod bvh;
 pub mod clip_list;
 pub mod hands;
 pub mod ikea;
+pub mod labelled;
 pub mod mediapipe_npy;
 pub mod ntu;
 pub mod openpose;

@@ -1,6 +1,6 @@
 //! `skelfuse import`: recordings in one of the field's formats into a dataset directory.
 
-use crate::cli::{ImportArgs, ImportFormat, ProtocolArg, SpaceArg, UnitArg};
+use crate::cli::{BvhUnitArg, ImportArgs, ImportFormat, ProtocolArg, SpaceArg, UnitArg};
 use anyhow::{bail, Result};
 use skelfuse_data::import::{self, ClipSink, ImportOptions};
 use skelfuse_data::summary::summarize;
@@ -18,7 +18,7 @@ pub fn run(a: ImportArgs) -> Result<()> {
     eprintln!("reading {} as {}", c.input.display(), f.name());
     let classes = c.classes.clone();
     // Formats whose class list comes from the files take --classes afterwards.
-    let relabel = matches!(f, ImportFormat::MsrAction3d(_) | ImportFormat::MediapipeNpy(_) | ImportFormat::Sfinge3d(_) | ImportFormat::Ntu(_) | ImportFormat::Arrays(_));
+    let relabel = matches!(f, ImportFormat::MsrAction3d(_) | ImportFormat::MediapipeNpy(_) | ImportFormat::Sfinge3d(_) | ImportFormat::Ntu(_) | ImportFormat::Arrays(_) | ImportFormat::Bvh(_));
     let arrays = match f {
         ImportFormat::Arrays(o) => Some(arrays_options(o)?),
         _ => None,
@@ -62,6 +62,16 @@ pub fn run(a: ImportArgs) -> Result<()> {
                 import::pyskl::import_into(&input, &opts, sink)
             }
             ImportFormat::Arrays(_) => import::arrays::import_into(&input, arrays.as_ref().expect("built above"), sink),
+            ImportFormat::Bvh(o) => {
+                let unit = match o.unit {
+                    BvhUnitArg::Cm => import::bvh::BvhUnit::Cm,
+                    BvhUnitArg::Mm => import::bvh::BvhUnit::Mm,
+                    BvhUnitArg::M => import::bvh::BvhUnit::M,
+                    BvhUnitArg::Inch => import::bvh::BvhUnit::Inch,
+                };
+                let opts = import::bvh::BvhOptions { body: o.layout, left_hand: o.left_hand_layout, right_hand: o.right_hand_layout, unit, labelling: o.labelling.labelling() };
+                import::bvh::import_into(&input, &opts, sink)
+            }
         }
     };
     let opts = ImportOptions { skip_bad: c.skip_bad, split_file: c.split_file.clone(), seed: c.seed, val_fraction: c.val_fraction, ..ImportOptions::default() };
@@ -106,11 +116,7 @@ fn arrays_options(o: &crate::cli::ArraysArgs) -> Result<import::arrays::ArraysOp
         axes: o.array_axes,
         unit,
         world: o.space == SpaceArg::World,
-        labels: o.labels.clone(),
-        segments: o.segments.clone(),
-        persons: o.persons.clone(),
-        min_frames: o.min_frames,
-        background: o.background.clone(),
+        labelling: o.labelling.labelling(),
         fps: o.fps,
     })
 }

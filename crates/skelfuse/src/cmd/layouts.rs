@@ -24,6 +24,6 @@ pub fn run(a: LayoutsArgs) -> Result<()> {
         println!("{:20} {:5} {:>6}  {wrists}", id.as_str(), kind, l.num_joints());
     }
     println!("\n`skelfuse layouts --show NAME > my.toml` writes one as a layout file to edit;");
-    println!("`--layout my.toml` uses it (import arrays, import pyskl).");
+    println!("`--layout my.toml` uses it (import arrays, import bvh, import pyskl).");
     Ok(())
 }
