@@ -257,10 +257,7 @@ fn bad_recordings_are_refused_naming_the_file_and_place() {
     let dir = temp("bad");
     let opts = options(Axes::CjT);
     // Joint count not the layout's.
-    let mut data = Vec::new();
-    for _ in 0..(3 * 4 * 10) {
-        data.push(1.0);
-    }
+    let data = vec![1.0; 3 * 4 * 10];
     std::fs::write(dir.join("joints.npy"), npy("<f8", true, &[12, 10], &f64s(&data))).unwrap();
     std::fs::write(dir.join("joints.txt"), "a\n".repeat(10)).unwrap();
     // Labels of another length.

@@ -109,8 +109,8 @@ impl Array {
                 off = off * self.shape[k] + idx[k];
             }
         } else {
-            for k in 0..idx.len() {
-                off = off * self.shape[k] + idx[k];
+            for (i, n) in idx.iter().zip(&self.shape) {
+                off = off * n + i;
             }
         }
         self.values[off]
@@ -205,13 +205,13 @@ pub fn frames_of(path: &Path, a: &Array, axes: Axes, joints: usize, layout: Layo
             (s[0], s[2])
         }
         (Axes::Tjc, 2) => {
-            if s[1] % joints != 0 {
+            if !s[1].is_multiple_of(joints) {
                 return Err(bad(format!("{} columns is not a multiple of layout {layout}'s {joints} joints", s[1])));
             }
             (s[0], s[1] / joints)
         }
         (Axes::CjT | Axes::JcT, 2) => {
-            if s[0] % joints != 0 {
+            if !s[0].is_multiple_of(joints) {
                 return Err(bad(format!("{} rows is not a multiple of layout {layout}'s {joints} joints", s[0])));
             }
             (s[1], s[0] / joints)
