@@ -204,6 +204,10 @@ pub struct Normalization {
     /// The split the statistics were fitted on.
     pub fitted_on: String,
     pub stats: BTreeMap<Selection, NormStats>,
+    /// Selections that could not be fitted, and why (hands with no present joint in the split
+    /// fitted on): an encoding with them is refused with this reason.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub unfitted: BTreeMap<Selection, String>,
 }
 
 /// The manifest, `manifest.json`.
@@ -497,7 +501,7 @@ impl Dataset {
         if train.is_empty() {
             return Err(DataError::Selection(format!("no clip in split {on:?} to fit normalization on")));
         }
-        let mut stats = BTreeMap::new();
+        let (mut stats, mut unfitted) = (BTreeMap::new(), BTreeMap::new());
         for sel in self.selections() {
             let (mut body, mut hands) = (StatsAccumulator::default(), StatsAccumulator::default());
             let body_err = |e| DataError::Core { context: format!("fitting {sel} body statistics"), source: e };
@@ -512,18 +516,28 @@ impl Dataset {
             let body = body.finish(mode).map_err(body_err)?;
             let hands = match sel.hand_dims {
                 None => None,
-                Some(_) => Some(hands.finish(mode).map_err(hand_err)?),
+                Some(d) => match hands.finish(mode) {
+                    Ok(h) => Some(h),
+                    Err(skelfuse_core::CoreError::Empty(_)) => {
+                        unfitted.insert(sel, format!("no clip of split {on:?} has a present joint in its left_hand_{d}d or right_hand_{d}d view"));
+                        continue;
+                    }
+                    Err(e) => return Err(hand_err(e)),
+                },
             };
             stats.insert(sel, NormStats { body, hands });
         }
-        self.manifest.normalization = Some(Normalization { mode, fitted_on: on.to_string(), stats });
+        self.manifest.normalization = Some(Normalization { mode, fitted_on: on.to_string(), stats, unfitted });
         Ok(())
     }
 
     /// The stored statistics for `sel`.
     pub fn stats(&self, sel: Selection) -> Result<&NormStats> {
         let n = self.manifest.normalization.as_ref().ok_or_else(|| DataError::Selection("normalization statistics have not been fitted for this dataset".into()))?;
-        n.stats.get(&sel).ok_or_else(|| DataError::Selection(format!("no normalization statistics for {sel}")))
+        n.stats.get(&sel).ok_or_else(|| match n.unfitted.get(&sel) {
+            Some(why) => DataError::Selection(format!("no normalization statistics for {sel}: {why}; use an encoding without hands (fusion body) or a split with hands in training")),
+            None => DataError::Selection(format!("no normalization statistics for {sel}")),
+        })
     }
 }
 

@@ -123,8 +123,9 @@ impl MappedStore {
         let (k, locs) = &self.clips[i];
         let shard = &self.shards[*k];
         let mut out = BTreeMap::new();
-        for (key, loc) in locs.iter().filter(|(k, _)| wanted(k)) {
-            let view = &views[key];
+        // Only the views in `views` (a dataset being rewritten without some views has more in
+        // its shards).
+        for (key, loc, view) in locs.iter().filter(|(k, _)| wanted(k)).filter_map(|(k, l)| views.get(k).map(|v| (k, l, v))) {
             let coords = f32s(&shard.map[loc.coords.0..loc.coords.1]);
             let conf = f32s(&shard.map[loc.conf.0..loc.conf.1]);
             let seq = Sequence::new(view.layout, view.space, info.frames, coords, conf)

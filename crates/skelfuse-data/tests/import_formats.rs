@@ -328,3 +328,34 @@ proptest! {
         let _ = hands::attach_bytes(&mut parsed, p, &bytes);
     }
 }
+
+/// Hands present in some recordings only: the hand views stay; a hand encoding is refused
+/// where the training split has none, naming the views and the split.
+#[test]
+fn hands_missing_from_the_training_split_refuse_a_hand_encoding_only() {
+    let d = temp("op-partial-hands");
+    let mut list = String::new();
+    for (r, hands) in [("r1", true), ("r2", false), ("r3", false), ("r4", false)] {
+        for t in 0..12 {
+            let mut frame = openpose_frame(t, true);
+            if !hands {
+                frame["people"][1]["hand_left_keypoints_2d"] = json!([]);
+                frame["people"][1]["hand_right_keypoints_2d"] = json!([]);
+            }
+            let f = d.join("in").join(r).join(format!("{r}_{t:012}_keypoints.json"));
+            std::fs::create_dir_all(f.parent().unwrap()).unwrap();
+            std::fs::write(f, frame.to_string()).unwrap();
+        }
+        list += &format!("{r},0,5,wave,person_{r}\n{r},6,11,point,person_{r}\n");
+    }
+    std::fs::write(d.join("clips.csv"), list).unwrap();
+    std::fs::write(d.join("split.csv"), "person_r1,test\nperson_r2,train\nperson_r3,train\nperson_r4,val\n").unwrap();
+    let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720) };
+    let imported = finish(openpose::import(&d.join("in"), &opts).unwrap(), &ImportOptions { split_file: Some(d.join("split.csv")), ..ImportOptions::default() }).unwrap();
+    assert!(imported.absent_views.is_empty());
+    let ds = &imported.dataset;
+    assert_eq!(ds.manifest.views.len(), 3, "hands in some recordings keep their views");
+    assert!(ds.stats("body2d".parse().unwrap()).is_ok());
+    let err = ds.stats("body2d+hands2d".parse().unwrap()).unwrap_err().to_string();
+    assert!(err.contains("body2d+hands2d") && err.contains("split \"train\"") && err.contains("left_hand_2d"), "{err}");
+}

@@ -122,6 +122,9 @@ pub struct Imported {
     pub skipped: Vec<Skipped>,
     /// How the split was made, for the user.
     pub split_note: String,
+    /// Views the format has but no clip fills (no present joint anywhere: OpenPose run without
+    /// `--hand`), left out of the dataset.
+    pub absent_views: Vec<ViewKey>,
 }
 
 /// An error at a place in a file.
@@ -202,19 +205,42 @@ pub fn finish(parsed: Parsed, opts: &ImportOptions) -> Result<Imported> {
         finish_clips(name, description, fps, classes, clips, split, opts)
     })();
     match built {
-        Ok((dataset, split_note)) => Ok(Imported { dataset, skipped, split_note }),
+        Ok((dataset, split_note, absent_views)) => Ok(Imported { dataset, skipped, split_note, absent_views }),
         Err(e) => Err(with_skipped(e, &skipped)),
     }
 }
 
-fn finish_clips(name: String, description: String, fps: f32, classes: Vec<String>, clips: Vec<RawClip>, split: SplitRule, opts: &ImportOptions) -> Result<(Dataset, String)> {
+/// The views of `clip` with at least one present joint.
+fn present_views(clip: &RawClip) -> impl Iterator<Item = ViewKey> + '_ {
+    clip.views.iter().filter(|(_, s)| s.conf().iter().any(|&c| c > 0.0)).map(|(k, _)| *k)
+}
+
+/// Removes from `views` the hand views no clip fills (`present` holds those some clip fills);
+/// returns the removed keys. A body view no clip fills is an error.
+fn drop_absent_views(views: &mut BTreeMap<ViewKey, ViewInfo>, present: &BTreeSet<ViewKey>) -> Result<Vec<ViewKey>> {
+    let absent: Vec<ViewKey> = views.keys().filter(|k| !present.contains(k)).copied().collect();
+    if let Some(b) = absent.iter().find(|k| k.part == skelfuse_core::Part::Body) {
+        return Err(DataError::Import(format!("no clip has a present joint in its {b} view (every joint missing or zero)")));
+    }
+    for k in &absent {
+        views.remove(k);
+    }
+    Ok(absent)
+}
+
+fn finish_clips(name: String, description: String, fps: f32, classes: Vec<String>, mut clips: Vec<RawClip>, split: SplitRule, opts: &ImportOptions) -> Result<(Dataset, String, Vec<ViewKey>)> {
     // Views must agree across clips.
-    let views: BTreeMap<ViewKey, ViewInfo> = views_of(&clips[0]);
+    let mut views: BTreeMap<ViewKey, ViewInfo> = views_of(&clips[0]);
     for c in &clips {
         let these = views_of(c);
         if these != views {
             return Err(DataError::Import(format!("{}: its views ({}) differ from the first clip's ({}: {})", c.source, describe_views(&these), clips[0].source, describe_views(&views))));
         }
+    }
+    let present: BTreeSet<ViewKey> = clips.iter().flat_map(present_views).collect();
+    let absent = drop_absent_views(&mut views, &present)?;
+    for c in &mut clips {
+        c.views.retain(|k, _| views.contains_key(k));
     }
     let frames: Vec<usize> = clips.iter().map(|c| c.views.values().next().map(|v| v.frames()).unwrap_or(0)).collect();
     let (assign, note) = plan_splits(&clips, &classes, split, opts)?;
@@ -223,7 +249,7 @@ fn finish_clips(name: String, description: String, fps: f32, classes: Vec<String
     let manifest = new_manifest(name, description, fps, classes, persons, views, infos);
     let mut dataset = Dataset::new(manifest, data)?;
     dataset.fit_normalization(NormMode::PerChannel, "train")?;
-    Ok((dataset, note))
+    Ok((dataset, note, absent))
 }
 
 /// `body_2d coco_17 (image_pixels), ...`: each view with its layout and coordinate space.
@@ -443,13 +469,15 @@ pub struct ShardSink {
     frames: Vec<usize>,
     /// Clips the hand attacher skipped.
     errors: Vec<Skipped>,
+    /// Views some written clip fills (has a present joint in).
+    present: BTreeSet<ViewKey>,
     progress: Option<Box<dyn FnMut(usize)>>,
 }
 
 impl ShardSink {
     /// A sink writing shards of at most `shard_bytes` into `dir` (which must exist).
     pub fn new(dir: &Path, shard_bytes: u64, hands: Option<hands::HandAttacher>) -> Self {
-        Self { dir: dir.to_path_buf(), shard_bytes, hands, writer: None, views: None, clips: Vec::new(), frames: Vec::new(), errors: Vec::new(), progress: None }
+        Self { dir: dir.to_path_buf(), shard_bytes, hands, writer: None, views: None, clips: Vec::new(), frames: Vec::new(), errors: Vec::new(), present: BTreeSet::new(), progress: None }
     }
 
     /// Calls `f` with the number of clips written after each clip.
@@ -489,6 +517,7 @@ impl ClipSink for ShardSink {
             Some(_) => {}
         }
         let frames = clip.views.values().next().map(|v| v.frames()).unwrap_or(0);
+        self.present.extend(present_views(&clip));
         let RawClip { id, label, person, source, origin, views } = clip;
         let info = ClipInfo { id: id.clone(), label: 0, person: String::new(), split: String::new(), frames, source: source.clone(), recording: None, start_frame: None };
         self.writer.as_mut().expect("made with the first clip").push(&info, &ClipData { views })?;
@@ -525,7 +554,7 @@ pub fn import_streaming(
         let mut sink = ShardSink::new(&tmp, opts.shard_bytes, hands);
         sink.progress = progress;
         let mut parsed = parse(&mut sink)?;
-        let ShardSink { writer, views, clips, frames, errors, .. } = sink;
+        let ShardSink { writer, views, clips, frames, errors, present, .. } = sink;
         parsed.clips = clips;
         parsed.errors.extend(errors);
         if let Some(path) = relabel {
@@ -539,6 +568,8 @@ pub fn import_streaming(
         let (Some(writer), Some((views, _))) = (writer, views) else {
             return Err(DataError::Import("no clip could be imported".into()));
         };
+        let mut kept = views.clone();
+        let absent = drop_absent_views(&mut kept, &present)?;
         let (assign, note) = plan_splits(&clips, &classes, split, opts)?;
         let (infos, persons) = clip_infos(&clips, &classes, assign, &frames);
         drop(clips);
@@ -550,18 +581,24 @@ pub fn import_streaming(
         let write = |m: &Manifest| skelfuse_core::io::write_atomic(&mpath, serde_json::to_string_pretty(m).expect("manifest serializes").as_bytes()).map_err(|e| DataError::io(&mpath, e));
         write(&manifest)?;
         let mut dataset = Dataset::open(&tmp)?;
+        if !absent.is_empty() {
+            // Rewrite the shards without the views no clip fills (rare: one more pass).
+            dataset.manifest.views = kept;
+            dataset.save_sharded(&tmp, true, opts.shard_bytes)?;
+            dataset = Dataset::open(&tmp)?;
+        }
         dataset.fit_normalization(NormMode::PerChannel, "train")?;
         write(&dataset.manifest)?;
-        Ok(note)
+        Ok((note, absent))
         })();
         match placed {
-            Ok(note) => Ok((errors, note)),
+            Ok((note, absent)) => Ok((errors, note, absent)),
             Err(e) => Err(with_skipped(e, &errors)),
         }
     })();
     let placed = result.and_then(|r| place(&parent, &tmp, out).map(|()| r));
     match placed {
-        Ok((skipped, split_note)) => Ok(Imported { dataset: Dataset::open(out)?, skipped, split_note }),
+        Ok((skipped, split_note, absent_views)) => Ok(Imported { dataset: Dataset::open(out)?, skipped, split_note, absent_views }),
         Err(e) => {
             let _ = std::fs::remove_dir_all(&tmp);
             Err(e)

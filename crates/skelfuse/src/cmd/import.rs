@@ -86,6 +86,10 @@ pub fn run(a: ImportArgs) -> Result<()> {
     let s = summarize(&imported.dataset);
     println!("imported {} clips, {} classes, {} persons into {} in {:.1}s", s.clips, s.classes.len(), s.persons.len(), c.out.display(), t0.elapsed().as_secs_f64());
     println!("split: {}", imported.split_note);
+    if !imported.absent_views.is_empty() {
+        let names: Vec<String> = imported.absent_views.iter().map(|k| k.to_string()).collect();
+        println!("left out (no present joint in any clip): {}", names.join(", "));
+    }
     for (split, persons) in &s.splits {
         println!("  {split:5} {:5} clips  persons {}", s.split_clips[split], persons.join(" "));
     }
