@@ -45,6 +45,8 @@ pub enum LayoutId {
     Coco17,
     /// OpenPose BODY_25.
     OpenPoseBody25,
+    /// OpenPose BODY_25 without the six foot joints (IKEA ASM's published OpenPose poses).
+    OpenPoseBody19,
     /// OpenPose COCO-18.
     OpenPoseCoco18,
     /// MediaPipe Hand, 21 landmarks.
@@ -79,10 +81,11 @@ pub struct Layout {
 
 impl LayoutId {
     /// The built-in layouts.
-    pub const ALL: [LayoutId; 9] = [
+    pub const ALL: [LayoutId; 10] = [
         LayoutId::AzureKinect32,
         LayoutId::Coco17,
         LayoutId::OpenPoseBody25,
+        LayoutId::OpenPoseBody19,
         LayoutId::OpenPoseCoco18,
         LayoutId::MediaPipeHand21,
         LayoutId::MediaPipePose33,
@@ -104,6 +107,7 @@ impl LayoutId {
             LayoutId::AzureKinect32 => "azure_kinect_32",
             LayoutId::Coco17 => "coco_17",
             LayoutId::OpenPoseBody25 => "openpose_body_25",
+            LayoutId::OpenPoseBody19 => "openpose_body_19",
             LayoutId::OpenPoseCoco18 => "openpose_coco_18",
             LayoutId::MediaPipeHand21 => "mediapipe_hand_21",
             LayoutId::MediaPipePose33 => "mediapipe_pose_33",
@@ -119,6 +123,7 @@ impl LayoutId {
             LayoutId::AzureKinect32 => &AZURE_KINECT_32,
             LayoutId::Coco17 => &COCO_17,
             LayoutId::OpenPoseBody25 => &OPENPOSE_BODY_25,
+            LayoutId::OpenPoseBody19 => &OPENPOSE_BODY_19,
             LayoutId::OpenPoseCoco18 => &OPENPOSE_COCO_18,
             LayoutId::MediaPipeHand21 => &MEDIAPIPE_HAND_21,
             LayoutId::MediaPipePose33 => &MEDIAPIPE_POSE_33,
@@ -437,6 +442,37 @@ static OPENPOSE_BODY_25: Layout = Layout {
     hand_wrist: None,
 };
 
+/// BODY_25's first 19 joints (nose .. left_ear): IKEA ASM's OpenPose predictions, which leave
+/// out the six foot joints. Same tree as BODY_25.
+static OPENPOSE_BODY_19: Layout = Layout {
+    id: LayoutId::OpenPoseBody19,
+    name: LayoutId::OpenPoseBody19.builtin_name(),
+    kind: LayoutKind::Body,
+    joints: &[
+        ("nose", p(1)),
+        ("neck", None),
+        ("right_shoulder", p(1)),
+        ("right_elbow", p(2)),
+        ("right_wrist", p(3)),
+        ("left_shoulder", p(1)),
+        ("left_elbow", p(5)),
+        ("left_wrist", p(6)),
+        ("mid_hip", p(1)),
+        ("right_hip", p(8)),
+        ("right_knee", p(9)),
+        ("right_ankle", p(10)),
+        ("left_hip", p(8)),
+        ("left_knee", p(12)),
+        ("left_ankle", p(13)),
+        ("right_eye", p(0)),
+        ("left_eye", p(0)),
+        ("right_ear", p(15)),
+        ("left_ear", p(16)),
+    ],
+    wrists: Some((7, 4)),
+    hand_wrist: None,
+};
+
 /// OpenPose COCO-18, tree of OpenPose's own pose pairs, rooted at the neck.
 static OPENPOSE_COCO_18: Layout = Layout {
     id: LayoutId::OpenPoseCoco18,
@@ -651,7 +687,7 @@ mod tests {
 
     #[test]
     fn joint_counts_match_the_formats() {
-        let expected = [32, 17, 25, 18, 21, 33, 25, 20, 20];
+        let expected = [32, 17, 25, 19, 18, 21, 33, 25, 20, 20];
         for (id, n) in LayoutId::ALL.iter().zip(expected) {
             assert_eq!(id.num_joints(), n, "{id}");
         }

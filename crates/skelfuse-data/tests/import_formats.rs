@@ -316,7 +316,8 @@ proptest! {
         let p = Path::new("fuzz");
         let _ = azure::parse_recording(p, &bytes);
         let _ = openpose::parse_frame(p, &bytes);
-        let _ = ikea::parse_frame(p, &bytes);
+        let _ = ikea::parse_frame(p, &bytes, true);
+        let _ = ikea::parse_frame(p, &bytes, false);
         let _ = ntu::parse_text(p, &String::from_utf8_lossy(&bytes));
         let _ = ntu::parse_text(p, &near);
         let _ = skelfuse_data::import::clip_list::parse_clip_list(p, &bytes);
@@ -358,4 +359,33 @@ fn hands_missing_from_the_training_split_refuse_a_hand_encoding_only() {
     assert!(ds.stats("body2d".parse().unwrap()).is_ok());
     let err = ds.stats("body2d+hands2d".parse().unwrap()).unwrap_err().to_string();
     assert!(err.contains("body2d+hands2d") && err.contains("split \"train\"") && err.contains("left_hand_2d"), "{err}");
+}
+
+/// IKEA ASM's published OpenPose poses have 19 joints (BODY_25 without the feet); their scores
+/// are confidences, kept as they are.
+#[test]
+fn ikea_asm_openpose_19_joint_poses_import_as_openpose_body_19() {
+    let d = temp("ikea-op19");
+    let scans = [("Lack_Table/0001_env1", "training"), ("Lack_Table/0002_env4", "testing"), ("Kallax/0003_env2", "training")];
+    for (scan, _) in scans {
+        let dir = d.join(scan).join("dev3/predictions/pose2d/openpose");
+        std::fs::create_dir_all(&dir).unwrap();
+        for t in 0..20 {
+            let kp: Vec<f32> = (0..19).flat_map(|j| [800.0 + 10.0 * j as f32, 300.0 + 20.0 * j as f32 + t as f32, if j == 3 { 0.0 } else { 0.6 }]).collect();
+            let people = json!([{"person_id": 0, "pose_keypoints_2d": kp}]);
+            std::fs::write(dir.join(format!("scan_video_{t:012}_keypoints.json")), json!({"format": "ikea", "people": people}).to_string()).unwrap();
+        }
+    }
+    let db: serde_json::Map<String, serde_json::Value> = scans
+        .iter()
+        .map(|(scan, subset)| ((*scan).to_string(), json!({"subset": subset, "annotation": [{"label": "pick up leg", "segment": [0, 9]}, {"label": "NA", "segment": [10, 19]}]})))
+        .collect();
+    std::fs::write(d.join("gt_segments.json"), json!({"version": "1.0", "database": db}).to_string()).unwrap();
+    let opts = ikea::IkeaOptions { method: "openpose".into(), ..ikea::IkeaOptions::default() };
+    let imported = finish(ikea::import(&d, &opts).unwrap(), &ImportOptions::default()).unwrap();
+    let s = summarize(&imported.dataset);
+    assert_eq!(s.layouts["body"], "openpose_body_19");
+    let c = imported.dataset.clip(0, "body2d".parse().unwrap()).unwrap();
+    assert_eq!(c.body.joint(2, 18), &[980.0, 662.0]);
+    assert_eq!(&c.body.conf()[..5], &[0.6, 0.6, 0.6, 0.0, 0.6], "OpenPose scores stay confidences; 0 is missing");
 }

@@ -58,3 +58,29 @@ fn openpose_body25_without_hands_imports_body_only() {
     assert_eq!(clip.body.frames(), 50);
     assert!(clip.left_hand.is_none() && clip.right_hand.is_none());
 }
+
+#[test]
+fn ikea_asm_keypoint_rcnn_scores_become_logistic_confidences() {
+    use skelfuse_data::import::ikea;
+    let Some(real) = real() else { return };
+    let root = real.join("ikea_asm");
+    let parsed = ikea::import(&root, &ikea::IkeaOptions::default()).unwrap();
+    // Only one scan's frames 0-60 are here: its first segment (NA, 0..=60) imports; the other
+    // scans are missing and reported, as are the segments past frame 60.
+    let scan = "Kallax_Shelf_Drawer/0001_black_table_02_01_2019_08_16_14_00";
+    assert_eq!(parsed.clips.len(), 1, "{:?}", parsed.clips.iter().map(|c| &c.id).collect::<Vec<_>>());
+    assert_eq!(parsed.clips[0].id, format!("{scan}_0-60"));
+    assert!(parsed.errors.iter().any(|e| e.reason.contains("outside the scan's 61 frames")));
+    let body = &parsed.clips[0].views[&ViewKey::new(Part::Body, 2)];
+    assert_eq!(body.layout.as_str(), "coco_17");
+    let frame0: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root.join(scan).join("dev3/predictions/pose2d/keypoint_rcnn/scan_video_000000000000_keypoints.json")).unwrap()).unwrap();
+    let kp = frame0["people"][0]["pose_keypoints_2d"].as_array().unwrap();
+    for j in 0..17 {
+        let logit = kp[j * 3 + 2].as_f64().unwrap();
+        let want = 1.0 / (1.0 + (-logit).exp());
+        let got = body.conf()[j] as f64;
+        assert!((got - want).abs() < 1e-6, "joint {j}: logit {logit} -> {got}, expected {want}");
+        assert_eq!(body.joint(0, j), &[kp[j * 3].as_f64().unwrap() as f32, kp[j * 3 + 1].as_f64().unwrap() as f32][..]);
+    }
+    assert!(body.conf().iter().any(|&c| c < 0.999), "confidences are not all clamped to 1");
+}

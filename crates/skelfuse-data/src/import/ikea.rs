@@ -5,7 +5,12 @@
 //! `[start, end]` in frames, end inclusive).
 //!
 //! - Methods `keypoint_rcnn` and `keypoint_rcnn_ft` give COCO-17 (51 values); `openpose` gives
+//!   IKEA ASM's 19 joints (57 values: BODY_25 without the feet, [`LayoutId::OpenPoseBody19`]),
 //!   BODY_25 (75) or COCO-18 (54).
+//! - Scores: Keypoint R-CNN writes heatmap logits (about 5 to 23 in the published files), which
+//!   become confidences by the logistic function `1 / (1 + e^-s)`; a keypoint whose confidence
+//!   is below 0.5 (a negative logit) or whose `keypoint_visibility` is 0 is missing. OpenPose's
+//!   scores are confidences already (0 = missing).
 //! - Person, as the dataset's own code: of the people whose box area exceeds 20000 px², the
 //!   one whose box centre is nearest the image centre (960, 540); the box is the keypoints'
 //!   bounding box where a method writes none. Frames with no such person are missing.
@@ -68,10 +73,27 @@ struct Person {
     pose_keypoints_2d: Vec<f32>,
     #[serde(default)]
     boxes: Vec<f32>,
+    #[serde(default)]
+    keypoint_visibility: Vec<f32>,
 }
 
-/// The chosen person's keypoint triples in one frame file (empty: nobody qualifies).
-pub fn parse_frame(path: &Path, bytes: &[u8]) -> Result<Vec<f32>> {
+/// Whether `method` writes Keypoint R-CNN's logits as keypoint scores.
+pub fn scores_are_logits(method: &str) -> bool {
+    method.starts_with("keypoint_rcnn")
+}
+
+/// Keypoint R-CNN triples with logits -> triples with confidences (0 where missing).
+fn logits_to_confidences(v: &mut [f32], visibility: &[f32]) {
+    for (j, t) in v.chunks_exact_mut(3).enumerate() {
+        let c = 1.0 / (1.0 + (-t[2]).exp());
+        let visible = visibility.get(j).is_none_or(|&v| v != 0.0);
+        t[2] = if c >= 0.5 && visible { c } else { 0.0 };
+    }
+}
+
+/// The chosen person's keypoint triples in one frame file (empty: nobody qualifies); with
+/// `logits`, the scores are Keypoint R-CNN's logits and come back as confidences.
+pub fn parse_frame(path: &Path, bytes: &[u8], logits: bool) -> Result<Vec<f32>> {
     let f: FrameJson = serde_json::from_slice(bytes).map_err(|e| DataError::Json { path: path.to_path_buf(), source: e })?;
     let bbox = |p: &Person| -> Option<[f32; 4]> {
         if p.boxes.len() == 4 {
@@ -98,11 +120,16 @@ pub fn parse_frame(path: &Path, bytes: &[u8]) -> Result<Vec<f32>> {
             best = Some((d, p));
         }
     }
-    Ok(best.map(|(_, p)| p.pose_keypoints_2d.clone()).unwrap_or_default())
+    let Some((_, p)) = best else { return Ok(Vec::new()) };
+    let mut v = p.pose_keypoints_2d.clone();
+    if logits {
+        logits_to_confidences(&mut v, &p.keypoint_visibility);
+    }
+    Ok(v)
 }
 
 /// Reads one scan's frames into a body sequence indexed by frame number.
-pub fn read_scan(dir: &Path) -> Result<Sequence> {
+pub fn read_scan(dir: &Path, logits: bool) -> Result<Sequence> {
     let files = walk(dir, &|p| p.file_name().is_some_and(|n| n.to_string_lossy().ends_with("_keypoints.json")))?;
     let mut frames: BTreeMap<u64, PathBuf> = BTreeMap::new();
     for f in files {
@@ -118,14 +145,15 @@ pub fn read_scan(dir: &Path) -> Result<Sequence> {
     };
     let poses: BTreeMap<u64, (Vec<f32>, &PathBuf)> = frames
         .iter()
-        .map(|(n, p)| std::fs::read(p).map_err(|e| DataError::io(p, e)).and_then(|b| parse_frame(p, &b)).map(|v| (*n, (v, p))))
+        .map(|(n, p)| std::fs::read(p).map_err(|e| DataError::io(p, e)).and_then(|b| parse_frame(p, &b, logits)).map(|v| (*n, (v, p))))
         .collect::<Result<_>>()?;
     let len = poses.values().map(|(v, _)| v.len()).find(|&n| n > 0).unwrap_or(51);
     let layout = match len {
         51 => LayoutId::Coco17,
+        57 => LayoutId::OpenPoseBody19,
         75 => LayoutId::OpenPoseBody25,
         54 => LayoutId::OpenPoseCoco18,
-        n => return Err(parse_error(dir, "pose_keypoints_2d", format!("{n} values: not COCO-17 (51), BODY_25 (75) or COCO-18 (54)"))),
+        n => return Err(parse_error(dir, "pose_keypoints_2d", format!("{n} values: not COCO-17 (51), IKEA ASM's OpenPose 19 joints (57), BODY_25 (75) or COCO-18 (54)"))),
     };
     let (mut coords, mut conf) = (Vec::new(), Vec::new());
     for t in 0..=last {
@@ -163,7 +191,7 @@ pub fn import_into(input: &Path, opts: &IkeaOptions, sink: &mut dyn ClipSink) ->
             }
         };
         let dir = input.join(scan).join(&opts.camera).join("predictions/pose2d").join(&opts.method);
-        let seq = match read_scan(&dir) {
+        let seq = match read_scan(&dir, scores_are_logits(&opts.method)) {
             Ok(s) => s,
             Err(e) => {
                 errors.push(Skipped { path: dir.clone(), reason: e.to_string() });

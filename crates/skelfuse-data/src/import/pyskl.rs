@@ -43,6 +43,7 @@ fn layout_for(v: usize) -> Option<LayoutId> {
     Some(match v {
         17 => LayoutId::Coco17,
         18 => LayoutId::OpenPoseCoco18,
+        19 => LayoutId::OpenPoseBody19,
         20 => LayoutId::KinectV1_20,
         21 => LayoutId::MediaPipeHand21,
         25 => LayoutId::Ntu25,
