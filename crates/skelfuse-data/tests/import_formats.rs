@@ -3,6 +3,7 @@
 
 use proptest::prelude::*;
 use serde_json::json;
+use skelfuse_data::import::tracking::PersonRule;
 use skelfuse_data::import::{azure, finish, hands, ikea, ntu, openpose, ImportOptions};
 use skelfuse_data::summary::summarize;
 use std::path::{Path, PathBuf};
@@ -206,7 +207,7 @@ fn openpose_body25_and_coco18_with_hands() {
             list += &format!("{r},0,5,wave,person_{r}\n{r},6,11,point,person_{r}\n");
         }
         std::fs::write(d.join("clips.csv"), list).unwrap();
-        let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720) };
+        let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), person_rule: PersonRule::Confident };
         let imported = finish(openpose::import(&d.join("in"), &opts).unwrap(), &ImportOptions::default()).unwrap();
         let s = summarize(&imported.dataset);
         assert_eq!(s.clips, 6);
@@ -315,9 +316,9 @@ proptest! {
     fn parsers_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400), near in "([0-9 .\n-]{0,20}){0,40}") {
         let p = Path::new("fuzz");
         let _ = azure::parse_recording(p, &bytes);
-        let _ = openpose::parse_frame(p, &bytes);
-        let _ = ikea::parse_frame(p, &bytes, true);
-        let _ = ikea::parse_frame(p, &bytes, false);
+        let _ = openpose::parse_people(p, &bytes);
+        let _ = ikea::parse_people(p, &bytes, true);
+        let _ = ikea::parse_people(p, &bytes, false);
         let _ = ntu::parse_text(p, &String::from_utf8_lossy(&bytes));
         let _ = ntu::parse_text(p, &near);
         let _ = skelfuse_data::import::clip_list::parse_clip_list(p, &bytes);
@@ -351,7 +352,7 @@ fn hands_missing_from_the_training_split_refuse_a_hand_encoding_only() {
     }
     std::fs::write(d.join("clips.csv"), list).unwrap();
     std::fs::write(d.join("split.csv"), "person_r1,test\nperson_r2,train\nperson_r3,train\nperson_r4,val\n").unwrap();
-    let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720) };
+    let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), person_rule: PersonRule::Confident };
     let imported = finish(openpose::import(&d.join("in"), &opts).unwrap(), &ImportOptions { split_file: Some(d.join("split.csv")), ..ImportOptions::default() }).unwrap();
     assert!(imported.absent_views.is_empty());
     let ds = &imported.dataset;

@@ -35,7 +35,7 @@ fn badminton_clip_list(dir: &Path) -> PathBuf {
 fn openpose_body25_without_hands_imports_body_only() {
     let Some(real) = real() else { return };
     let dir = temp("op-nohands");
-    let opts = openpose::OpenPoseOptions { clip_list: badminton_clip_list(&dir), classes: None, image_size: (1280, 720) };
+    let opts = openpose::OpenPoseOptions { clip_list: badminton_clip_list(&dir), classes: None, image_size: (1280, 720), person_rule: skelfuse_data::import::tracking::PersonRule::Confident };
     let parsed = openpose::import(&real.join("openpose_body25_nohands"), &opts).unwrap();
     assert!(parsed.errors.is_empty(), "{:?}", parsed.errors);
     let imported = finish(parsed, &ImportOptions::default()).unwrap();
@@ -83,4 +83,38 @@ fn ikea_asm_keypoint_rcnn_scores_become_logistic_confidences() {
         assert_eq!(body.joint(0, j), &[kp[j * 3].as_f64().unwrap() as f32, kp[j * 3 + 1].as_f64().unwrap() as f32][..]);
     }
     assert!(body.conf().iter().any(|&c| c < 0.999), "confidences are not all clamped to 1");
+}
+
+/// The largest frame-to-frame move of joint `j` over consecutive frames where it is present.
+fn largest_step(seq: &skelfuse_core::Sequence, j: usize) -> (f32, usize) {
+    let (mut worst, mut gaps) = (0.0f32, 0);
+    for t in 1..seq.frames() {
+        if seq.is_present(t - 1, j) && seq.is_present(t, j) {
+            let (a, b) = (seq.joint(t - 1, j), seq.joint(t, j));
+            worst = worst.max(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt());
+        } else {
+            gaps += 1;
+        }
+    }
+    (worst, gaps)
+}
+
+#[test]
+fn openpose_follows_one_person_through_a_crowded_recording() {
+    use skelfuse_data::import::tracking::PersonRule;
+    let Some(real) = real() else { return };
+    let dir = temp("op-track");
+    let list = dir.join("clips.csv");
+    std::fs::write(&list, "badminton,0,149,rally,p0\nbadminton,150,299,rally,p1\n").unwrap();
+    for rule in [PersonRule::Confident, PersonRule::Central] {
+        let opts = openpose::OpenPoseOptions { clip_list: list.clone(), classes: None, image_size: (1280, 720), person_rule: rule };
+        let parsed = openpose::import(&real.join("openpose_body25_nohands"), &opts).unwrap();
+        for c in &parsed.clips {
+            let body = &c.views[&ViewKey::new(Part::Body, 2)];
+            let (step, gaps) = largest_step(body, 1);
+            eprintln!("{rule} {}: neck's largest step {step:.1} px, {gaps} frames without it", c.id);
+            assert!(step < 40.0, "{rule} {}: the followed neck jumps {step:.1} px between frames", c.id);
+            assert!(body.present_frames() > 100, "{rule} {}: followed in {} of 150 frames", c.id, body.present_frames());
+        }
+    }
 }

@@ -494,6 +494,10 @@ pub struct OpenPoseArgs {
     /// The image size WIDTHxHEIGHT the pixel coordinates refer to.
     #[arg(long, value_parser = image_size, default_value = "1920x1080")]
     pub image_size: (u32, u32),
+    /// How a clip's person is chosen in its first frame (then followed frame to frame):
+    /// confident (largest sum of keypoint scores) or central (the big box nearest the centre).
+    #[arg(long, default_value = "confident", value_parser = person_rule)]
+    pub person_rule: skelfuse_data::import::tracking::PersonRule,
     #[command(flatten)]
     pub hands: HandsAttach,
 }
@@ -511,6 +515,10 @@ pub struct IkeaArgs {
     /// gt_segments.json (default: INPUT/gt_segments.json).
     #[arg(long)]
     pub segments: Option<PathBuf>,
+    /// How a clip's person is chosen in its first frame (then followed frame to frame): central
+    /// (the dataset's rule: the box over 20000 px² nearest the image centre) or confident.
+    #[arg(long, default_value = "central", value_parser = person_rule)]
+    pub person_rule: skelfuse_data::import::tracking::PersonRule,
     #[command(flatten)]
     pub hands: HandsAttach,
 }
@@ -651,6 +659,10 @@ impl LabellingArgs {
             background: self.background.clone(),
         }
     }
+}
+
+fn person_rule(s: &str) -> Result<skelfuse_data::import::tracking::PersonRule, String> {
+    s.parse()
 }
 
 /// A `--layout` value: a built-in layout's name or a layout TOML file.

@@ -14,7 +14,7 @@
 //! {"rotation": [[r00, r01, r02], [..], [..]], "translation": [tx, ty, tz]}}`, the extrinsics
 //! optional, translation in millimetres.
 
-use super::clip_list::{classes, read_clip_list, stream_clips};
+use super::clip_list::{classes, cut_views, read_clip_list, stream_clips};
 use super::{parse_error, walk, Parsed, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
@@ -130,7 +130,7 @@ pub fn import_into(input: &Path, opts: &AzureOptions, sink: &mut dyn super::Clip
             Ok(views)
         });
         (path.clone(), r)
-    }, sink)?;
+    }, &|s, views| cut_views(&opts.clip_list, s, views), sink)?;
     Ok(Parsed {
         name: "azure-kinect".into(),
         description: "Azure Kinect Body Tracking 32-joint 3D bodies (mm) with a clip list".into(),

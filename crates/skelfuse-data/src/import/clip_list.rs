@@ -132,16 +132,23 @@ pub fn classes(classes: Option<&Path>, list: &Path, specs: &[ClipSpec]) -> Resul
 /// Views of one recording, or why they could not be read.
 pub type RecordingViews = Result<std::collections::BTreeMap<crate::dataset::ViewKey, Sequence>>;
 
-/// Cuts every listed clip, in list order, out of its recording's views and hands it to `sink`.
-/// A recording is read with `load` when its first clip comes and dropped after its last one,
-/// so memory holds one recording at a time where the list is grouped by recording. A recording
-/// that fails to load (or is missing) goes to `errors` once and its clips are skipped; a clip
-/// whose frames lie outside its recording goes to `errors`.
-pub fn stream_clips(
+/// The frames of clip `s` out of every view of a whole recording.
+pub fn cut_views(list: &Path, s: &ClipSpec, views: &std::collections::BTreeMap<crate::dataset::ViewKey, Sequence>) -> RecordingViews {
+    views.iter().map(|(k, seq)| s.cut(list, seq).map(|c| (*k, c))).collect()
+}
+
+/// Cuts every listed clip, in list order, out of its recording and hands it to `sink`. A
+/// recording is read with `load` when its first clip comes and dropped after its last one,
+/// so memory holds one recording at a time where the list is grouped by recording; `cut` makes
+/// a clip's views out of it ([`cut_views`] for whole-recording views). A recording that fails
+/// to load (or is missing) goes to `errors` once and its clips are skipped; a clip that cannot
+/// be cut (frames outside its recording) goes to `errors`.
+pub fn stream_clips<R>(
     list: &Path,
     specs: &[ClipSpec],
     errors: &mut Vec<super::Skipped>,
-    load: &dyn Fn(&ClipSpec) -> (std::path::PathBuf, RecordingViews),
+    load: &dyn Fn(&ClipSpec) -> (std::path::PathBuf, Result<R>),
+    cut: &dyn Fn(&ClipSpec, &R) -> RecordingViews,
     sink: &mut dyn super::ClipSink,
 ) -> Result<()> {
     let mut last_use = std::collections::BTreeMap::new();
@@ -149,7 +156,7 @@ pub fn stream_clips(
         last_use.insert(s.recording.as_str(), i);
     }
     // Recordings read and still needed.
-    let mut open: std::collections::BTreeMap<&str, RecordingViews> = std::collections::BTreeMap::new();
+    let mut open: std::collections::BTreeMap<&str, Result<R>> = std::collections::BTreeMap::new();
     for (i, s) in specs.iter().enumerate() {
         let rec = s.recording.as_str();
         if !open.contains_key(rec) {
@@ -162,20 +169,17 @@ pub fn stream_clips(
         match &open[rec] {
             // The recording's own error is reported once, above.
             Err(_) => {}
-            Ok(views) => {
-                let cut: Result<std::collections::BTreeMap<_, _>> = views.iter().map(|(k, seq)| s.cut(list, seq).map(|c| (*k, c))).collect();
-                match cut {
-                    Ok(views) => sink.push(super::RawClip {
-                        id: s.id(),
-                        label: s.label.clone(),
-                        person: Some(s.person.clone()),
-                        source: format!("{}:{}..={}{}", s.recording, s.start, s.end, s.hand.as_ref().map(|h| format!(" ({h} hand)")).unwrap_or_default()),
-                        origin: Some(super::Origin { recording: s.recording.clone(), start: s.start }),
-                        views,
-                    })?,
-                    Err(e) => errors.push(super::Skipped { path: list.to_path_buf(), reason: e.to_string() }),
-                }
-            }
+            Ok(recording) => match cut(s, recording) {
+                Ok(views) => sink.push(super::RawClip {
+                    id: s.id(),
+                    label: s.label.clone(),
+                    person: Some(s.person.clone()),
+                    source: format!("{}:{}..={}{}", s.recording, s.start, s.end, s.hand.as_ref().map(|h| format!(" ({h} hand)")).unwrap_or_default()),
+                    origin: Some(super::Origin { recording: s.recording.clone(), start: s.start }),
+                    views,
+                })?,
+                Err(e) => errors.push(super::Skipped { path: list.to_path_buf(), reason: e.to_string() }),
+            },
         }
         if last_use[rec] == i {
             open.remove(rec);

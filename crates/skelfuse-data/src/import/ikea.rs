@@ -11,9 +11,11 @@
 //!   become confidences by the logistic function `1 / (1 + e^-s)`; a keypoint whose confidence
 //!   is below 0.5 (a negative logit) or whose `keypoint_visibility` is 0 is missing. OpenPose's
 //!   scores are confidences already (0 = missing).
-//! - Person, as the dataset's own code: of the people whose box area exceeds 20000 px², the
-//!   one whose box centre is nearest the image centre (960, 540); the box is the keypoints'
-//!   bounding box where a method writes none. Frames with no such person are missing.
+//! - Person: each clip follows one person ([`super::tracking`]), chosen in the clip's first
+//!   frame by `person_rule`; the default is the dataset's own rule (of the people whose box area
+//!   exceeds 20000 px², the one whose box centre is nearest the image centre (960, 540); the box
+//!   is the keypoints' bounding box where a method writes none), then matched frame to frame by
+//!   keypoint distance. Frames where nobody matches are missing.
 //! - Split: the `subset` of each scan, which is the cross-environment split (environments 4, 5
 //!   and 8 are test); validation is a seeded share of the training clips (IKEA ASM's person
 //!   ids are not in these files).
@@ -21,6 +23,7 @@
 //!   where given, else the sorted distinct labels.
 
 use super::openpose::triples;
+use super::tracking::{follow, Candidate, PersonRule};
 use super::{ClipSink, natural_key, parse_error, walk, Parsed, RawClip, Skipped, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
@@ -35,11 +38,12 @@ pub struct IkeaOptions {
     pub classes: Option<PathBuf>,
     pub camera: String,
     pub method: String,
+    pub person_rule: PersonRule,
 }
 
 impl Default for IkeaOptions {
     fn default() -> Self {
-        Self { segments: None, classes: None, camera: "dev3".into(), method: "keypoint_rcnn".into() }
+        Self { segments: None, classes: None, camera: "dev3".into(), method: "keypoint_rcnn".into(), person_rule: PersonRule::Central }
     }
 }
 
@@ -91,63 +95,64 @@ fn logits_to_confidences(v: &mut [f32], visibility: &[f32]) {
     }
 }
 
-/// The chosen person's keypoint triples in one frame file (empty: nobody qualifies); with
-/// `logits`, the scores are Keypoint R-CNN's logits and come back as confidences.
-pub fn parse_frame(path: &Path, bytes: &[u8], logits: bool) -> Result<Vec<f32>> {
+/// A person in a frame: keypoint triples (scores as confidences) and its box, if written.
+#[derive(Debug, Clone)]
+pub struct IkeaPerson {
+    pub triples: Vec<f32>,
+    pub bbox: Option<[f32; 4]>,
+}
+
+/// The people of one frame file (all-zero poses left out); with `logits`, the scores are
+/// Keypoint R-CNN's logits and come back as confidences.
+pub fn parse_people(path: &Path, bytes: &[u8], logits: bool) -> Result<Vec<IkeaPerson>> {
     let f: FrameJson = serde_json::from_slice(bytes).map_err(|e| DataError::Json { path: path.to_path_buf(), source: e })?;
-    let bbox = |p: &Person| -> Option<[f32; 4]> {
-        if p.boxes.len() == 4 {
-            return Some([p.boxes[0], p.boxes[1], p.boxes[2], p.boxes[3]]);
-        }
-        let pts: Vec<&[f32]> = p.pose_keypoints_2d.chunks_exact(3).filter(|t| t[2] > 0.0).collect();
-        if pts.is_empty() {
-            return None;
-        }
-        let fold = |k: usize, init: f32, f: fn(f32, f32) -> f32| pts.iter().map(|t| t[k]).fold(init, f);
-        Some([fold(0, f32::INFINITY, f32::min), fold(1, f32::INFINITY, f32::min), fold(0, f32::NEG_INFINITY, f32::max), fold(1, f32::NEG_INFINITY, f32::max)])
-    };
-    let mut best: Option<(f32, &Person)> = None;
-    for p in &f.people {
+    let mut out = Vec::new();
+    for p in f.people {
         if p.pose_keypoints_2d.iter().all(|&v| v == 0.0) {
             continue;
         }
-        let Some([x1, y1, x2, y2]) = bbox(p) else { continue };
-        if (x2 - x1) * (y2 - y1) <= 20000.0 {
-            continue;
+        let bbox = (p.boxes.len() == 4 && p.boxes.iter().all(|v| v.is_finite())).then(|| [p.boxes[0], p.boxes[1], p.boxes[2], p.boxes[3]]);
+        let mut triples = p.pose_keypoints_2d;
+        if logits {
+            logits_to_confidences(&mut triples, &p.keypoint_visibility);
         }
-        let d = ((x1 + x2) / 2.0 - 960.0).powi(2) + ((y1 + y2) / 2.0 - 540.0).powi(2);
-        if best.is_none_or(|(bd, _)| d < bd) {
-            best = Some((d, p));
-        }
+        out.push(IkeaPerson { triples, bbox });
     }
-    let Some((_, p)) = best else { return Ok(Vec::new()) };
-    let mut v = p.pose_keypoints_2d.clone();
-    if logits {
-        logits_to_confidences(&mut v, &p.keypoint_visibility);
-    }
-    Ok(v)
+    Ok(out)
 }
 
-/// Reads one scan's frames into a body sequence indexed by frame number.
-pub fn read_scan(dir: &Path, logits: bool) -> Result<Sequence> {
+/// One scan's frames: the people of frame `t` at index `t` (none where its file is missing),
+/// with the file, and the body layout.
+#[derive(Debug, Clone)]
+pub struct ScanFrames {
+    pub frames: Vec<(Option<PathBuf>, Vec<IkeaPerson>)>,
+    pub layout: LayoutId,
+}
+
+/// Reads one scan's frames, every person's keypoints checked.
+pub fn read_scan(dir: &Path, logits: bool) -> Result<ScanFrames> {
     let files = walk(dir, &|p| p.file_name().is_some_and(|n| n.to_string_lossy().ends_with("_keypoints.json")))?;
-    let mut frames: BTreeMap<u64, PathBuf> = BTreeMap::new();
+    let mut by_frame: BTreeMap<u64, PathBuf> = BTreeMap::new();
     for f in files {
         let name = f.file_name().unwrap_or_default().to_string_lossy().trim_end_matches("_keypoints.json").to_string();
         let (n, _) = natural_key(name.rsplit('_').next().unwrap_or(""));
         if n == u64::MAX {
             return Err(parse_error(&f, "file name", "no frame number before _keypoints.json"));
         }
-        frames.insert(n, f);
+        by_frame.insert(n, f);
     }
-    let Some(&last) = frames.keys().next_back() else {
+    let Some(&last) = by_frame.keys().next_back() else {
         return Err(parse_error(dir, "directory", "no *_keypoints.json frames"));
     };
-    let poses: BTreeMap<u64, (Vec<f32>, &PathBuf)> = frames
-        .iter()
-        .map(|(n, p)| std::fs::read(p).map_err(|e| DataError::io(p, e)).and_then(|b| parse_frame(p, &b, logits)).map(|v| (*n, (v, p))))
-        .collect::<Result<_>>()?;
-    let len = poses.values().map(|(v, _)| v.len()).find(|&n| n > 0).unwrap_or(51);
+    if last > 1_000_000 {
+        return Err(parse_error(dir, "file names", format!("frame number {last} is implausible")));
+    }
+    let mut frames: Vec<(Option<PathBuf>, Vec<IkeaPerson>)> = (0..=last).map(|_| (None, Vec::new())).collect();
+    for (n, p) in by_frame {
+        let people = std::fs::read(&p).map_err(|e| DataError::io(&p, e)).and_then(|b| parse_people(&p, &b, logits))?;
+        frames[n as usize] = (Some(p), people);
+    }
+    let len = frames.iter().flat_map(|(_, p)| p.iter()).map(|p| p.triples.len()).find(|&n| n > 0).unwrap_or(51);
     let layout = match len {
         51 => LayoutId::Coco17,
         57 => LayoutId::OpenPoseBody19,
@@ -155,15 +160,28 @@ pub fn read_scan(dir: &Path, logits: bool) -> Result<Sequence> {
         54 => LayoutId::OpenPoseCoco18,
         n => return Err(parse_error(dir, "pose_keypoints_2d", format!("{n} values: not COCO-17 (51), IKEA ASM's OpenPose 19 joints (57), BODY_25 (75) or COCO-18 (54)"))),
     };
-    let (mut coords, mut conf) = (Vec::new(), Vec::new());
-    for t in 0..=last {
-        match poses.get(&t) {
-            Some((v, p)) => triples(p, t as usize, "pose_keypoints_2d", v, layout.num_joints(), &mut coords, &mut conf)?,
-            None => triples(dir, t as usize, "pose_keypoints_2d", &[], layout.num_joints(), &mut coords, &mut conf)?,
+    let (mut c, mut k) = (Vec::new(), Vec::new());
+    for (t, (path, people)) in frames.iter().enumerate() {
+        for (i, p) in people.iter().enumerate() {
+            c.clear();
+            k.clear();
+            triples(path.as_deref().unwrap_or(dir), t, &format!("person {i}, pose_keypoints_2d"), &p.triples, layout.num_joints(), &mut c, &mut k)?;
         }
     }
-    Sequence::new(layout, CoordSpace::ImagePixels { width: 1920, height: 1080 }, last as usize + 1, coords, conf)
-        .map_err(|e| parse_error(dir, "data", e))
+    Ok(ScanFrames { frames, layout })
+}
+
+/// Frames `start..=end` of a scan as the body of the person followed through them.
+pub fn clip_body(dir: &Path, scan: &ScanFrames, start: usize, end: usize, rule: PersonRule) -> Result<Sequence> {
+    let frames = &scan.frames[start..=end];
+    let cands: Vec<Vec<Candidate>> = frames.iter().map(|(_, people)| people.iter().map(|p| Candidate { triples: &p.triples, bbox: p.bbox }).collect()).collect();
+    let chosen = follow(&cands, rule, (1920, 1080));
+    let (mut coords, mut conf) = (Vec::new(), Vec::new());
+    for (t, ((path, people), who)) in frames.iter().zip(&chosen).enumerate() {
+        let v: &[f32] = who.map(|i| people[i].triples.as_slice()).unwrap_or(&[]);
+        triples(path.as_deref().unwrap_or(dir), start + t, "pose_keypoints_2d", v, scan.layout.num_joints(), &mut coords, &mut conf)?;
+    }
+    Sequence::new(scan.layout, CoordSpace::ImagePixels { width: 1920, height: 1080 }, frames.len(), coords, conf).map_err(|e| parse_error(dir, "data", e))
 }
 
 /// Imports IKEA ASM poses of one camera and method, trimmed by `gt_segments.json`.
@@ -211,8 +229,8 @@ pub fn import_into(input: &Path, opts: &IkeaOptions, sink: &mut dyn ClipSink) ->
                 continue;
             }
             let (s, e) = (s as usize, e as usize);
-            if e >= seq.frames() {
-                errors.push(bad(format!("segment {s}..={e} lies outside the scan's {} frames", seq.frames())));
+            if e >= seq.frames.len() {
+                errors.push(bad(format!("segment {s}..={e} lies outside the scan's {} frames", seq.frames.len())));
                 continue;
             }
             let id = format!("{scan}_{s}-{e}");
@@ -224,7 +242,7 @@ pub fn import_into(input: &Path, opts: &IkeaOptions, sink: &mut dyn ClipSink) ->
                 person: None,
                 source: format!("{}:{s}..={e}", dir.display()),
                 origin: Some(super::Origin { recording: scan.clone(), start: s }),
-                views: BTreeMap::from([(ViewKey::new(Part::Body, 2), seq.slice(s, e + 1).map_err(|x| parse_error(&seg_path, &place, x))?)]),
+                views: BTreeMap::from([(ViewKey::new(Part::Body, 2), clip_body(&dir, &seq, s, e, opts.person_rule)?)]),
             })?;
         }
     }

@@ -23,6 +23,7 @@ pub mod pickle;
 pub mod pyskl;
 pub mod msr;
 pub mod sfinge;
+pub mod tracking;
 
 use crate::dataset::{ClipData, ClipInfo, Dataset, Manifest, ViewInfo, ViewKey};
 use crate::store::ShardWriter;

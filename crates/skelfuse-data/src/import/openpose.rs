@@ -6,11 +6,14 @@
 //!
 //! - Body layout by length: 75 values = BODY_25, 54 = COCO-18. Hands: 21 keypoints, which
 //!   OpenPose orders as MediaPipe does, so they use [`LayoutId::MediaPipeHand21`].
-//! - Person: the one with the largest sum of pose keypoint scores in each frame.
+//! - Person: each clip follows one person ([`super::tracking`]): chosen in the clip's first
+//!   frame by `person_rule` (default: the largest sum of pose keypoint scores), then matched
+//!   frame to frame by keypoint distance; a frame where nobody matches is missing.
 //! - A keypoint with score 0 is missing; others keep their score as confidence (clamped to 1).
 //! - Coordinates are pixels of an image whose size is given (`--image-size`, default 1920x1080).
 
-use super::clip_list::{classes, read_clip_list, stream_clips};
+use super::clip_list::{classes, read_clip_list, stream_clips, ClipSpec};
+use super::tracking::{follow, Candidate, PersonRule};
 use super::{natural_key, parse_error, walk, Parsed, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
@@ -24,6 +27,7 @@ pub struct OpenPoseOptions {
     pub clip_list: PathBuf,
     pub classes: Option<PathBuf>,
     pub image_size: (u32, u32),
+    pub person_rule: PersonRule,
 }
 
 #[derive(Debug, Deserialize)]
@@ -42,7 +46,7 @@ struct PersonJson {
     hand_right_keypoints_2d: Vec<f32>,
 }
 
-/// One frame's chosen person: pose, left hand and right hand triples (empty where absent).
+/// One person in a frame: pose, left hand and right hand triples (empty where absent).
 #[derive(Debug, Clone, Default)]
 pub struct FramePose {
     pub pose: Vec<f32>,
@@ -50,12 +54,17 @@ pub struct FramePose {
     pub right: Vec<f32>,
 }
 
-/// Parses one frame file.
-pub fn parse_frame(path: &Path, bytes: &[u8]) -> Result<FramePose> {
+/// Parses one frame file: every person in it.
+pub fn parse_people(path: &Path, bytes: &[u8]) -> Result<Vec<FramePose>> {
     let f: FrameJson = serde_json::from_slice(bytes).map_err(|e| DataError::Json { path: path.to_path_buf(), source: e })?;
-    let score = |p: &PersonJson| p.pose_keypoints_2d.iter().skip(2).step_by(3).filter(|v| v.is_finite()).sum::<f32>();
-    let best = f.people.into_iter().max_by(|a, b| score(a).total_cmp(&score(b)));
-    Ok(best.map(|p| FramePose { pose: p.pose_keypoints_2d, left: p.hand_left_keypoints_2d, right: p.hand_right_keypoints_2d }).unwrap_or_default())
+    Ok(f.people.into_iter().map(|p| FramePose { pose: p.pose_keypoints_2d, left: p.hand_left_keypoints_2d, right: p.hand_right_keypoints_2d }).collect())
+}
+
+/// A recording: every frame's people, with the file each came from, and the body layout.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    pub frames: Vec<(PathBuf, Vec<FramePose>)>,
+    pub layout: LayoutId,
 }
 
 /// Triples -> (coords, conf) for `joints` joints; an empty triple list is an absent part.
@@ -79,8 +88,8 @@ pub fn triples(path: &Path, frame: usize, field: &str, v: &[f32], joints: usize,
     Ok(())
 }
 
-/// Reads one recording directory into its views.
-pub fn read_recording(dir: &Path, size: (u32, u32)) -> Result<BTreeMap<ViewKey, Sequence>> {
+/// Reads one recording directory: every frame's people, their arrays checked.
+pub fn read_recording(dir: &Path) -> Result<Recording> {
     let mut files = walk(dir, &|p| p.file_name().is_some_and(|n| n.to_string_lossy().ends_with("_keypoints.json")))?;
     let frame_no = |p: &PathBuf| {
         let n = p.file_name().unwrap_or_default().to_string_lossy().trim_end_matches("_keypoints.json").to_string();
@@ -91,26 +100,52 @@ pub fn read_recording(dir: &Path, size: (u32, u32)) -> Result<BTreeMap<ViewKey, 
     if files.is_empty() {
         return Err(parse_error(dir, "directory", "no *_keypoints.json frames (empty recording)"));
     }
-    let frames: Vec<FramePose> = files
-        .iter()
-        .map(|f| std::fs::read(f).map_err(|e| DataError::io(f, e)).and_then(|b| parse_frame(f, &b)))
+    let frames: Vec<(PathBuf, Vec<FramePose>)> = files
+        .into_iter()
+        .map(|f| std::fs::read(&f).map_err(|e| DataError::io(&f, e)).and_then(|b| parse_people(&f, &b)).map(|p| (f, p)))
         .collect::<Result<_>>()?;
-    let body_len = frames.iter().map(|f| f.pose.len()).find(|&n| n > 0).unwrap_or(75);
+    let body_len = frames.iter().flat_map(|(_, p)| p.iter()).map(|p| p.pose.len()).find(|&n| n > 0).unwrap_or(75);
     let layout = match body_len {
         75 => LayoutId::OpenPoseBody25,
         54 => LayoutId::OpenPoseCoco18,
         n => return Err(parse_error(dir, "pose_keypoints_2d", format!("{n} values: neither BODY_25 (75) nor COCO-18 (54)"))),
     };
+    // Check every person's arrays once, naming the file, frame and person.
+    let (mut c, mut k) = (Vec::new(), Vec::new());
+    for (t, (path, people)) in frames.iter().enumerate() {
+        for (i, p) in people.iter().enumerate() {
+            for (field, v, n) in [("pose_keypoints_2d", &p.pose, layout.num_joints()), ("hand_left_keypoints_2d", &p.left, 21), ("hand_right_keypoints_2d", &p.right, 21)] {
+                c.clear();
+                k.clear();
+                triples(path, t, &format!("person {i}, {field}"), v, n, &mut c, &mut k)?;
+            }
+        }
+    }
+    Ok(Recording { frames, layout })
+}
+
+/// Clip `s`'s views: the person [`follow`]ed through its frames, body and hands.
+pub fn clip_views(list: &Path, s: &ClipSpec, rec: &Recording, rule: PersonRule, size: (u32, u32)) -> Result<BTreeMap<ViewKey, Sequence>> {
+    let n = rec.frames.len();
+    if s.end >= n {
+        return Err(parse_error(list, format!("line {}", s.line), format!("frames {}..={} lie outside recording {} ({n} frames)", s.start, s.end, s.recording)));
+    }
+    let frames = &rec.frames[s.start..=s.end];
+    let cands: Vec<Vec<Candidate>> = frames.iter().map(|(_, people)| people.iter().map(|p| Candidate { triples: &p.pose, bbox: None }).collect()).collect();
+    let chosen = follow(&cands, rule, size);
+    let layout = rec.layout;
     let mut parts: [(Vec<f32>, Vec<f32>); 3] = Default::default();
-    for (t, (f, path)) in frames.iter().zip(&files).enumerate() {
-        triples(path, t, "pose_keypoints_2d", &f.pose, layout.num_joints(), &mut parts[0].0, &mut parts[0].1)?;
-        triples(path, t, "hand_left_keypoints_2d", &f.left, 21, &mut parts[1].0, &mut parts[1].1)?;
-        triples(path, t, "hand_right_keypoints_2d", &f.right, 21, &mut parts[2].0, &mut parts[2].1)?;
+    let none = FramePose::default();
+    for (t, ((path, people), who)) in frames.iter().zip(&chosen).enumerate() {
+        let p = who.map(|i| &people[i]).unwrap_or(&none);
+        triples(path, t, "pose_keypoints_2d", &p.pose, layout.num_joints(), &mut parts[0].0, &mut parts[0].1)?;
+        triples(path, t, "hand_left_keypoints_2d", &p.left, 21, &mut parts[1].0, &mut parts[1].1)?;
+        triples(path, t, "hand_right_keypoints_2d", &p.right, 21, &mut parts[2].0, &mut parts[2].1)?;
     }
     let space = CoordSpace::ImagePixels { width: size.0, height: size.1 };
     let t = frames.len();
     let [(bc, bk), (lc, lk), (rc, rk)] = parts;
-    let mk = |l, c, k| Sequence::new(l, space, t, c, k).map_err(|e| parse_error(dir, "data", e));
+    let mk = |l, c, k| Sequence::new(l, space, t, c, k).map_err(|e| parse_error(list, format!("line {}", s.line), e));
     Ok(BTreeMap::from([
         (ViewKey::new(Part::Body, 2), mk(layout, bc, bk)?),
         (ViewKey::new(Part::LeftHand, 2), mk(LayoutId::MediaPipeHand21, lc, lk)?),
@@ -130,9 +165,9 @@ pub fn import_into(input: &Path, opts: &OpenPoseOptions, sink: &mut dyn super::C
     let mut errors = Vec::new();
     stream_clips(&opts.clip_list, &specs, &mut errors, &|s| {
         let dir = input.join(&s.recording);
-        let r = if dir.is_dir() { read_recording(&dir, opts.image_size) } else { Err(parse_error(&dir, "directory", "recording directory not found")) };
+        let r = if dir.is_dir() { read_recording(&dir) } else { Err(parse_error(&dir, "directory", "recording directory not found")) };
         (dir, r)
-    }, sink)?;
+    }, &|s, rec| clip_views(&opts.clip_list, s, rec, opts.person_rule, opts.image_size), sink)?;
     Ok(Parsed {
         name: "openpose".into(),
         description: "OpenPose 2D body (BODY_25 or COCO-18) and hands, per-frame JSON with a clip list".into(),

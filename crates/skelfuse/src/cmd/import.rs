@@ -43,11 +43,11 @@ pub fn run(a: ImportArgs) -> Result<()> {
                 import::azure::import_into(&input, &opts, sink)
             }
             ImportFormat::Openpose(o) => {
-                let opts = import::openpose::OpenPoseOptions { clip_list: o.clip_list.clone(), classes: classes.clone(), image_size: o.image_size };
+                let opts = import::openpose::OpenPoseOptions { clip_list: o.clip_list.clone(), classes: classes.clone(), image_size: o.image_size, person_rule: o.person_rule };
                 import::openpose::import_into(&input, &opts, sink)
             }
             ImportFormat::IkeaAsm(o) => {
-                let opts = import::ikea::IkeaOptions { segments: o.segments.clone(), classes: classes.clone(), camera: o.camera.clone(), method: o.pose_method.clone() };
+                let opts = import::ikea::IkeaOptions { segments: o.segments.clone(), classes: classes.clone(), camera: o.camera.clone(), method: o.pose_method.clone(), person_rule: o.person_rule };
                 import::ikea::import_into(&input, &opts, sink)
             }
             ImportFormat::Ntu(o) => {
