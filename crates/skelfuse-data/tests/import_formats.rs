@@ -207,7 +207,7 @@ fn openpose_body25_and_coco18_with_hands() {
             list += &format!("{r},0,5,wave,person_{r}\n{r},6,11,point,person_{r}\n");
         }
         std::fs::write(d.join("clips.csv"), list).unwrap();
-        let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), person_rule: PersonRule::Confident };
+        let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), image_sizes: None, person_rule: PersonRule::Confident };
         let imported = finish(openpose::import(&d.join("in"), &opts).unwrap(), &ImportOptions::default()).unwrap();
         let s = summarize(&imported.dataset);
         assert_eq!(s.clips, 6);
@@ -352,7 +352,7 @@ fn hands_missing_from_the_training_split_refuse_a_hand_encoding_only() {
     }
     std::fs::write(d.join("clips.csv"), list).unwrap();
     std::fs::write(d.join("split.csv"), "person_r1,test\nperson_r2,train\nperson_r3,train\nperson_r4,val\n").unwrap();
-    let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), person_rule: PersonRule::Confident };
+    let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), image_sizes: None, person_rule: PersonRule::Confident };
     let imported = finish(openpose::import(&d.join("in"), &opts).unwrap(), &ImportOptions { split_file: Some(d.join("split.csv")), ..ImportOptions::default() }).unwrap();
     assert!(imported.absent_views.is_empty());
     let ds = &imported.dataset;
@@ -389,4 +389,31 @@ fn ikea_asm_openpose_19_joint_poses_import_as_openpose_body_19() {
     let c = imported.dataset.clip(0, "body2d".parse().unwrap()).unwrap();
     assert_eq!(c.body.joint(2, 18), &[980.0, 662.0]);
     assert_eq!(&c.body.conf()[..5], &[0.6, 0.6, 0.6, 0.0, 0.6], "OpenPose scores stay confidences; 0 is missing");
+}
+
+/// Recordings of different image sizes: each its own size, all views normalized.
+#[test]
+fn openpose_recordings_of_different_sizes_are_normalized_by_their_own() {
+    let d = temp("op-sizes");
+    let mut list = String::new();
+    for r in ["r1", "r2", "r3"] {
+        for t in 0..12 {
+            let f = d.join("in").join(r).join(format!("{r}_{t:012}_keypoints.json"));
+            std::fs::create_dir_all(f.parent().unwrap()).unwrap();
+            std::fs::write(f, openpose_frame(t, true).to_string()).unwrap();
+        }
+        list += &format!("{r},0,5,wave,person_{r}\n{r},6,11,point,person_{r}\n");
+    }
+    std::fs::write(d.join("clips.csv"), list).unwrap();
+    std::fs::write(d.join("sizes.csv"), "recording,size\nr2,640x480\n").unwrap();
+    let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), image_sizes: Some(d.join("sizes.csv")), person_rule: PersonRule::Confident };
+    let parsed = openpose::import(&d.join("in"), &opts).unwrap();
+    let body = |i: usize| &parsed.clips[i].views[&skelfuse_data::ViewKey::new(skelfuse_core::Part::Body, 2)];
+    assert_eq!(body(0).space, skelfuse_core::CoordSpace::ImageNormalized);
+    assert_eq!(body(0).joint(2, 3), &[103.0 / 1280.0, 202.0 / 720.0], "r1: --image-size");
+    assert_eq!(body(2).joint(2, 3), &[103.0 / 640.0, 202.0 / 480.0], "r2: its own size");
+    finish(parsed, &ImportOptions::default()).unwrap();
+    std::fs::write(d.join("sizes.csv"), "r2,640by480\n").unwrap();
+    let err = openpose::import(&d.join("in"), &opts).unwrap_err().to_string();
+    assert!(err.contains("sizes.csv") && err.contains("line 1") && err.contains("640by480"), "{err}");
 }

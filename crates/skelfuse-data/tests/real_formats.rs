@@ -35,7 +35,7 @@ fn badminton_clip_list(dir: &Path) -> PathBuf {
 fn openpose_body25_without_hands_imports_body_only() {
     let Some(real) = real() else { return };
     let dir = temp("op-nohands");
-    let opts = openpose::OpenPoseOptions { clip_list: badminton_clip_list(&dir), classes: None, image_size: (1280, 720), person_rule: skelfuse_data::import::tracking::PersonRule::Confident };
+    let opts = openpose::OpenPoseOptions { clip_list: badminton_clip_list(&dir), classes: None, image_size: (1280, 720), image_sizes: None, person_rule: skelfuse_data::import::tracking::PersonRule::Confident };
     let parsed = openpose::import(&real.join("openpose_body25_nohands"), &opts).unwrap();
     assert!(parsed.errors.is_empty(), "{:?}", parsed.errors);
     let imported = finish(parsed, &ImportOptions::default()).unwrap();
@@ -107,7 +107,7 @@ fn openpose_follows_one_person_through_a_crowded_recording() {
     let list = dir.join("clips.csv");
     std::fs::write(&list, "badminton,0,149,rally,p0\nbadminton,150,299,rally,p1\n").unwrap();
     for rule in [PersonRule::Confident, PersonRule::Central] {
-        let opts = openpose::OpenPoseOptions { clip_list: list.clone(), classes: None, image_size: (1280, 720), person_rule: rule };
+        let opts = openpose::OpenPoseOptions { clip_list: list.clone(), classes: None, image_size: (1280, 720), image_sizes: None, person_rule: rule };
         let parsed = openpose::import(&real.join("openpose_body25_nohands"), &opts).unwrap();
         for c in &parsed.clips {
             let body = &c.views[&ViewKey::new(Part::Body, 2)];
@@ -117,4 +117,19 @@ fn openpose_follows_one_person_through_a_crowded_recording() {
             assert!(body.present_frames() > 100, "{rule} {}: followed in {} of 150 frames", c.id, body.present_frames());
         }
     }
+}
+
+#[test]
+fn ntu_samples_import_with_their_frame_counts_and_the_first_seen_of_tied_actors() {
+    use skelfuse_data::import::ntu;
+    let Some(real) = real() else { return };
+    let parsed = ntu::import(&real.join("ntu"), ntu::Protocol::CrossSubject).unwrap();
+    assert!(parsed.errors.is_empty(), "{:?}", parsed.errors);
+    let frames: Vec<(&str, usize)> = parsed.clips.iter().map(|c| (c.id.as_str(), c.views[&ViewKey::new(Part::Body, 3)].frames())).collect();
+    assert_eq!(frames, vec![("S001C001P001R001A011", 82), ("S001C003P008R002A058", 70)]);
+    // Both bodies of the two-person sample are seen in all 70 frames: the tie goes to the body
+    // listed first (bodyID 72057594037944738), whose first joint in frame 0 is this.
+    let two = &parsed.clips[1].views[&ViewKey::new(Part::Body, 3)];
+    assert_eq!(two.joint(0, 0), &[0.7201789f32, 0.1647426, 3.561895][..]);
+    assert_eq!(two.present_frames(), 70);
 }

@@ -494,6 +494,10 @@ pub struct OpenPoseArgs {
     /// The image size WIDTHxHEIGHT the pixel coordinates refer to.
     #[arg(long, value_parser = image_size, default_value = "1920x1080")]
     pub image_size: (u32, u32),
+    /// CSV `recording,WIDTHxHEIGHT` for recordings of another image size than --image-size;
+    /// with it, coordinates are stored normalized by each recording's size.
+    #[arg(long)]
+    pub image_sizes: Option<PathBuf>,
     /// How a clip's person is chosen in its first frame (then followed frame to frame):
     /// confident (largest sum of keypoint scores) or central (the big box nearest the centre).
     #[arg(long, default_value = "confident", value_parser = person_rule)]

@@ -11,6 +11,9 @@
 //!   frame to frame by keypoint distance; a frame where nobody matches is missing.
 //! - A keypoint with score 0 is missing; others keep their score as confidence (clamped to 1).
 //! - Coordinates are pixels of an image whose size is given (`--image-size`, default 1920x1080).
+//!   Where recordings differ in size, `image_sizes` (a CSV `recording,WIDTHxHEIGHT`; recordings
+//!   not listed have `image_size`) gives each its own, and every view is then stored in
+//!   normalized image coordinates (x / width, y / height), one space for all recordings.
 
 use super::clip_list::{classes, read_clip_list, stream_clips, ClipSpec};
 use super::tracking::{follow, Candidate, PersonRule};
@@ -27,7 +30,31 @@ pub struct OpenPoseOptions {
     pub clip_list: PathBuf,
     pub classes: Option<PathBuf>,
     pub image_size: (u32, u32),
+    /// CSV `recording,WIDTHxHEIGHT` for recordings of another size (views then normalized).
+    pub image_sizes: Option<PathBuf>,
     pub person_rule: PersonRule,
+}
+
+/// Reads a `recording,WIDTHxHEIGHT` CSV.
+pub fn read_image_sizes(path: &Path) -> Result<BTreeMap<String, (u32, u32)>> {
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    let mut out = BTreeMap::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') || (n == 0 && line.to_ascii_lowercase().starts_with("recording,")) {
+            continue;
+        }
+        let at = format!("line {}", n + 1);
+        let (r, size) = line.split_once(',').ok_or_else(|| parse_error(path, &at, "expected `recording,WIDTHxHEIGHT`"))?;
+        let wh = size.trim().split_once('x').and_then(|(w, h)| Some((w.trim().parse::<u32>().ok()?, h.trim().parse::<u32>().ok()?)));
+        match wh {
+            Some((w, h)) if w > 0 && h > 0 => {
+                out.insert(r.trim().to_string(), (w, h));
+            }
+            _ => return Err(parse_error(path, &at, format!("{:?} is not WIDTHxHEIGHT in pixels", size.trim()))),
+        }
+    }
+    Ok(out)
 }
 
 #[derive(Debug, Deserialize)]
@@ -124,8 +151,9 @@ pub fn read_recording(dir: &Path) -> Result<Recording> {
     Ok(Recording { frames, layout })
 }
 
-/// Clip `s`'s views: the person [`follow`]ed through its frames, body and hands.
-pub fn clip_views(list: &Path, s: &ClipSpec, rec: &Recording, rule: PersonRule, size: (u32, u32)) -> Result<BTreeMap<ViewKey, Sequence>> {
+/// Clip `s`'s views: the person [`follow`]ed through its frames, body and hands, in pixels of
+/// an image of `size`, or normalized by it.
+pub fn clip_views(list: &Path, s: &ClipSpec, rec: &Recording, rule: PersonRule, size: (u32, u32), normalize: bool) -> Result<BTreeMap<ViewKey, Sequence>> {
     let n = rec.frames.len();
     if s.end >= n {
         return Err(parse_error(list, format!("line {}", s.line), format!("frames {}..={} lie outside recording {} ({n} frames)", s.start, s.end, s.recording)));
@@ -142,7 +170,17 @@ pub fn clip_views(list: &Path, s: &ClipSpec, rec: &Recording, rule: PersonRule, 
         triples(path, t, "hand_left_keypoints_2d", &p.left, 21, &mut parts[1].0, &mut parts[1].1)?;
         triples(path, t, "hand_right_keypoints_2d", &p.right, 21, &mut parts[2].0, &mut parts[2].1)?;
     }
-    let space = CoordSpace::ImagePixels { width: size.0, height: size.1 };
+    let space = if normalize {
+        for (c, _) in parts.iter_mut() {
+            for xy in c.chunks_exact_mut(2) {
+                xy[0] /= size.0 as f32;
+                xy[1] /= size.1 as f32;
+            }
+        }
+        CoordSpace::ImageNormalized
+    } else {
+        CoordSpace::ImagePixels { width: size.0, height: size.1 }
+    };
     let t = frames.len();
     let [(bc, bk), (lc, lk), (rc, rk)] = parts;
     let mk = |l, c, k| Sequence::new(l, space, t, c, k).map_err(|e| parse_error(list, format!("line {}", s.line), e));
@@ -162,12 +200,14 @@ pub fn import(input: &Path, opts: &OpenPoseOptions) -> Result<Parsed> {
 pub fn import_into(input: &Path, opts: &OpenPoseOptions, sink: &mut dyn super::ClipSink) -> Result<Parsed> {
     let specs = read_clip_list(&opts.clip_list)?;
     let class_names = classes(opts.classes.as_deref(), &opts.clip_list, &specs)?;
+    let sizes = opts.image_sizes.as_deref().map(read_image_sizes).transpose()?;
+    let size_of = |rec: &str| sizes.as_ref().and_then(|m| m.get(rec).copied()).unwrap_or(opts.image_size);
     let mut errors = Vec::new();
     stream_clips(&opts.clip_list, &specs, &mut errors, &|s| {
         let dir = input.join(&s.recording);
         let r = if dir.is_dir() { read_recording(&dir) } else { Err(parse_error(&dir, "directory", "recording directory not found")) };
         (dir, r)
-    }, &|s, rec| clip_views(&opts.clip_list, s, rec, opts.person_rule, opts.image_size), sink)?;
+    }, &|s, rec| clip_views(&opts.clip_list, s, rec, opts.person_rule, size_of(&s.recording), sizes.is_some()), sink)?;
     Ok(Parsed {
         name: "openpose".into(),
         description: "OpenPose 2D body (BODY_25 or COCO-18) and hands, per-frame JSON with a clip list".into(),

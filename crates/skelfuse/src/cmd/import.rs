@@ -43,7 +43,7 @@ pub fn run(a: ImportArgs) -> Result<()> {
                 import::azure::import_into(&input, &opts, sink)
             }
             ImportFormat::Openpose(o) => {
-                let opts = import::openpose::OpenPoseOptions { clip_list: o.clip_list.clone(), classes: classes.clone(), image_size: o.image_size, person_rule: o.person_rule };
+                let opts = import::openpose::OpenPoseOptions { clip_list: o.clip_list.clone(), classes: classes.clone(), image_size: o.image_size, image_sizes: o.image_sizes.clone(), person_rule: o.person_rule };
                 import::openpose::import_into(&input, &opts, sink)
             }
             ImportFormat::IkeaAsm(o) => {
