@@ -369,6 +369,23 @@ fn a_closed_stdout_ends_skelfuse_quietly() {
     assert_eq!(out.status.signal(), Some(libc_sigpipe()), "{:?}: {stderr}", out.status);
 }
 
+#[test]
+fn a_closed_stderr_or_a_closed_descriptor_does_not_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    // An error message written into a pipe nobody reads: ended by SIGPIPE, not a panic (101).
+    let mut child = common::bin().args(["inspect", "/nonexistent/dataset"]).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    drop(child.stderr.take());
+    let status = child.wait().unwrap();
+    assert_ne!(status.code(), Some(101), "{status:?}");
+    assert!(status.signal() == Some(libc_sigpipe()) || status.code() == Some(1), "{status:?}");
+    // Closed descriptors (`>&- 2>&-`): the normal exit status.
+    let sh = |redir: &str, args: &str| {
+        std::process::Command::new("sh").arg("-c").arg(format!("\"$0\" {args} {redir}")).arg(env!("CARGO_BIN_EXE_skelfuse")).status().unwrap()
+    };
+    assert_eq!(sh(">&- 2>&-", &format!("inspect {}", d())).code(), Some(0));
+    assert_eq!(sh(">&- 2>&-", "inspect /nonexistent/dataset").code(), Some(1));
+}
+
 fn libc_sigpipe() -> i32 {
     13 // SIGPIPE on Linux
 }
