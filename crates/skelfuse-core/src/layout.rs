@@ -407,11 +407,7 @@ static COCO_17: Layout = Layout {
 };
 
 /// OpenPose BODY_25, tree of OpenPose's own pose pairs, rooted at the neck.
-static OPENPOSE_BODY_25: Layout = Layout {
-    id: LayoutId::OpenPoseBody25,
-    name: LayoutId::OpenPoseBody25.builtin_name(),
-    kind: LayoutKind::Body,
-    joints: &[
+const BODY_25_JOINTS: &[(&str, Option<usize>)] = &[
         ("nose", p(1)),
         ("neck", None),
         ("right_shoulder", p(1)),
@@ -437,7 +433,13 @@ static OPENPOSE_BODY_25: Layout = Layout {
         ("right_big_toe", p(11)),
         ("right_small_toe", p(22)),
         ("right_heel", p(11)),
-    ],
+    ];
+
+static OPENPOSE_BODY_25: Layout = Layout {
+    id: LayoutId::OpenPoseBody25,
+    name: LayoutId::OpenPoseBody25.builtin_name(),
+    kind: LayoutKind::Body,
+    joints: BODY_25_JOINTS,
     wrists: Some((7, 4)),
     hand_wrist: None,
 };
@@ -448,27 +450,7 @@ static OPENPOSE_BODY_19: Layout = Layout {
     id: LayoutId::OpenPoseBody19,
     name: LayoutId::OpenPoseBody19.builtin_name(),
     kind: LayoutKind::Body,
-    joints: &[
-        ("nose", p(1)),
-        ("neck", None),
-        ("right_shoulder", p(1)),
-        ("right_elbow", p(2)),
-        ("right_wrist", p(3)),
-        ("left_shoulder", p(1)),
-        ("left_elbow", p(5)),
-        ("left_wrist", p(6)),
-        ("mid_hip", p(1)),
-        ("right_hip", p(8)),
-        ("right_knee", p(9)),
-        ("right_ankle", p(10)),
-        ("left_hip", p(8)),
-        ("left_knee", p(12)),
-        ("left_ankle", p(13)),
-        ("right_eye", p(0)),
-        ("left_eye", p(0)),
-        ("right_ear", p(15)),
-        ("left_ear", p(16)),
-    ],
+    joints: BODY_25_JOINTS.split_at(19).0,
     wrists: Some((7, 4)),
     hand_wrist: None,
 };

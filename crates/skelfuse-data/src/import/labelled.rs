@@ -10,7 +10,7 @@
 //! - Clip ids are `<recording>_<start>-<end>`; each clip keeps its recording and start frame.
 
 use super::clip_list::{parse_clip_list_with, ClipSpec};
-use super::{natural_key, parse_error, walk, ClipSink, Origin, RawClip, Skipped};
+use super::{natural_key, parse_error, read_pairs, walk, ClipSink, Origin, RawClip, Skipped};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
 use skelfuse_core::Sequence;
@@ -79,21 +79,7 @@ pub fn segments(labels: &[String], min_frames: usize, background: &[String]) -> 
 
 /// Reads a `recording,person` CSV.
 pub fn read_persons(path: &Path) -> Result<BTreeMap<String, String>> {
-    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-    let mut out = BTreeMap::new();
-    for (n, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') || (n == 0 && line.eq_ignore_ascii_case("recording,person")) {
-            continue;
-        }
-        let (r, p) = line.split_once(',').ok_or_else(|| parse_error(path, format!("line {}", n + 1), "expected `recording,person`"))?;
-        let (r, p) = (r.trim(), p.trim());
-        if r.is_empty() || p.is_empty() {
-            return Err(parse_error(path, format!("line {}", n + 1), "empty recording or person"));
-        }
-        out.insert(r.to_string(), p.to_string());
-    }
-    Ok(out)
+    Ok(read_pairs(path, "recording,person")?.into_iter().map(|(_, r, p)| (r, p)).collect())
 }
 
 type Cut = (usize, usize, String, Option<String>);

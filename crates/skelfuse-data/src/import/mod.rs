@@ -159,20 +159,33 @@ pub fn natural_key(s: &str) -> (u64, String) {
     (digits.parse().unwrap_or(u64::MAX), s.to_string())
 }
 
-fn read_split_file(path: &Path) -> Result<BTreeMap<String, String>> {
+/// The `key,value` lines of a small CSV (blank lines and `#` comments skipped, a first line
+/// equal to `header` too), each with its 1-based line number; errors name the file and line.
+pub fn read_pairs(path: &Path, header: &str) -> Result<Vec<(usize, String, String)>> {
     let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-    let mut out = BTreeMap::new();
+    let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();
-        if line.is_empty() || line.starts_with('#') || (n == 0 && line.eq_ignore_ascii_case("key,split")) {
+        if line.is_empty() || line.starts_with('#') || (n == 0 && line.eq_ignore_ascii_case(header)) {
             continue;
         }
-        let (k, s) = line.split_once(',').ok_or_else(|| parse_error(path, format!("line {}", n + 1), "expected `key,split`"))?;
-        let s = s.trim();
-        if !matches!(s, "train" | "val" | "test") {
-            return Err(parse_error(path, format!("line {}", n + 1), format!("split {s:?} is not train, val or test")));
+        let (k, v) = line.split_once(',').ok_or_else(|| parse_error(path, format!("line {}", n + 1), format!("expected `{header}`")))?;
+        let (k, v) = (k.trim(), v.trim());
+        if k.is_empty() || v.is_empty() {
+            return Err(parse_error(path, format!("line {}", n + 1), format!("an empty field; expected `{header}`")));
         }
-        out.insert(k.trim().to_string(), s.to_string());
+        out.push((n + 1, k.to_string(), v.to_string()));
+    }
+    Ok(out)
+}
+
+fn read_split_file(path: &Path) -> Result<BTreeMap<String, String>> {
+    let mut out = BTreeMap::new();
+    for (line, k, s) in read_pairs(path, "key,split")? {
+        if !matches!(s.as_str(), "train" | "val" | "test") {
+            return Err(parse_error(path, format!("line {line}"), format!("split {s:?} is not train, val or test")));
+        }
+        out.insert(k, s);
     }
     Ok(out)
 }
