@@ -845,10 +845,25 @@ pub struct StreamArgs {
     /// Predict every K frames.
     #[arg(long, default_value_t = 8)]
     pub stride: usize,
-    /// Listen on a TCP address (e.g. 127.0.0.1:7878) instead of reading stdin; one client at a
-    /// time, predictions go to stdout and back to the client.
+    /// Listen on a TCP address (e.g. 127.0.0.1:7878) instead of reading stdin; several clients
+    /// at once, each with its own window; predictions go to stdout and back to the client. An
+    /// address other machines can reach needs --token-file.
     #[arg(long)]
     pub listen: Option<String>,
+    /// Clients served at once over TCP; one more is refused with a line saying so.
+    #[arg(long, default_value_t = 4)]
+    pub max_clients: usize,
+    /// Seconds a TCP client may send nothing before it is disconnected.
+    #[arg(long, default_value_t = 60.0)]
+    pub idle_timeout: f64,
+    /// Longest frame line accepted, in bytes; a longer one is reported and skipped without
+    /// being held in memory (stdin and TCP).
+    #[arg(long, default_value_t = 1 << 20)]
+    pub max_line_bytes: usize,
+    /// A file holding the token that a TCP client's first line must carry (the token itself or
+    /// {"token": "..."}); required for a non-loopback --listen.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
     /// Classes per prediction.
     #[arg(long, default_value_t = 3)]
     pub top: usize,

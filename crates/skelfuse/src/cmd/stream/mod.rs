@@ -4,7 +4,7 @@ mod server;
 
 use super::predict::ranked;
 use crate::cli::StreamArgs;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use server::{Mailbox, ReaderSettings};
 use std::io::Write;
 
@@ -12,8 +12,34 @@ pub fn run(a: StreamArgs) -> Result<()> {
     let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, tch::Device::Cpu)?;
     // Validate the window settings once, before any input.
     skelfuse_nn::stream::Streamer::new(enc.clone(), a.window, a.stride)?;
+    let token = match &a.token_file {
+        Some(p) => {
+            let t = std::fs::read_to_string(p).with_context(|| format!("reading the token file {}", p.display()))?.trim().to_string();
+            if t.is_empty() {
+                anyhow::bail!("the token file {} is empty", p.display());
+            }
+            Some(t)
+        }
+        None => None,
+    };
+    if let Some(addr) = &a.listen {
+        server::check_access(addr, token.as_deref())?;
+    }
+    if a.max_clients == 0 || a.max_line_bytes == 0 || a.idle_timeout <= 0.0 {
+        anyhow::bail!("--max-clients, --max-line-bytes and --idle-timeout must be positive");
+    }
     let mailbox = Mailbox::default();
-    let settings = ReaderSettings { enc: enc.clone(), window: a.window, stride: a.stride, no_drop: a.no_drop, listen: a.listen.clone() };
+    let settings = ReaderSettings {
+        enc: enc.clone(),
+        window: a.window,
+        stride: a.stride,
+        no_drop: a.no_drop,
+        listen: a.listen.clone(),
+        max_clients: a.max_clients,
+        idle_timeout: std::time::Duration::from_secs_f64(a.idle_timeout),
+        max_line_bytes: a.max_line_bytes,
+        token,
+    };
     let reader = server::spawn_reader(settings, mailbox.clone());
     let stdout = std::io::stdout();
     while let Some((job, dropped)) = mailbox.take() {
@@ -30,9 +56,9 @@ pub fn run(a: StreamArgs) -> Result<()> {
         })
         .to_string();
         writeln!(stdout.lock(), "{out}")?;
-        if let Some(mut r) = job.reply {
-            // A client that went away does not stop the server.
-            let _ = writeln!(r, "{out}");
+        if let Some(r) = &job.reply {
+            // A client that went away or does not read does not stop the server.
+            server::send_reply(r, out, &job.source);
         }
     }
     reader.join().map_err(|_| anyhow::anyhow!("the reader thread panicked"))??;
