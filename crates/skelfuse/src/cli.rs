@@ -864,6 +864,13 @@ pub struct StreamArgs {
     /// {"token": "..."}); required for a non-loopback --listen.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// Also serve a live view on this loopback address (e.g. 127.0.0.1:8080): a page with the
+    /// current skeletons, the top classes and latency, updated from every stream received.
+    #[arg(long)]
+    pub http: Option<String>,
+    /// With --http and stdin input: seconds to keep the live view up after the input ends.
+    #[arg(long, requires = "http")]
+    pub http_linger: Option<f64>,
     /// Classes per prediction.
     #[arg(long, default_value_t = 3)]
     pub top: usize,

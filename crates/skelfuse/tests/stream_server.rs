@@ -202,3 +202,84 @@ fn capacity_and_access_are_enforced() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--token-file"), "{err}");
 }
+
+/// `GET path` on `addr`; the body of the response.
+fn http_get(addr: &str, path: &str) -> String {
+    let mut c = connect(addr);
+    write!(c, "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").unwrap();
+    c.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    let mut out = String::new();
+    let _ = std::io::Read::read_to_string(&mut c, &mut out);
+    out.split("\r\n\r\n").nth(1).unwrap_or_default().to_string()
+}
+
+#[test]
+fn the_live_view_shows_the_skeleton_and_the_classes_in_a_browser() {
+    let chromium = std::env::var_os("SKELFUSE_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
+    if !chromium.exists() {
+        skelfuse_core::testing::skip(&format!("the live view check: no Chromium at {} (apt-get install chromium, or set SKELFUSE_CHROMIUM)", chromium.display()));
+        return;
+    }
+    let (data, run) = setup();
+    let (d, r) = (data.to_str().unwrap(), run.to_str().unwrap());
+    let frames = ok(&["replay", "--data", d, "--clip", "#3", "--run", r, "--fps", "0"]);
+    let addr = format!("127.0.0.1:{}", free_port());
+    let mut child = bin()
+        .args(["stream", "--run", r, "--window", "12", "--stride", "4", "--http", &addr, "--http-linger", "120"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(frames.as_bytes()).unwrap();
+    let _server = Server(child);
+    let layout: Value = serde_json::from_str(&http_get(&addr, "/layout")).unwrap();
+    let classes: Vec<String> = layout["classes"].as_array().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect();
+    assert_eq!(layout["parts"]["body"]["layout"], "azure_kinect_32");
+    // The prediction of the piped-in clip is published before the page connects: wait for it.
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(60) {
+        let mut c = connect(&addr);
+        write!(c, "GET /events HTTP/1.1\r\nHost: {addr}\r\n\r\n").unwrap();
+        c.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+        let mut buf = vec![0u8; 4096];
+        let n = std::io::Read::read(&mut c, &mut buf).unwrap_or(0);
+        let mut text = String::from_utf8_lossy(&buf[..n]).into_owned();
+        if !text.contains("data: ") {
+            let n = std::io::Read::read(&mut c, &mut buf).unwrap_or(0);
+            text += &String::from_utf8_lossy(&buf[..n]);
+        }
+        if text.contains("data: ") {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let dir = scratch().join("live");
+    std::fs::create_dir_all(&dir).unwrap();
+    let url = format!("http://{addr}/?snapshot");
+    let browse = |extra: &[&str]| {
+        let o = std::process::Command::new(&chromium)
+            .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--virtual-time-budget=5000"])
+            .arg(format!("--user-data-dir={}", dir.join("profile").display()))
+            .args(extra)
+            .arg(&url)
+            .output()
+            .expect("running chromium");
+        assert!(o.status.success(), "chromium failed: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let dom = browse(&["--dump-dom"]);
+    let body = dom.split("<body").nth(1).and_then(|b| b.split('>').next()).unwrap_or_default().to_string();
+    let attr = |name: &str| body.split(&format!("{name}=\"")).nth(1).and_then(|v| v.split('"').next()).unwrap_or_default().to_string();
+    assert!(attr("data-events").parse::<u32>().unwrap_or(0) >= 1, "no prediction reached the page: <body{body}>");
+    assert_eq!(attr("data-joints-drawn"), "32", "the body's 32 joints drawn: <body{body}>");
+    assert!(classes.contains(&attr("data-top-class")), "<body{body}>");
+    let shown = classes.iter().filter(|c| dom.contains(&format!("<span class=\"name\">{c}</span>"))).count();
+    assert_eq!(shown, 3, "the top 3 classes as bars");
+    let shot = dir.join("live.png");
+    browse(&["--window-size=900,600", &format!("--screenshot={}", shot.display())]);
+    let png = image::open(&shot).unwrap().to_rgb8();
+    // The body is drawn in #3572a5 on the canvas.
+    let blue = png.pixels().filter(|p| (p.0[0] as i32 - 0x35).abs() < 40 && (p.0[1] as i32 - 0x72).abs() < 40 && (p.0[2] as i32 - 0xa5).abs() < 40).count();
+    assert!(blue > 300, "the screenshot shows no skeleton ({blue} skeleton-coloured pixels)");
+}

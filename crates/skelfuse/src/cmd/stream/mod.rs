@@ -1,5 +1,6 @@
 //! `skelfuse stream`: live recognition on JSON-line frames (stdin or TCP).
 
+mod live;
 mod server;
 
 use super::predict::ranked;
@@ -40,8 +41,15 @@ pub fn run(a: StreamArgs) -> Result<()> {
         max_line_bytes: a.max_line_bytes,
         token,
     };
+    let live = live::Live::default();
+    if let Some(addr) = &a.http {
+        server::check_access(addr, None).map_err(|_| anyhow::anyhow!("--http {addr} is reachable from other machines; the live view has no access control, serve it on 127.0.0.1"))?;
+        let bound = live::spawn(addr, &enc, live.clone())?;
+        eprintln!("live view on http://{bound}/");
+    }
     let reader = server::spawn_reader(settings, mailbox.clone());
     let stdout = std::io::stdout();
+    let mut predictions = 0u64;
     while let Some((job, dropped)) = mailbox.take() {
         let top: Vec<_> = ranked(&model, &enc.classes, enc.encode(&job.window.clip)?, a.top)?
             .into_iter()
@@ -55,6 +63,14 @@ pub fn run(a: StreamArgs) -> Result<()> {
             "dropped": dropped,
         })
         .to_string();
+        predictions += 1;
+        if a.http.is_some() {
+            let mut ev: serde_json::Value = serde_json::from_str(&out).expect("just made");
+            ev["source"] = job.source.clone().into();
+            ev["predictions"] = predictions.into();
+            ev["frame"] = live::last_frame(&job.window.clip);
+            live.publish(&ev);
+        }
         writeln!(stdout.lock(), "{out}")?;
         if let Some(r) = &job.reply {
             // A client that went away or does not read does not stop the server.
@@ -62,5 +78,9 @@ pub fn run(a: StreamArgs) -> Result<()> {
         }
     }
     reader.join().map_err(|_| anyhow::anyhow!("the reader thread panicked"))??;
+    if let (Some(_), Some(linger)) = (&a.http, a.http_linger) {
+        // The input has ended: keep the live view up for a while (showing the last prediction).
+        std::thread::sleep(std::time::Duration::from_secs_f64(linger));
+    }
     Ok(())
 }

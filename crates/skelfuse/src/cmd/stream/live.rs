@@ -1,0 +1,151 @@
+//! The live view of `stream --http ADDR`: a page (`live.html`, no build step, no external
+//! resources) that draws the current skeletons, the top classes as bars, latency and drop
+//! counters, fed by server-sent events from every stream the server receives.
+//!
+//! - `GET /`: the page (`/?snapshot`: the latest prediction, then it stops listening, for
+//!   screenshots). `GET /layout`: the run's views (joint names, parents, whether y points
+//!   up). `GET /events`: `text/event-stream`, one `data: {...}` event per prediction; a new
+//!   subscriber gets the latest prediction at once, and a comment every 15 s keeps idle
+//!   connections open.
+//! - Each prediction is published to a one-value cell ([`Live::publish`]): subscribers that are
+//!   slow skip to the newest, so the view never holds up recognition or grows memory.
+
+use anyhow::{Context, Result};
+use serde_json::{json, Value};
+use skelfuse_nn::encoder::EncoderState;
+use std::io::Write;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Duration;
+
+const PAGE: &str = include_str!("live.html");
+
+/// Most live-view connections served at once.
+const MAX_VIEWERS: usize = 16;
+
+#[derive(Default)]
+struct State {
+    seq: u64,
+    last: Option<String>,
+    viewers: usize,
+}
+
+/// The latest prediction, for the live view's subscribers.
+#[derive(Clone, Default)]
+pub struct Live(Arc<(Mutex<State>, Condvar)>);
+
+impl Live {
+    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+        self.0 .0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Makes `event` the latest; wakes the subscribers.
+    pub fn publish(&self, event: &Value) {
+        let mut s = self.lock();
+        s.seq += 1;
+        s.last = Some(event.to_string());
+        self.0 .1.notify_all();
+    }
+
+    /// Waits up to `timeout` for an event newer than `seen`.
+    fn next(&self, seen: u64, timeout: Duration) -> Option<(u64, String)> {
+        let s = self.lock();
+        let (s, _) = self.0 .1.wait_timeout_while(s, timeout, |s| s.seq <= seen).unwrap_or_else(|e| e.into_inner());
+        (s.seq > seen).then(|| (s.seq, s.last.clone().unwrap_or_default()))
+    }
+}
+
+/// The run's views as the page draws them.
+pub fn layout_json(enc: &EncoderState) -> Value {
+    let mut parts = serde_json::Map::new();
+    for (key, info) in &enc.views {
+        let l = info.layout.layout();
+        let up = matches!(info.space, skelfuse_core::CoordSpace::World { .. });
+        parts.insert(
+            key.part.as_str().to_string(),
+            json!({
+                "layout": info.layout.as_str(),
+                "joints": l.names().collect::<Vec<_>>(),
+                "parents": (0..l.num_joints()).map(|j| l.parent(j)).collect::<Vec<_>>(),
+                "y_up": up,
+            }),
+        );
+    }
+    json!({"classes": enc.classes, "parts": parts})
+}
+
+/// The last frame of a window, per part, as `[[x, y(, z)], ...]` (null for a missing joint).
+pub fn last_frame(clip: &skelfuse_core::Clip) -> Value {
+    let part = |s: &skelfuse_core::Sequence| -> Value {
+        let t = s.frames().saturating_sub(1);
+        (0..s.joints()).map(|j| if s.is_present(t, j) { json!(s.joint(t, j)) } else { Value::Null }).collect()
+    };
+    json!({
+        "body": part(&clip.body),
+        "left_hand": clip.left_hand.as_ref().map(part),
+        "right_hand": clip.right_hand.as_ref().map(part),
+    })
+}
+
+fn events(live: &Live, mut w: Box<dyn Write + Send>) {
+    let head = "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\nConnection: close\r\nAccess-Control-Allow-Origin: *\r\n\r\n";
+    if w.write_all(head.as_bytes()).and_then(|_| w.flush()).is_err() {
+        return;
+    }
+    // The latest prediction at once, then each newer one.
+    let mut seen = 0;
+    loop {
+        let msg = match live.next(seen, Duration::from_secs(15)) {
+            Some((seq, data)) => {
+                seen = seq;
+                format!("data: {data}\n\n")
+            }
+            None => ": keepalive\n\n".to_string(),
+        };
+        if w.write_all(msg.as_bytes()).and_then(|_| w.flush()).is_err() {
+            return;
+        }
+    }
+}
+
+/// Serves the live view on `addr` from a thread of its own; returns the bound address.
+pub fn spawn(addr: &str, enc: &EncoderState, live: Live) -> Result<std::net::SocketAddr> {
+    let server = tiny_http::Server::http(addr).map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("--http {addr}: cannot listen"))?;
+    let bound = server.server_addr().to_ip().context("--http: not an IP address")?;
+    let layout = layout_json(enc).to_string();
+    std::thread::spawn(move || {
+        for req in server.incoming_requests() {
+            let path = req.url().split('?').next().unwrap_or("").to_string();
+            match path.as_str() {
+                "/events" => {
+                    let live = live.clone();
+                    {
+                        let mut s = live.lock();
+                        if s.viewers >= MAX_VIEWERS {
+                            drop(s);
+                            let _ = req.respond(tiny_http::Response::from_string("too many viewers").with_status_code(503));
+                            continue;
+                        }
+                        s.viewers += 1;
+                    }
+                    let w = req.into_writer();
+                    std::thread::spawn(move || {
+                        events(&live, w);
+                        live.lock().viewers -= 1;
+                    });
+                }
+                "/" | "/index.html" => {
+                    let h = tiny_http::Header::from_bytes("Content-Type", "text/html; charset=utf-8").expect("a valid header");
+                    let _ = req.respond(tiny_http::Response::from_string(PAGE).with_header(h));
+                }
+                "/layout" => {
+                    let h = tiny_http::Header::from_bytes("Content-Type", "application/json").expect("a valid header");
+                    let _ = req.respond(tiny_http::Response::from_string(layout.clone()).with_header(h));
+                }
+                _ => {
+                    let _ = req.respond(tiny_http::Response::from_string("not found").with_status_code(404));
+                }
+            }
+        }
+    });
+    Ok(bound)
+}
