@@ -132,13 +132,13 @@ pub enum Scheme {
 }
 
 /// How a fresh model's weights are drawn (`model.init` in a training config, `train --init`):
-/// `tch`, tch's layer defaults (the default for now: the demo's claim and RESULTS.md were made
-/// with it), or `pytorch`, the torchvision / timm rules of the module docs.
+/// `pytorch` (the default), the torchvision / timm rules of the module docs, or `tch`, tch's
+/// layer defaults (what RESULTS.md's runs used).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InitRule {
-    #[default]
     Tch,
+    #[default]
     Pytorch,
 }
 
@@ -146,7 +146,7 @@ impl InitRule {
     pub const NAMES: &'static [&'static str] = &["tch", "pytorch"];
 
     pub fn is_default(&self) -> bool {
-        *self == InitRule::Tch
+        *self == InitRule::Pytorch
     }
 }
 

@@ -99,7 +99,7 @@ impl Model {
     /// A freshly initialized model with tch's layer defaults ([`InitRule::Tch`]; seed the
     /// generator with `tch::manual_seed` first).
     pub fn new(arch: Arch, in_channels: i64, num_classes: i64, images: usize, device: Device) -> Result<Self> {
-        Self::with_init(arch, in_channels, num_classes, images, device, InitRule::Tch)
+        Self::with_init(arch, in_channels, num_classes, images, device, InitRule::default())
     }
 
     /// [`Model::new`] with its weights drawn by `init`: [`InitRule::Pytorch`] draws them as

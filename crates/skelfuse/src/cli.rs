@@ -781,8 +781,8 @@ pub struct TrainArgs {
     /// Memory format of images and convolution weights (overrides memory_format).
     #[arg(long, value_parser = memory_format())]
     pub memory_format: Option<MemoryFormat>,
-    /// How fresh weights are drawn (overrides model.init): tch (tch's layer defaults) or
-    /// pytorch (torchvision's / timm's rules).
+    /// How fresh weights are drawn (overrides model.init): pytorch (torchvision's / timm's
+    /// rules, the default) or tch (tch's layer defaults).
     #[arg(long, value_parser = named::<InitRule>(InitRule::NAMES))]
     pub init: Option<InitRule>,
     /// Continue the run in this directory from its last finished epoch.

@@ -28,7 +28,7 @@ fn make_run() -> (PathBuf, PathBuf) {
     ok(&["synth", "--out", data.to_str().unwrap(), "--persons", "4", "--clips-per-class", "2", "--seed", "5"]);
     let cfg = d.join("tiny.toml");
     let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml")).unwrap();
-    let text = text.replace("fusion = \"stacked-s4\"", "fusion = \"body\"").replace("size = 64", "size = 32").replace("epochs = 12", "epochs = 1").replace("device = \"auto\"", "device = \"cpu\"");
+    let text = text.replace("fusion = \"stacked-s4\"", "fusion = \"body\"").replace("size = 64", "size = 32").replace("epochs = 24", "epochs = 1").replace("device = \"auto\"", "device = \"cpu\"");
     std::fs::write(&cfg, text).unwrap();
     let run = d.join("run");
     let _ = std::fs::remove_dir_all(&run);

@@ -26,7 +26,7 @@ fn setup() -> &'static (PathBuf, PathBuf) {
         let text = text
             .replace("fusion = \"stacked-s4\"", "fusion = \"body\"")
             .replace("size = 64", "size = 32")
-            .replace("epochs = 12", "epochs = 5")
+            .replace("epochs = 24", "epochs = 5")
             .replace("batch_size = 16", "batch_size = 8")
             .replace("max_lr = 0.001", "max_lr = 0.002")
             .replace("device = \"auto\"", "device = \"cpu\"");
