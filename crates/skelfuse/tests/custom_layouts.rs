@@ -163,7 +163,7 @@ fn an_azure_upper_body_export_imports_trains_streams_exports_and_reports() {
     let text = text
         .replace("fusion = \"stacked-s4\"", "fusion = \"body\"")
         .replace("size = 64", "size = 32")
-        .replace("epochs = 24", "epochs = 6")
+        .replace("epochs = 24", "epochs = 12")
         .replace("batch_size = 16", "batch_size = 4")
         .replace("max_lr = 0.001", "max_lr = 0.002")
         .replace("device = \"auto\"", "device = \"cpu\"");
