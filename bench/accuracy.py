@@ -37,6 +37,7 @@ def main():
     p.add_argument("--init", default="pytorch", help="skelfuse's train --init (pytorch: torchvision's / timm's rules, as the peer's models draw them)")
     p.add_argument("--runs", default="/tmp/skelfuse-accuracy", help="where both sides' run folders go")
     p.add_argument("--json", required=True)
+    p.add_argument("--log", help="JSON lines of finished runs: read first (those side/seed pairs are not run again, if their setup matches) and appended to as runs finish")
     a = p.parse_args()
     with open(a.config, "rb") as f:
         cfg = tomllib.load(f)
@@ -50,8 +51,18 @@ def main():
     }
     seeds = [int(s) for s in a.seeds.split(",")]
     runs = []
+    done = {}
+    if a.log and os.path.exists(a.log):
+        with open(a.log) as f:
+            for line in f:
+                r = json.loads(line)
+                if f"--epochs {epochs} " in r["command"] and f"--max-lr {max_lr} " in r["command"] and f" {a.data} " in r["command"] + " ":
+                    done[(r["side"], r["seed"])] = r
     for seed in seeds:
         for side in ["skelfuse", "pytorch"]:
+            if (side, seed) in done:
+                runs.append(done[(side, seed)])
+                continue
             out = os.path.join(a.runs, os.path.basename(a.data.rstrip("/")), f"{side}-seed{seed}")
             subprocess.run(["rm", "-rf", out], check=True)
             t0 = time.time()
@@ -72,6 +83,9 @@ def main():
                 res = {"test_macc": r["test_macc"], "test_top1": r["test_top1"], "best_epoch": r["best_epoch"]}
             res.update({"side": side, "seed": seed, "seconds": round(time.time() - t0, 1), "command": " ".join(cmd)})
             print(json.dumps(res), flush=True)
+            if a.log:
+                with open(a.log, "a") as f:
+                    f.write(json.dumps(res) + "\n")
             runs.append(res)
     summary = {}
     for side in ["skelfuse", "pytorch"]:
