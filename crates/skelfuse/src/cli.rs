@@ -603,9 +603,13 @@ pub struct ArraysArgs {
 /// What a BVH file's lengths are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum BvhUnitArg {
+    /// Centimetres (stored as mm).
     Cm,
+    /// Millimetres.
     Mm,
+    /// Metres.
     M,
+    /// Inches (stored as mm).
     Inch,
 }
 
