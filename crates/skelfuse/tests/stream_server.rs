@@ -215,11 +215,7 @@ fn http_get(addr: &str, path: &str) -> String {
 
 #[test]
 fn the_live_view_shows_the_skeleton_and_the_classes_in_a_browser() {
-    let chromium = std::env::var_os("SKELFUSE_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
-    if !chromium.exists() {
-        skelfuse_core::testing::skip(&format!("the live view check: no Chromium at {} (apt-get install chromium, or set SKELFUSE_CHROMIUM)", chromium.display()));
-        return;
-    }
+    let Some(chromium) = common::chromium("the live view check") else { return };
     let (data, run) = setup();
     let (d, r) = (data.to_str().unwrap(), run.to_str().unwrap());
     let frames = ok(&["replay", "--data", d, "--clip", "#3", "--run", r, "--fps", "0"]);
@@ -257,17 +253,8 @@ fn the_live_view_shows_the_skeleton_and_the_classes_in_a_browser() {
     let dir = scratch().join("live");
     std::fs::create_dir_all(&dir).unwrap();
     let url = format!("http://{addr}/?snapshot");
-    let browse = |extra: &[&str]| {
-        let o = std::process::Command::new(&chromium)
-            .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--virtual-time-budget=5000"])
-            .arg(format!("--user-data-dir={}", dir.join("profile").display()))
-            .args(extra)
-            .arg(&url)
-            .output()
-            .expect("running chromium");
-        assert!(o.status.success(), "chromium failed: {}", String::from_utf8_lossy(&o.stderr));
-        String::from_utf8_lossy(&o.stdout).into_owned()
-    };
+    let profile = dir.join("profile");
+    let browse = |extra: &[&str]| common::browse(&chromium, &profile, &url, 5000, extra);
     let dom = browse(&["--dump-dom"]);
     let body = dom.split("<body").nth(1).and_then(|b| b.split('>').next()).unwrap_or_default().to_string();
     let attr = |name: &str| body.split(&format!("{name}=\"")).nth(1).and_then(|v| v.split('"').next()).unwrap_or_default().to_string();

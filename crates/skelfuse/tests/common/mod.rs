@@ -44,30 +44,45 @@ pub fn shared_data() -> Option<PathBuf> {
     }
 }
 
-/// Renders `page` in headless Chromium (Debian's `chromium`, or `$SKELFUSE_CHROMIUM`) and checks
-/// that it shows `images` images, all loaded; saves a screenshot beside the page. Skips with a
-/// message where no Chromium is installed, except under CI, where its absence fails.
+/// Debian's `chromium` (or `$SKELFUSE_CHROMIUM`); None, after [`skelfuse_core::testing::skip`]
+/// with a message naming `what`, where it is not installed (under CI its absence fails).
+#[allow(dead_code)]
+pub fn chromium(what: &str) -> Option<PathBuf> {
+    let chromium = std::env::var_os("SKELFUSE_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
+    if chromium.exists() {
+        return Some(chromium);
+    }
+    skelfuse_core::testing::skip(&format!("{what}: no Chromium at {} (apt-get install chromium, or set SKELFUSE_CHROMIUM)", chromium.display()));
+    None
+}
+
+/// Loads `url` in headless `chromium` with the profile `profile`, letting the page run for
+/// `budget_ms` of virtual time, with `extra` arguments (`--dump-dom`, `--screenshot=...`);
+/// returns stdout.
+#[allow(dead_code)]
+pub fn browse(chromium: &Path, profile: &Path, url: &str, budget_ms: u32, extra: &[&str]) -> String {
+    let o = Command::new(chromium)
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"])
+        .arg(format!("--virtual-time-budget={budget_ms}"))
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args(extra)
+        .arg(url)
+        .output()
+        .expect("running chromium");
+    assert!(o.status.success(), "chromium failed: {}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Renders `page` in headless Chromium and checks that it shows `images` images, all loaded;
+/// saves a screenshot beside the page. Skips with a message where no Chromium is installed,
+/// except under CI, where its absence fails.
 #[allow(dead_code)]
 pub fn check_in_browser(page: &Path, images: usize) {
-    let chromium = std::env::var_os("SKELFUSE_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
-    if !chromium.exists() {
-        skelfuse_core::testing::skip(&format!("the browser check: no Chromium at {} (apt-get install chromium, or set SKELFUSE_CHROMIUM)", chromium.display()));
-        return;
-    }
+    let Some(chromium) = chromium("the browser check") else { return };
     let page = std::fs::canonicalize(page).unwrap();
     let profile = page.parent().unwrap().join(".chromium-profile");
     let url = format!("file://{}", page.display());
-    let browse = |extra: &[&str]| {
-        let o = Command::new(&chromium)
-            .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--virtual-time-budget=10000"])
-            .arg(format!("--user-data-dir={}", profile.display()))
-            .args(extra)
-            .arg(&url)
-            .output()
-            .expect("running chromium");
-        assert!(o.status.success(), "chromium failed: {}", String::from_utf8_lossy(&o.stderr));
-        String::from_utf8_lossy(&o.stdout).into_owned()
-    };
+    let browse = |extra: &[&str]| browse(&chromium, &profile, &url, 10000, extra);
     let dom = browse(&["--dump-dom"]);
     let body = dom.split("<body").nth(1).and_then(|b| b.split('>').next()).unwrap_or_default().to_string();
     assert!(body.contains(&format!("data-images-loaded=\"{images}\"")) && body.contains("data-images-broken=\"0\""), "{}: images not all shown: <body{body}>", page.display());
