@@ -8,6 +8,7 @@
 //! - [`summary`]: what `skelfuse inspect` prints.
 
 pub mod dataset;
+pub mod encoding;
 pub mod error;
 pub mod import;
 pub mod split;

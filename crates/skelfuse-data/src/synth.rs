@@ -9,6 +9,19 @@ use skelfuse_core::synth::{generate, SynthConfig, CLASSES};
 use skelfuse_core::Part;
 use std::collections::BTreeMap;
 
+/// The generator's config for `seed`, `persons` and `clips_per_class` (the rest default);
+/// errors where the split cannot have a person in each of train, val and test, or where there
+/// would be no clips.
+pub fn checked_config(seed: u64, persons: usize, clips_per_class: usize) -> Result<SynthConfig> {
+    if persons < 3 {
+        return Err(DataError::Selection("persons must be at least 3 (train, val and test need one person each)".into()));
+    }
+    if clips_per_class == 0 {
+        return Err(DataError::Selection("clips per class must be at least 1".into()));
+    }
+    Ok(SynthConfig { seed, persons, clips_per_class, ..SynthConfig::default() })
+}
+
 /// Generates the synthetic dataset (split seeded by the same seed, statistics fitted on train).
 pub fn synthetic_dataset(cfg: &SynthConfig) -> Result<Dataset> {
     let out = generate(cfg).map_err(|e| DataError::Core { context: "synthetic data".into(), source: e })?;

@@ -11,6 +11,7 @@
 //! - [`select`]: wrist matching, at most one hand per wrist, filling, the body's frame.
 
 pub mod error;
+pub mod estimator;
 pub mod frame;
 pub mod palm;
 pub mod pipeline;

@@ -4,7 +4,8 @@
 use crate::config::TrainConfig;
 use crate::error::Result;
 use serde::{Deserialize, Serialize};
-use skelfuse_core::encode::{encode, encode_into, EncodeConfig, Fusion, ValueRange};
+use skelfuse_core::encode::{encode, EncodeConfig, Fusion, ValueRange};
+use skelfuse_data::encoding::{image_channels, split_clips, ClipEncoder};
 use skelfuse_core::normalize::NormStats;
 use skelfuse_data::{Dataset, Selection, ViewInfo, ViewKey};
 use std::collections::BTreeMap;
@@ -50,10 +51,11 @@ impl EncoderState {
 
     /// Encodes the clips of `split`: one `[N, C, H, W]` tensor per image, and the labels.
     /// Clips are encoded on `threads` threads (0: as many as the machine has), each writing its
-    /// clips' rows of the output tensors directly; the result does not depend on the thread
-    /// count.
+    /// clips' rows of the output tensors directly
+    /// ([`skelfuse_data::encoding::ClipEncoder::encode_clips_into`]); the result does not
+    /// depend on the thread count.
     pub fn encode_split_with(&self, ds: &Dataset, split: &str, threads: usize) -> Result<(Vec<Tensor>, Vec<usize>)> {
-        let idx: Vec<usize> = (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == split).collect();
+        let idx = split_clips(ds, split);
         let labels: Vec<usize> = idx.iter().map(|&i| ds.manifest.clips[i].label).collect();
         let Some(&first) = idx.first() else {
             return Ok((Vec::new(), labels));
@@ -62,46 +64,24 @@ impl EncoderState {
         // The output tensors themselves are the buffers: encoded values are copied once, into
         // their rows.
         let (tensors, sizes) = empty_images(&shapes, idx.len(), false)?;
-        // SAFETY: `tensors` come fresh from `empty_images` with these sizes and count, and
-        // nothing else touches them until the slices are dropped below.
-        let mut buffers = unsafe { image_buffers(&tensors, &sizes, idx.len()) };
-        let threads = encoding_threads(threads).min(idx.len());
-        let per = idx.len().div_ceil(threads);
         {
-            // Per image kind, the rows of each thread's clips.
-            let mut parts: Vec<Vec<&mut [f32]>> = (0..threads).map(|_| Vec::new()).collect();
-            for (buf, &size) in buffers.iter_mut().zip(&sizes) {
-                for (t, chunk) in buf.chunks_mut(per * size).enumerate() {
-                    parts[t].push(chunk);
-                }
-            }
-            let results: Vec<Result<()>> = std::thread::scope(|scope| {
-                let handles: Vec<_> = parts
-                    .into_iter()
-                    .zip(idx.chunks(per))
-                    .map(|(mut outs, clips)| {
-                        let sizes = &sizes;
-                        scope.spawn(move || -> Result<()> {
-                            for (k, &i) in clips.iter().enumerate() {
-                                let mut rows: Vec<&mut [f32]> = outs.iter_mut().zip(sizes).map(|(o, &size)| &mut o[k * size..(k + 1) * size]).collect();
-                                encode_into(&ds.clip(i, self.selection)?, &self.stats, &self.encode, &mut rows)?;
-                            }
-                            Ok(())
-                        })
-                    })
-                    .collect();
-                handles.into_iter().map(|h| h.join().expect("encoding thread panicked")).collect()
-            });
-            results.into_iter().collect::<Result<Vec<()>>>()?;
+            // SAFETY: `tensors` come fresh from `empty_images` with these sizes and count, and
+            // nothing else touches them until the slices are dropped at the end of this block.
+            let mut buffers = unsafe { image_buffers(&tensors, &sizes, idx.len()) };
+            self.clip_encoder().encode_clips_into(ds, &idx, &mut buffers, &sizes, threads)?;
         }
-        drop(buffers);
         Ok((tensors, labels))
     }
 
     /// The `(channels, height, width)` of each image this encoder makes of `ds`'s clips (from
     /// clip `i`).
     pub fn image_shapes(&self, ds: &Dataset, i: usize) -> Result<Vec<(usize, usize, usize)>> {
-        Ok(encode(&ds.clip(i, self.selection)?, &self.stats, &self.encode)?.iter().map(|im| (im.channels, im.height, im.width)).collect())
+        Ok(self.clip_encoder().image_shapes(ds, i)?)
+    }
+
+    /// The selection, encoding and statistics as the DL-free encoder of `skelfuse-data`.
+    pub fn clip_encoder(&self) -> ClipEncoder {
+        ClipEncoder { selection: self.selection, encode: self.encode.clone(), stats: self.stats.clone() }
     }
 
     /// [`Self::encode_split_with`] on every core.
@@ -136,14 +116,7 @@ pub(crate) unsafe fn image_buffers<'a>(tensors: &'a [Tensor], sizes: &[usize], n
     tensors.iter().zip(sizes).map(|(t, &size)| unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, size * n) }).collect()
 }
 
-/// The encoding threads a request of `threads` means: 0 is one per core.
-pub fn encoding_threads(threads: usize) -> usize {
-    if threads == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        threads
-    }
-}
+pub use skelfuse_data::encoding::encoding_threads;
 
 /// The encoder of a training config on a dataset.
 pub fn encoder_state(cfg: &TrainConfig, ds: &Dataset) -> Result<EncoderState> {
@@ -153,11 +126,8 @@ pub fn encoder_state(cfg: &TrainConfig, ds: &Dataset) -> Result<EncoderState> {
 /// The encoder of `fusion` at `size` x `size` for the views `select` (default: the dataset's
 /// default for the fusion), with the dataset's statistics for them.
 pub fn encoder_for(ds: &Dataset, fusion: Fusion, size: usize, range: ValueRange, select: Option<Selection>) -> Result<EncoderState> {
-    let selection = ds.resolve_selection(select, fusion.uses_hands())?;
-    let encode = EncodeConfig::new(fusion, size, range)?;
-    let stats = ds.stats(selection)?.clone();
-    let body_dims = selection.body_dims as i64;
-    let channels = if fusion.uses_hands() { body_dims.max(selection.hand_dims.unwrap_or(0) as i64) } else { body_dims };
+    let ClipEncoder { selection, encode, stats } = ClipEncoder::new(ds, fusion, size, range, select)?;
+    let channels = image_channels(&selection, fusion) as i64;
     let views = ds
         .manifest
         .views

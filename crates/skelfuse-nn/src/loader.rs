@@ -122,10 +122,7 @@ pub fn for_each_batch(
     })
 }
 
-/// The clips of `split`, in manifest order.
-pub fn split_clips(ds: &Dataset, split: &str) -> Vec<usize> {
-    (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == split).collect()
-}
+pub use skelfuse_data::encoding::split_clips;
 
 /// `clips` cut into batches of `size` (the last one shorter).
 pub fn batches_of(clips: &[usize], size: usize) -> Vec<Vec<usize>> {

@@ -92,6 +92,45 @@ fn encode_writes_one_png_per_image() {
 }
 
 #[test]
+fn encode_saves_the_float_tensors_the_pngs_round() {
+    let out = scratch().join("save");
+    let _ = std::fs::remove_dir_all(&out);
+    let saved = out.join("clip.safetensors");
+    let v: Value = serde_json::from_str(&ok(&[
+        "encode", "--data", d(), "--clip", "#5", "--fusion", "multi3", "--size", "48", "--json",
+        "--png", out.join("clip.png").to_str().unwrap(), "--save", saved.to_str().unwrap(),
+    ]))
+    .unwrap();
+    assert_eq!(v["saved"], saved.to_str().unwrap());
+    let bytes = std::fs::read(&saved).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let mut names = st.names();
+    names.sort();
+    assert_eq!(names, ["body", "left", "right"]);
+    for name in ["body", "left", "right"] {
+        let t = st.tensor(name).unwrap();
+        assert_eq!(t.dtype(), safetensors::Dtype::F32);
+        assert_eq!(t.shape(), [3, 48, 48]);
+        let vals: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+        assert!(vals.iter().all(|x| (0.0..=255.0).contains(x)), "{name}: byte range");
+        assert!(vals.iter().any(|x| x.fract() != 0.0), "{name}: unrounded floats, not PNG levels");
+        // The PNG is the same tensor rounded to 8 bits.
+        let png = image::open(out.join(format!("clip-{name}.png"))).unwrap().to_rgb8();
+        for (i, px) in png.pixels().enumerate() {
+            for c in 0..3 {
+                assert_eq!(px[c], vals[c * 48 * 48 + i].round() as u8, "{name} channel {c} pixel {i}");
+            }
+        }
+    }
+    // A second save replaces the file whole; an unwritable place fails naming it.
+    ok(&["encode", "--data", d(), "--clip", "#5", "--fusion", "body", "--size", "32", "--save", saved.to_str().unwrap()]);
+    let st2 = std::fs::read(&saved).unwrap();
+    assert_eq!(safetensors::SafeTensors::deserialize(&st2).unwrap().names(), ["image"]);
+    let bad = out.join("clip-body.png").join("x.safetensors");
+    assert!(fails(&["encode", "--data", d(), "--clip", "#5", "--fusion", "body", "--save", bad.to_str().unwrap()]).contains("x.safetensors"));
+}
+
+#[test]
 fn bad_requests_fail_with_a_clear_message() {
     assert!(fails(&["encode", "--data", d(), "--clip", "#99999", "--fusion", "body"]).contains("#99999"));
     assert!(fails(&["encode", "--data", d(), "--clip", "no_such_clip", "--fusion", "body"]).contains("no_such_clip"));

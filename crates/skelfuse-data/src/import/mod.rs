@@ -10,6 +10,8 @@
 //! import stops with all errors listed; with `skip_bad` the bad files are skipped and reported.
 
 pub mod arrays;
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod azure;
 pub mod bvh;
 pub mod clip_list;

@@ -27,19 +27,22 @@ pub fn run(a: EncodeArgs) -> Result<()> {
     if let Some(out) = &a.png {
         written = write_pngs(out, &images, cfg.range.max())?;
     }
+    if let Some(out) = &a.save {
+        super::write_atomic(out, &skelfuse_data::encoding::images_safetensors(&images)?)?;
+    }
     if a.json {
         let imgs: Vec<_> = images
             .iter()
             .map(|i| serde_json::json!({"name": i.name, "channels": i.channels, "height": i.height, "width": i.width}))
             .collect();
         let files: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
-        println!("{}", serde_json::json!({"clip": clip.id, "selection": sel, "fusion": fusion, "images": imgs, "png": files}));
+        println!("{}", serde_json::json!({"clip": clip.id, "selection": sel, "fusion": fusion, "images": imgs, "png": files, "saved": a.save}));
     } else {
         println!("clip {} ({} frames, class {}), {sel}, fusion {fusion}:", clip.id, clip.frames(), ds.manifest.classes[clip.label]);
         for i in &images {
             println!("  {:6} {} x {} x {} channels", i.name, i.height, i.width, i.channels);
         }
-        for p in &written {
+        for p in written.iter().chain(&a.save) {
             println!("  wrote {}", p.display());
         }
     }

@@ -5,10 +5,10 @@ use crate::cli::{HandModelArg, HandRuntimeArg, HandsArgs};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use image::RgbImage;
-use skelfuse_hands::pipeline::{Options, Pipeline, Tracking};
-use skelfuse_hands::roi::Rect;
-use skelfuse_hands::runtime::{default_dir, Models, Runtime, Variant};
-use skelfuse_hands::select::{assign, fill_missing, into_body_frame, BodyWrists, FrameHands, Hand, HandSide, WorldFrame};
+use skelfuse_hands::estimator::{place_in_body, RuntimeChoice};
+use skelfuse_hands::pipeline::{Options, Tracking};
+use skelfuse_hands::runtime::{default_dir, Variant};
+use skelfuse_hands::select::{fill_missing, BodyWrists, FrameHands, Hand};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -137,13 +137,9 @@ mod tempdir {
 
 /// What every frame of a run is estimated with.
 struct Estimator {
-    pipeline: Pipeline,
-    crop: u32,
-    max_dist: f32,
+    est: skelfuse_hands::estimator::Estimator,
     fill: bool,
     threads: usize,
-    /// The inference library in use (for the summary line).
-    runtime: &'static str,
 }
 
 /// A frame that could not be processed: the recording, the frame number (1-based) and file.
@@ -165,83 +161,14 @@ impl Estimator {
         skelfuse_hands::frame::decode_rgb(&bytes).map_err(|e| frame_error(recording, t, file, e))
     }
 
-    /// The hands of one decoded frame, assigned to `wrists` where given. With `tracking`, the
-    /// previous frame's hands are looked for where their landmarks put them, and palms are
-    /// detected (in the whole frame, or around the wrists) only while fewer than two hands are
-    /// tracked; the hands kept become the next frame's regions. `next` (tracking, the frame
-    /// the next call gets) lets palm detection of the next frame run beside this one's
-    /// landmarks ([`skelfuse_hands::pipeline::Pipeline::track_ahead`]).
+    /// The hands of one decoded frame ([`skelfuse_hands::estimator::Estimator::hands`]).
     fn hands(&self, img: &RgbImage, next: Option<&RgbImage>, wrists: Option<&BodyWrists>, tracking: Option<&mut Tracking>) -> Result<Vec<Hand>> {
-        let pipe = &self.pipeline;
-        let Some(w) = wrists else {
-            return Ok(match tracking {
-                Some(state) => assign(pipe.track_ahead(img, next, state)?, None, self.max_dist),
-                None => assign(pipe.detect(img)?, None, self.max_dist),
-            });
-        };
-        let tracked = match &tracking {
-            Some(state) => state.rects.clone(),
-            None => Vec::new(),
-        };
-        let wrist_points: Vec<[f32; 2]> = [w.left, w.right].into_iter().flatten().collect();
-        let around = |p: &[f32; 2]| pipe.detect_around(img, p[0], p[1], self.crop);
-        // Tracking: detection around the wrists is needed whenever fewer regions than hands
-        // are tracked, and then runs beside the tracked regions' landmarks (a thread each).
-        // Static frames are already in flight several at a time.
-        let (tracked_hands, mut detected) = std::thread::scope(|scope| {
-            let early: Vec<_> = if tracking.is_some() && tracked.len() < pipe.options.max_hands {
-                wrist_points.iter().map(|p| scope.spawn(move || around(p))).collect()
-            } else {
-                Vec::new()
-            };
-            let tracked_hands: Vec<Result<Option<Hand>>> = tracked.iter().map(|r| Ok(pipe.hand_in(img, r)?)).collect();
-            let detected: Vec<Result<Vec<Hand>>> = early.into_iter().map(|h| Ok(h.join().expect("a detection thread panicked")?)).collect();
-            (tracked_hands, detected)
-        });
-        let mut candidates = Vec::new();
-        for h in tracked_hands {
-            candidates.extend(h?);
-        }
-        if detected.is_empty() && (tracking.is_none() || candidates.len() < pipe.options.max_hands) {
-            detected = wrist_points.iter().map(|p| Ok(around(p)?)).collect();
-        }
-        if !detected.is_empty() {
-            let known: Vec<Rect> = candidates.iter().map(|h| Rect::from_landmarks(&h.landmarks)).collect();
-            for found in detected {
-                for h in found? {
-                    // A tracked hand found again by detection is the tracked one.
-                    let r = Rect::from_landmarks(&h.landmarks);
-                    if known.iter().all(|k| k.iou(&r) <= 0.5) {
-                        candidates.push(h);
-                    }
-                }
-            }
-        }
-        let hands = assign(candidates, Some(w), self.max_dist);
-        if let Some(state) = tracking {
-            state.rects = hands.iter().map(|h| Rect::from_landmarks(&h.landmarks)).collect();
-        }
-        Ok(hands)
+        Ok(self.est.hands(img, next, wrists, tracking)?)
     }
 
     /// Frame `t`'s record: the hands, in the body's frame where 3D wrists are given.
-    fn record(recording: &str, t: usize, file: &Path, img: &RgbImage, mut hands: Vec<Hand>, wrists: Option<&BodyWrists>) -> Result<FrameHands> {
-        let mut world_frame = WorldFrame::Hand;
-        if let Some(w) = wrists {
-            if w.left_3d.is_some() || w.right_3d.is_some() {
-                world_frame = WorldFrame::Body;
-                for h in &mut hands {
-                    let anchor = match h.side {
-                        HandSide::Left => w.left_3d,
-                        HandSide::Right => w.right_3d,
-                    };
-                    match anchor {
-                        Some(p) => h.world = into_body_frame(&h.world, p),
-                        None => return Err(frame_error(recording, t, file, format!("a 3D body with a {:?} wrist missing; give both 3D wrists or none", h.side))),
-                    }
-                }
-            }
-        }
+    fn record(recording: &str, t: usize, file: &Path, img: &RgbImage, hands: Vec<Hand>, wrists: Option<&BodyWrists>) -> Result<FrameHands> {
+        let (world_frame, hands) = place_in_body(hands, wrists).map_err(|e| frame_error(recording, t, file, e))?;
         let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         Ok(FrameHands { frame: name, width: img.width(), height: img.height(), world_frame, hands })
     }
@@ -373,26 +300,13 @@ fn estimator(a: &HandsArgs) -> Result<(Estimator, Variant)> {
     let threads = if a.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { a.threads };
     // Frames (static) or a frame's hands (tracking) run `threads` at a time, on ONNX Runtime
     // each on a session of its own with one intra-op thread.
-    let load = |runtime: Runtime, sessions: usize| Models::load_pooled(&dir, variant, runtime, sessions);
-    let want_ort = match a.runtime {
-        HandRuntimeArg::Tract => false,
-        HandRuntimeArg::Ort => true,
-        HandRuntimeArg::Auto => cfg!(feature = "ort") && std::env::var_os("ORT_DYLIB_PATH").is_some(),
+    let runtime = match a.runtime {
+        HandRuntimeArg::Auto => RuntimeChoice::Auto,
+        HandRuntimeArg::Tract => RuntimeChoice::Tract,
+        HandRuntimeArg::Ort => RuntimeChoice::Ort,
     };
-    let (models, runtime) = if want_ort {
-        match load(Runtime::Ort, threads) {
-            Ok(m) => (m, "ort"),
-            Err(e) if a.runtime == HandRuntimeArg::Ort || matches!(e, skelfuse_hands::HandsError::MissingModels { .. }) => return Err(e.into()),
-            Err(e) => {
-                eprintln!("ONNX Runtime cannot run the hand models ({e}); using tract");
-                (load(Runtime::Tract, 1)?, "tract")
-            }
-        }
-    } else {
-        (load(Runtime::Tract, 1)?, "tract")
-    };
-    let pipeline = Pipeline::new(models, Options { mirrored: a.mirrored, ..Options::default() });
-    Ok((Estimator { pipeline, crop: a.crop, max_dist: a.max_dist, fill: !a.no_fill, threads, runtime }, variant))
+    let est = skelfuse_hands::estimator::Estimator::load(&dir, variant, runtime, threads, Options { mirrored: a.mirrored, ..Options::default() }, a.crop, a.max_dist)?;
+    Ok((Estimator { est, fill: !a.no_fill, threads }, variant))
 }
 
 fn bar(quiet: bool, len: u64) -> indicatif::ProgressBar {
@@ -427,7 +341,7 @@ pub fn run(a: HandsArgs) -> Result<()> {
     super::write_atomic(&a.out, lines(&frames)?.as_bytes())?;
     let (found, filled) = counts(&frames);
     let secs = t0.elapsed().as_secs_f64();
-    println!("{}: {} frames, {found} hands found, {filled} filled from earlier frames; {:.1} frames/s ({} models, {})", a.out.display(), frames.len(), frames.len() as f64 / secs, variant.name(), est.runtime);
+    println!("{}: {} frames, {found} hands found, {filled} filled from earlier frames; {:.1} frames/s ({} models, {})", a.out.display(), frames.len(), frames.len() as f64 / secs, variant.name(), est.est.runtime);
     Ok(())
 }
 
@@ -604,7 +518,7 @@ fn run_many(a: &HandsArgs) -> Result<()> {
         todo.len() - skipped.len(),
         frames_done as f64 / secs.max(1e-9),
         variant.name(),
-        est.runtime
+        est.est.runtime
     );
     if !skipped.is_empty() {
         println!("skipped {} bad recording(s) (no output written; the others are unaffected):", skipped.len());

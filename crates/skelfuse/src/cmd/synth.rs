@@ -1,7 +1,7 @@
 //! `skelfuse synth`: the synthetic assembly dataset.
 
 use crate::cli::{SynthArgs, SynthParams};
-use anyhow::{bail, Result};
+use anyhow::Result;
 use skelfuse_core::synth::SynthConfig;
 use skelfuse_data::summary::summarize;
 use skelfuse_data::synth::synthetic_dataset;
@@ -11,17 +11,10 @@ use std::time::Instant;
 
 /// The generator's config from the command line's parameters.
 pub fn config(p: &SynthParams) -> Result<SynthConfig> {
-    let (seed, persons, clips_per_class) = (p.seed, p.persons, p.clips_per_class);
-    if persons < 6 {
-        eprintln!("note: {persons} persons; the splits will hold very few persons each");
+    if p.persons < 6 {
+        eprintln!("note: {} persons; the splits will hold very few persons each", p.persons);
     }
-    if persons < 3 {
-        bail!("--persons must be at least 3 (train, val and test need one person each)");
-    }
-    if clips_per_class == 0 {
-        bail!("--clips-per-class must be at least 1");
-    }
-    Ok(SynthConfig { seed, persons, clips_per_class, ..SynthConfig::default() })
+    skelfuse_data::synth::checked_config(p.seed, p.persons, p.clips_per_class).map_err(|e| anyhow::anyhow!("synthetic data: {e} (--persons, --clips-per-class)"))
 }
 
 /// Generates the dataset and saves it to `out` (replacing one there only with `force`).
