@@ -17,6 +17,10 @@ export PATH="$SKELFUSE_TORCH_VENV/bin:$PATH"
 export LIBTORCH_USE_PYTORCH=1
 export LD_LIBRARY_PATH="$torch_lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 export SKELFUSE_PYTHON="${SKELFUSE_PYTHON:-$SKELFUSE_TORCH_VENV/bin/python}"
+# The Python extension (crates/skelfuse-py, built in workspace builds and by maturin) builds
+# against this venv's Python, as an extension module (not linked to libpython).
+export PYO3_PYTHON="${PYO3_PYTHON:-$SKELFUSE_TORCH_VENV/bin/python}"
+export PYO3_BUILD_EXTENSION_MODULE=1
 # ONNX Runtime for `skelfuse hands --runtime ort` and its parity test (cargo feature `ort`,
 # loaded at run time): the library inside the PyPI onnxruntime wheel, in the same venv.
 SKELFUSE_ORT_SPEC="${SKELFUSE_ORT_SPEC:-onnxruntime==1.24.4}"

@@ -1,0 +1,433 @@
+"""skelfuse from Python: datasets, image encodings, importers and hand estimation.
+
+The same Rust code as the ``skelfuse`` command line runs underneath (no libtorch inside), so
+an image encoded here equals, bit for bit, what ``skelfuse train`` feeds its model, and an
+import or a hand estimate equals the command's.
+
+    >>> import skelfuse
+    >>> skelfuse.synth("data/synth")
+    >>> ds = skelfuse.Dataset("data/synth")
+    >>> images, labels = ds.encode_split("train", fusion="stacked-s4", size=224)
+
+``skelfuse.torch.SkeletonImages`` wraps a dataset split as a ``torch.utils.data.Dataset``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _skelfuse
+from ._skelfuse import DataError, HandsError, SkelfuseError
+
+__all__ = [
+    "Dataset",
+    "ClipInfo",
+    "View",
+    "HandEstimator",
+    "Hand",
+    "FrameHands",
+    "ImportReport",
+    "synth",
+    "import_dataset",
+    "import_formats",
+    "import_help",
+    "FUSIONS",
+    "SELECTIONS",
+    "SkelfuseError",
+    "DataError",
+    "HandsError",
+]
+
+_NAMES = _skelfuse.names()
+#: Fusion variants (``body``, ``naive``, ``stacked``/``stacked-s1`` .. ``stacked-s8``, ``multi2``, ``multi3``).
+FUSIONS: Tuple[str, ...] = tuple(_NAMES["fusions"])
+#: View selections (``body3d``, ``body2d``, ``body3d+hands3d``, ...).
+SELECTIONS: Tuple[str, ...] = tuple(_NAMES["selections"])
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+@dataclass(frozen=True)
+class ClipInfo:
+    """One clip's entry in the manifest."""
+
+    index: int
+    id: str
+    label: int
+    class_name: str
+    person: str
+    split: str
+    frames: int
+    source: str
+    recording: Optional[str] = None
+    start_frame: Optional[int] = None
+
+
+@dataclass(frozen=True)
+class View:
+    """A stored view of a clip: ``positions`` float32 ``[T, J, D]`` (missing joints 0) and
+    ``confidence`` float32 ``[T, J]`` (0 where a joint is missing), in ``layout``'s joint order."""
+
+    layout: str
+    positions: np.ndarray
+    confidence: np.ndarray
+
+
+class Dataset:
+    """A skelfuse dataset directory (``skelfuse import`` / ``skelfuse synth`` output).
+
+    ``len(ds)`` clips; ``classes``, ``persons``, ``splits`` (split -> clip indices),
+    ``split_persons`` (split -> persons), ``views`` (stored views and their layouts),
+    ``info(i)`` per-clip metadata, ``clip(i)`` the stored skeletons, ``encode(i, ...)`` and
+    ``encode_split(split, ...)`` the model input images. A clip is given by its index or by its
+    id (or ``"#N"``).
+    """
+
+    def __init__(self, path: PathLike):
+        self.path = Path(path)
+        self._native = _skelfuse.NativeDataset(str(self.path))
+        m = json.loads(self._native.manifest_json())
+        self._manifest = m
+        self.name: str = m["name"]
+        self.fps: float = m["fps"]
+        self.classes: List[str] = list(m["classes"])
+        self.persons: List[str] = list(m["persons"])
+        self.views: Dict[str, Dict[str, Any]] = {k: {"layout": _layout_name(v["layout"]), "space": v["space"]} for k, v in m["views"].items()}
+        splits: Dict[str, List[int]] = {}
+        split_persons: Dict[str, List[str]] = {}
+        for i, c in enumerate(m["clips"]):
+            splits.setdefault(c["split"], []).append(i)
+            ps = split_persons.setdefault(c["split"], [])
+            if c["person"] not in ps:
+                ps.append(c["person"])
+        self.splits: Dict[str, List[int]] = splits
+        self.split_persons: Dict[str, List[str]] = {k: sorted(v) for k, v in split_persons.items()}
+
+    def __len__(self) -> int:
+        return len(self._manifest["clips"])
+
+    def __repr__(self) -> str:
+        counts = ", ".join(f"{k} {len(v)}" for k, v in sorted(self.splits.items()))
+        return f"skelfuse.Dataset({str(self.path)!r}: {len(self)} clips, {len(self.classes)} classes, {counts})"
+
+    def index(self, clip: Union[int, str]) -> int:
+        """The index of ``clip``: an index (negative counts from the end), an id, or ``"#N"``."""
+        if isinstance(clip, (int, np.integer)):
+            i = int(clip)
+            if i < 0:
+                i += len(self)
+            if not 0 <= i < len(self):
+                raise IndexError(f"clip {clip}: the dataset has {len(self)} clips")
+            return i
+        return self._native.find(str(clip))
+
+    def info(self, clip: Union[int, str]) -> ClipInfo:
+        """Clip metadata: id, label, class name, person, split, frames, source file, recording."""
+        i = self.index(clip)
+        c = self._manifest["clips"][i]
+        return ClipInfo(
+            index=i,
+            id=c["id"],
+            label=c["label"],
+            class_name=self.classes[c["label"]],
+            person=c["person"],
+            split=c["split"],
+            frames=c["frames"],
+            source=c["source"],
+            recording=c.get("recording"),
+            start_frame=c.get("start_frame"),
+        )
+
+    def labels(self, split: Optional[str] = None) -> np.ndarray:
+        """The labels (int64) of every clip, or of ``split``'s clips in order."""
+        idx = range(len(self)) if split is None else self._split(split)
+        return np.array([self._manifest["clips"][i]["label"] for i in idx], dtype=np.int64)
+
+    def clip(self, clip: Union[int, str]) -> Dict[str, View]:
+        """The clip's stored views by name (``body_3d``, ``body_2d``, ``left_hand_3d``, ...)."""
+        raw = self._native.clip(self.index(clip))
+        return {k: View(layout=layout, positions=pos, confidence=conf) for k, (layout, pos, conf) in raw.items()}
+
+    def encode(
+        self,
+        clip: Union[int, str],
+        fusion: str = "stacked-s4",
+        size: int = 224,
+        select: Optional[str] = None,
+        range: str = "byte",
+    ) -> Union[np.ndarray, Tuple[np.ndarray, ...]]:
+        """The clip as model input, exactly as ``skelfuse train`` encodes it: a float32
+        ``[C, H, W]`` array, or a tuple of them for ``multi2`` (body, hands) and ``multi3``
+        (body, left, right). ``select`` picks the stored views (default: the 3D body where
+        stored, hands of the same dims); ``range`` is ``"byte"`` (0-255) or ``"unit"`` (0-1)."""
+        images = self._native.encode(self.index(clip), fusion, int(size), select, range)
+        return images[0] if len(images) == 1 else tuple(images)
+
+    def encode_split(
+        self,
+        split: str,
+        fusion: str = "stacked-s4",
+        size: int = 224,
+        select: Optional[str] = None,
+        range: str = "byte",
+        threads: int = 0,
+    ) -> Tuple[Union[np.ndarray, Tuple[np.ndarray, ...]], np.ndarray]:
+        """Every clip of ``split`` encoded: ``(images, labels)`` with images float32
+        ``[N, C, H, W]`` (a tuple of them for the multi variants) and labels int64 ``[N]``.
+        Runs on ``threads`` threads (0: one per core) with the GIL released."""
+        return self.encode_clips(self._split(split), fusion, size, select, range, threads)
+
+    def encode_clips(
+        self,
+        clips: Sequence[Union[int, str]],
+        fusion: str = "stacked-s4",
+        size: int = 224,
+        select: Optional[str] = None,
+        range: str = "byte",
+        threads: int = 0,
+    ) -> Tuple[Union[np.ndarray, Tuple[np.ndarray, ...]], np.ndarray]:
+        """``encode_split`` for any list of clips: ``(images, labels)``."""
+        idx = [self.index(c) for c in clips]
+        images = self._native.encode_clips(idx, fusion, int(size), select, range, int(threads))
+        labels = np.array([self._manifest["clips"][i]["label"] for i in idx], dtype=np.int64)
+        return (images[0] if len(images) == 1 else tuple(images)), labels
+
+    def _split(self, split: str) -> List[int]:
+        if split not in self.splits:
+            raise DataError(f"{self.path}: no split {split!r}; it has {', '.join(sorted(self.splits))}")
+        return list(self.splits[split])
+
+
+def _layout_name(layout: Any) -> str:
+    # A built-in layout serializes as its name, a custom one as its definition.
+    return layout if isinstance(layout, str) else layout.get("name", "custom")
+
+
+def synth(out: PathLike, seed: int = 0, persons: int = 8, clips_per_class: int = 6, force: bool = False) -> Dataset:
+    """Writes the synthetic assembly dataset (``skelfuse synth``) to ``out`` and opens it.
+    ``force`` replaces a dataset already there."""
+    _skelfuse.synth(str(out), int(seed), int(persons), int(clips_per_class), bool(force))
+    return Dataset(out)
+
+
+def import_formats() -> List[str]:
+    """The formats ``import_dataset`` reads (``skelfuse import``'s subcommands)."""
+    return list(_NAMES["formats"])
+
+
+def import_help(format: str) -> str:
+    """The options of an import format, as ``skelfuse import FORMAT --help`` prints them."""
+    return _skelfuse.import_help(format)
+
+
+def _option_words(name: str, value: Any) -> List[str]:
+    flag = "--" + name.replace("_", "-")
+    if value is None or value is False:
+        return []
+    if value is True:
+        return [flag]
+    if isinstance(value, (list, tuple)):
+        if name == "image_size" and len(value) == 2 and all(isinstance(v, int) for v in value):
+            return [flag, f"{value[0]}x{value[1]}"]
+        words: List[str] = []
+        for v in value:  # a repeatable option (background=["idle", "walk"])
+            words += [flag, str(v)]
+        return words
+    return [flag, os.fspath(value) if isinstance(value, os.PathLike) else str(value)]
+
+
+@dataclass(frozen=True)
+class ImportReport:
+    """What an import did: the dataset, how the split was made, what was skipped."""
+
+    dataset: Dataset
+    summary: Dict[str, Any]
+    split_note: str
+    absent_views: List[str]
+    skipped: List[str]
+    seconds: float
+
+
+def import_dataset(format: str, input: PathLike, out: PathLike, **options: Any) -> ImportReport:
+    """Imports recordings (``skelfuse import FORMAT --input INPUT --out OUT ...``).
+
+    ``options`` are the command's options with ``_`` for ``-`` (``skip_bad=True``,
+    ``clip_list="clips.csv"``, ``unit="mm"``, ``layout="azure.toml"``, ``image_size=(1920, 1080)``,
+    ``background=["idle"]``); ``import_help(format)`` lists them. Usage errors raise
+    ``ValueError`` with the command line's message; bad recordings raise ``DataError`` naming
+    the file and the place, and nothing is written."""
+    args = [format, "--input", os.fspath(input), "--out", os.fspath(out)]
+    for k, v in options.items():
+        args += _option_words(k, v)
+    r = json.loads(_skelfuse.import_dataset(args))
+    return ImportReport(dataset=Dataset(out), summary=r["summary"], split_note=r["split_note"], absent_views=r["absent_views"], skipped=r["skipped"], seconds=r["seconds"])
+
+
+@dataclass(frozen=True)
+class Hand:
+    """One hand: ``side`` ("left"/"right", the person's own), ``score`` (presence 0-1),
+    ``landmarks`` float32 ``[21, 3]`` (x, y in pixels, z as MediaPipe scales it), ``world``
+    float32 ``[21, 3]`` in metres (in the hand's frame, or the body's where 3D wrists were
+    given), ``filled`` (copied from an earlier frame)."""
+
+    side: str
+    score: float
+    landmarks: np.ndarray
+    world: np.ndarray
+    filled: bool = False
+
+
+@dataclass(frozen=True)
+class FrameHands:
+    """A frame's hands, as one line of ``skelfuse hands`` output."""
+
+    frame: str
+    width: int
+    height: int
+    world_frame: str
+    hands: List[Hand] = field(default_factory=list)
+    raw: Dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def hand(self, side: str) -> Optional[Hand]:
+        """The hand of ``side`` ("left" or "right"), if found."""
+        return next((h for h in self.hands if h.side == side), None)
+
+
+def _frame(line: str) -> FrameHands:
+    d = json.loads(line)
+    hands = [
+        Hand(
+            side=h["side"],
+            score=float(h["score"]),
+            landmarks=np.asarray(h["landmarks"], dtype=np.float32).reshape(-1, 3),
+            world=np.asarray(h.get("world", []), dtype=np.float32).reshape(-1, 3),
+            filled=bool(h.get("filled", False)),
+        )
+        for h in d["hands"]
+    ]
+    return FrameHands(frame=d["frame"], width=d["width"], height=d["height"], world_frame=d.get("world_frame", "hand"), hands=hands, raw=d)
+
+
+Wrists = Mapping[str, Sequence[float]]
+
+
+def _wrists(w: Optional[Wrists]):
+    if w is None:
+        return None
+    unknown = set(w) - {"left", "right", "left_3d", "right_3d"}
+    if unknown:
+        raise ValueError(f"body wrists: unknown keys {sorted(unknown)}; valid: left, right (pixels), left_3d, right_3d (metres)")
+
+    def get(k, n):
+        v = w.get(k)
+        if v is None:
+            return None
+        v = [float(x) for x in v]
+        if len(v) != n:
+            raise ValueError(f"body wrists: {k} has {len(v)} values, expected {n}")
+        return v
+
+    return (get("left", 2), get("right", 2), get("left_3d", 3), get("right_3d", 3))
+
+
+_VIDEO_EXTENSIONS = (".mp4", ".avi", ".mkv", ".mov", ".webm", ".m4v", ".mpg", ".mpeg")
+_FRAME_EXTENSIONS = (".png", ".jpg", ".jpeg")
+
+
+class HandEstimator:
+    """MediaPipe's palm detection and hand landmark models, run as ``skelfuse hands`` runs them.
+
+    ``models``: folder of the ONNX models (default ``SKELFUSE_HAND_MODELS``, else
+    ``~/.cache/skelfuse/hand-models``; ``scripts/hand-models.sh`` fetches them). ``runtime``:
+    ``"auto"`` (ONNX Runtime where ``ORT_DYLIB_PATH`` names it, else tract), ``"tract"`` or
+    ``"ort"``. ``model``: ``"full"`` or ``"lite"``. ``crop`` and ``max_dist`` (pixels; default
+    300 and 100, the command's) are the patch around each body wrist palms are looked for in
+    and the largest wrist distance of a hand assigned to a side; ``mirrored`` keeps MediaPipe's selfie handedness labels.
+    """
+
+    def __init__(
+        self,
+        models: Optional[PathLike] = None,
+        runtime: Optional[str] = None,
+        model: str = "full",
+        threads: int = 0,
+        crop: Optional[int] = None,
+        max_dist: Optional[float] = None,
+        mirrored: bool = False,
+    ):
+        self._native = _skelfuse.NativeHands(None if models is None else os.fspath(models), model, runtime or "auto", int(threads), None if crop is None else int(crop), None if max_dist is None else float(max_dist), bool(mirrored))
+
+    @property
+    def runtime(self) -> str:
+        """The inference library in use: "ort" or "tract"."""
+        return self._native.runtime
+
+    def estimate(self, image: Union[np.ndarray, PathLike], body_wrists: Optional[Wrists] = None) -> FrameHands:
+        """The hands in one image (``H x W x 3`` uint8 RGB array, or a PNG / JPEG file), each
+        frame on its own (static mode). ``body_wrists``: ``{"left": (x, y), "right": (x, y)}``
+        in pixels (palms are then looked for around them and hands assigned to the nearer
+        wrist), optionally ``"left_3d"``/``"right_3d"`` in metres to place the world landmarks
+        in the body's frame."""
+        return _frame(self._native.estimate(_image_arg(image), _wrists(body_wrists)))
+
+    def estimate_video(
+        self,
+        video: Union[PathLike, Iterable[Union[np.ndarray, PathLike]]],
+        body_wrists: Optional[Sequence[Optional[Wrists]]] = None,
+        fill: bool = True,
+    ) -> List[FrameHands]:
+        """The hands of consecutive frames, tracked from frame to frame (MediaPipe's video
+        mode), as ``skelfuse hands`` does for a video: ``video`` is a video file (decoded by
+        ffmpeg), a folder of PNG / JPEG frames (in name order), or a sequence of images /
+        frame files. ``body_wrists``: one entry (or None) per frame. ``fill`` copies a missing
+        hand from the frame before, marked ``filled``."""
+        tmp = None
+        try:
+            if isinstance(video, (str, os.PathLike)):
+                path = Path(video)
+                if path.is_dir():
+                    frames: List[Any] = sorted(str(p) for p in path.iterdir() if p.suffix.lower() in _FRAME_EXTENSIONS)
+                    if not frames:
+                        raise HandsError(f"{path}: no PNG or JPEG frames")
+                elif path.is_file():
+                    tmp = tempfile.mkdtemp(prefix="skelfuse-frames-")
+                    _ffmpeg_frames(path, Path(tmp))
+                    frames = sorted(str(p) for p in Path(tmp).iterdir())
+                else:
+                    raise HandsError(f"{path}: no such folder or video")
+            else:
+                frames = [_image_arg(f) for f in video]
+            wrists = None if body_wrists is None else [_wrists(w) for w in body_wrists]
+            text = self._native.estimate_video(frames, wrists, bool(fill))
+        finally:
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
+        return [_frame(line) for line in text.splitlines() if line]
+
+
+def _image_arg(image: Any) -> Any:
+    if isinstance(image, np.ndarray):
+        if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+            raise ValueError(f"an image is an (H, W, 3) uint8 RGB array; got {image.dtype} {image.shape}")
+        return np.ascontiguousarray(image)
+    if isinstance(image, (str, os.PathLike)):
+        return os.fspath(image)
+    raise ValueError(f"an image is an (H, W, 3) uint8 array or a file path, not {type(image).__name__}")
+
+
+def _ffmpeg_frames(video: Path, into: Path) -> None:
+    exe = shutil.which("ffmpeg")
+    if exe is None:
+        raise HandsError(f"{video}: decoding a video needs ffmpeg (e.g. Debian's ffmpeg), or pass a folder of frames")
+    r = subprocess.run([exe, "-loglevel", "error", "-i", str(video), str(into / "frame_%06d.png")], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise HandsError(f"{video}: ffmpeg could not decode it: {r.stderr.strip()}")

@@ -1,0 +1,72 @@
+"""``torch.utils.data.Dataset`` adapters (needs PyTorch; the rest of ``skelfuse`` does not).
+
+    >>> from torch.utils.data import DataLoader
+    >>> from skelfuse.torch import SkeletonImages
+    >>> train = SkeletonImages("data/synth", "train", fusion="stacked-s4", size=224)
+    >>> for images, labels in DataLoader(train, batch_size=16, shuffle=True, num_workers=2):
+    ...     ...
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Optional, Tuple, Union
+
+import torch
+import torch.utils.data
+
+from . import Dataset
+
+__all__ = ["SkeletonImages"]
+
+
+class SkeletonImages(torch.utils.data.Dataset):
+    """The clips of one split of a skelfuse dataset as model input: item ``k`` is ``(image,
+    label)``, image a float32 tensor ``[C, H, W]`` exactly as ``skelfuse train`` feeds its model
+    (a tuple of them for ``multi2`` / ``multi3``), label an int64 scalar tensor.
+
+    Works with DataLoader worker processes (fork or spawn): each process opens the dataset
+    (memory-mapped) itself on first use.
+    """
+
+    def __init__(self, path: Union[str, "os.PathLike[str]"], split: str, fusion: str = "stacked-s4", size: int = 224, select: Optional[str] = None, range: str = "byte"):
+        self.path = os.fspath(path)
+        self.split = split
+        self.fusion = fusion
+        self.size = int(size)
+        self.select = select
+        self.range = range
+        ds = Dataset(self.path)
+        self.indices = ds._split(split)
+        self.classes = list(ds.classes)
+        self._labels = ds.labels(split)
+        self._ds: Optional[Dataset] = ds
+        self._pid = os.getpid()
+        # Encode one clip now, so that a bad fusion / selection fails here, not in a worker.
+        if self.indices:
+            ds.encode(self.indices[0], fusion, self.size, select, range)
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def _dataset(self) -> Dataset:
+        if self._ds is None or self._pid != os.getpid():
+            self._ds = Dataset(self.path)
+            self._pid = os.getpid()
+        return self._ds
+
+    def __getitem__(self, k: int) -> Tuple[Union[torch.Tensor, Tuple[torch.Tensor, ...]], torch.Tensor]:
+        images = self._dataset().encode(self.indices[k], self.fusion, self.size, self.select, self.range)
+        label = torch.tensor(int(self._labels[k]), dtype=torch.int64)
+        if isinstance(images, tuple):
+            return tuple(torch.from_numpy(im) for im in images), label
+        return torch.from_numpy(images), label
+
+    def labels(self) -> torch.Tensor:
+        """The labels of the split's clips, in item order."""
+        return torch.from_numpy(self._labels.copy())
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_ds"] = None  # the mapped dataset is reopened in the receiving process
+        return state

@@ -1,0 +1,364 @@
+//! `skelfuse._skelfuse`: the native side of the Python package. It is kept thin: datasets,
+//! encodings, importers and hand estimation are those of the skelfuse crates, called as the
+//! command line calls them; the Python package (`python/skelfuse`) shapes the results into
+//! Python objects and documents the API. Long work runs with the GIL released.
+
+use numpy::{PyArray1, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use skelfuse_core::encode::{Fusion, ValueRange};
+use skelfuse_data::encoding::{split_clips, ClipEncoder};
+use skelfuse_data::{DataError, Dataset, Selection};
+use skelfuse_hands::estimator::{place_in_body, Estimator, RuntimeChoice, DEFAULT_CROP, DEFAULT_MAX_DIST};
+use skelfuse_hands::pipeline::{Options, Tracking};
+use skelfuse_hands::runtime::{default_dir, Variant};
+use skelfuse_hands::select::{fill_missing, BodyWrists, FrameHands, Hand};
+use skelfuse_hands::HandsError;
+use std::path::PathBuf;
+
+create_exception!(skelfuse, SkelfuseError, PyException, "Base class of skelfuse's errors.");
+create_exception!(skelfuse, DataError_, SkelfuseError, "A dataset, import or encoding error; the message names the file and the place.");
+create_exception!(skelfuse, HandsError_, SkelfuseError, "A hand estimation error: missing models, an unreadable image, a bad body.");
+
+fn data_err(e: DataError) -> PyErr {
+    DataError_::new_err(e.to_string())
+}
+
+fn hands_err(e: HandsError) -> PyErr {
+    HandsError_::new_err(e.to_string())
+}
+
+fn fusion_of(name: &str) -> PyResult<Fusion> {
+    name.parse::<Fusion>().map_err(|e| PyValueError::new_err(format!("fusion {name:?}: {e}; valid: {}", Fusion::NAMES.join(", "))))
+}
+
+fn range_of(name: &str) -> PyResult<ValueRange> {
+    match name {
+        "byte" => Ok(ValueRange::Byte),
+        "unit" => Ok(ValueRange::Unit),
+        _ => Err(PyValueError::new_err(format!("range {name:?}: valid: byte (0-255), unit (0-1)"))),
+    }
+}
+
+fn selection_of(name: Option<&str>) -> PyResult<Option<Selection>> {
+    name.map(|s| s.parse::<Selection>().map_err(|e| PyValueError::new_err(e.to_string()))).transpose()
+}
+
+/// A dataset directory, opened (its clips memory-mapped).
+#[pyclass(frozen, module = "skelfuse._skelfuse")]
+struct NativeDataset {
+    ds: Dataset,
+}
+
+#[pymethods]
+impl NativeDataset {
+    #[new]
+    fn new(path: PathBuf) -> PyResult<Self> {
+        Ok(Self { ds: Dataset::open(&path).map_err(data_err)? })
+    }
+
+    /// The manifest as JSON (classes, persons, views, clips, normalization).
+    fn manifest_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.ds.manifest).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    fn __len__(&self) -> usize {
+        self.ds.len()
+    }
+
+    /// The index of clip `spec`: an id, or `#N`.
+    fn find(&self, spec: &str) -> PyResult<usize> {
+        self.ds.find_clip(spec).map_err(data_err)
+    }
+
+    /// Clip `i`'s stored views: view name -> (layout, positions [T, J, D], confidences [T, J]).
+    fn clip<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+        self.check(i)?;
+        let data = self.ds.clip_data(i).map_err(data_err)?;
+        let out = PyDict::new(py);
+        for (key, seq) in &data.views {
+            let (t, j, d) = (seq.frames(), seq.joints(), seq.dims());
+            let pos = PyArray1::from_slice(py, seq.coords()).reshape([t, j, d])?;
+            let conf = PyArray1::from_slice(py, seq.conf()).reshape([t, j])?;
+            out.set_item(key.to_string(), (seq.layout.to_string(), pos, conf))?;
+        }
+        Ok(out)
+    }
+
+    /// Clip `i` encoded as `skelfuse train` encodes it: one float32 array [C, H, W] per image.
+    #[pyo3(signature = (i, fusion, size, select, range))]
+    fn encode<'py>(&self, py: Python<'py>, i: usize, fusion: &str, size: usize, select: Option<&str>, range: &str) -> PyResult<Vec<Bound<'py, PyArray3<f32>>>> {
+        self.check(i)?;
+        let enc = self.encoder(fusion, size, select, range)?;
+        let images = py.detach(|| enc.encode_clip(&self.ds, i)).map_err(data_err)?;
+        images.into_iter().map(|im| PyArray1::from_vec(py, im.data).reshape([im.channels, im.height, im.width])).collect()
+    }
+
+    /// Clips `clips` encoded into one float32 array [N, C, H, W] per image, on `threads`
+    /// threads (0: one per core) with the GIL released.
+    #[pyo3(signature = (clips, fusion, size, select, range, threads))]
+    fn encode_clips<'py>(&self, py: Python<'py>, clips: Vec<usize>, fusion: &str, size: usize, select: Option<&str>, range: &str, threads: usize) -> PyResult<Vec<Bound<'py, PyArray4<f32>>>> {
+        for &i in &clips {
+            self.check(i)?;
+        }
+        let enc = self.encoder(fusion, size, select, range)?;
+        let Some(&first) = clips.first() else {
+            return Err(PyValueError::new_err("no clips to encode"));
+        };
+        let shapes = enc.image_shapes(&self.ds, first).map_err(data_err)?;
+        let n = clips.len();
+        let arrays: Vec<Bound<'py, PyArray4<f32>>> = shapes.iter().map(|&(c, h, w)| PyArray4::<f32>::zeros(py, [n, c, h, w], false)).collect();
+        let sizes: Vec<usize> = shapes.iter().map(|(c, h, w)| c * h * w).collect();
+        {
+            // SAFETY: the arrays were just created here, are contiguous, and nothing else can
+            // reach them until this function returns them.
+            let mut buffers: Vec<&mut [f32]> = arrays.iter().map(|a| unsafe { a.as_slice_mut() }).collect::<Result<_, _>>()?;
+            let ds = &self.ds;
+            py.detach(|| enc.encode_clips_into(ds, &clips, &mut buffers, &sizes, threads)).map_err(data_err)?;
+        }
+        Ok(arrays)
+    }
+
+    /// The clips of `split`, in manifest order.
+    fn split_clips(&self, split: &str) -> Vec<usize> {
+        split_clips(&self.ds, split)
+    }
+}
+
+impl NativeDataset {
+    fn check(&self, i: usize) -> PyResult<()> {
+        if i >= self.ds.len() {
+            return Err(pyo3::exceptions::PyIndexError::new_err(format!("clip {i}: the dataset has {} clips", self.ds.len())));
+        }
+        Ok(())
+    }
+
+    fn encoder(&self, fusion: &str, size: usize, select: Option<&str>, range: &str) -> PyResult<ClipEncoder> {
+        ClipEncoder::new(&self.ds, fusion_of(fusion)?, size, range_of(range)?, selection_of(select)?).map_err(data_err)
+    }
+}
+
+/// Writes the synthetic assembly dataset to `out` (replacing one there only with `force`).
+#[pyfunction]
+#[pyo3(signature = (out, seed, persons, clips_per_class, force))]
+fn synth(py: Python<'_>, out: PathBuf, seed: u64, persons: usize, clips_per_class: usize, force: bool) -> PyResult<()> {
+    let cfg = skelfuse_data::synth::checked_config(seed, persons, clips_per_class).map_err(data_err)?;
+    py.detach(|| {
+        let ds = skelfuse_data::synth::synthetic_dataset(&cfg)?;
+        ds.save(&out, force)
+    })
+    .map_err(data_err)
+}
+
+/// Runs `skelfuse import` with `args` (the words after `import`); returns the report as JSON.
+/// A usage error (unknown option, bad value) raises ValueError with the command line's message.
+#[pyfunction]
+fn import_dataset(py: Python<'_>, args: Vec<String>) -> PyResult<String> {
+    use clap::Parser;
+    let mut argv = vec!["skelfuse".to_string(), "import".to_string()];
+    argv.extend(args);
+    let argv: Vec<String> = skelfuse_data::import::cli::rewrite_import_format(argv.into_iter().map(Into::into).collect())
+        .into_iter()
+        .skip(2)
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect();
+    let cmd = skelfuse_data::import::cli::ImportCommand::try_parse_from(&argv).map_err(|e| PyValueError::new_err(e.render().to_string()))?;
+    let args = skelfuse_data::import::cli::ImportArgs { format: cmd.format };
+    let report = py.detach(|| skelfuse_data::import::cli::run(&args, None)).map_err(data_err)?;
+    let imported = &report.imported;
+    let summary = skelfuse_data::summary::summarize(&imported.dataset);
+    let json = serde_json::json!({
+        "out": args.format.common().out,
+        "summary": summary,
+        "split_note": imported.split_note,
+        "absent_views": imported.absent_views.iter().map(|k| k.to_string()).collect::<Vec<_>>(),
+        "skipped": imported.skipped.iter().map(|s| s.reason.clone()).collect::<Vec<_>>(),
+        "seconds": report.seconds,
+    });
+    Ok(json.to_string())
+}
+
+/// An image given from Python: an `H x W x 3` uint8 array, or a file (decoded as `skelfuse
+/// hands` decodes frames).
+enum Frame {
+    Pixels(image::RgbImage),
+    File(PathBuf),
+}
+
+impl Frame {
+    fn from_py(obj: &Bound<'_, PyAny>) -> PyResult<Self> {
+        if let Ok(a) = obj.extract::<PyReadonlyArray3<u8>>() {
+            let shape = a.shape();
+            let (h, w, c) = (shape[0], shape[1], shape[2]);
+            if c != 3 {
+                return Err(PyValueError::new_err(format!("an image of shape ({h}, {w}, {c}); expected (H, W, 3) RGB")));
+            }
+            let pixels: Vec<u8> = a.as_array().iter().copied().collect();
+            let img = image::RgbImage::from_raw(w as u32, h as u32, pixels).ok_or_else(|| PyValueError::new_err("image buffer of the wrong size"))?;
+            return Ok(Frame::Pixels(img));
+        }
+        if let Ok(p) = obj.extract::<PathBuf>() {
+            return Ok(Frame::File(p));
+        }
+        Err(PyValueError::new_err("an image is an (H, W, 3) uint8 numpy array or a path to a PNG / JPEG file"))
+    }
+
+    fn decode(self) -> Result<(image::RgbImage, String), HandsError> {
+        match self {
+            Frame::Pixels(img) => Ok((img, String::new())),
+            Frame::File(p) => {
+                let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                Ok((skelfuse_hands::frame::read_rgb(&p)?, name))
+            }
+        }
+    }
+}
+
+type WristsArg = (Option<[f32; 2]>, Option<[f32; 2]>, Option<[f32; 3]>, Option<[f32; 3]>);
+
+fn wrists_of(w: Option<WristsArg>) -> Option<BodyWrists> {
+    w.map(|(left, right, left_3d, right_3d)| BodyWrists { left, right, left_3d, right_3d })
+}
+
+/// MediaPipe's hand pipeline as `skelfuse hands` runs it.
+#[pyclass(frozen, module = "skelfuse._skelfuse")]
+struct NativeHands {
+    est: Estimator,
+}
+
+/// A frame's line: the hands, in the body's frame where 3D wrists are given.
+fn frame_record(img: &image::RgbImage, name: String, hands: Vec<Hand>, wrists: Option<&BodyWrists>) -> Result<FrameHands, HandsError> {
+    let (world_frame, hands) = place_in_body(hands, wrists).map_err(|msg| HandsError::Input { path: PathBuf::from(&name), msg })?;
+    Ok(FrameHands { frame: name, width: img.width(), height: img.height(), world_frame, hands })
+}
+
+#[pymethods]
+impl NativeHands {
+    #[new]
+    #[pyo3(signature = (models, model, runtime, threads, crop, max_dist, mirrored))]
+    fn new(models: Option<PathBuf>, model: &str, runtime: &str, threads: usize, crop: Option<u32>, max_dist: Option<f32>, mirrored: bool) -> PyResult<Self> {
+        let variant = match model {
+            "full" => Variant::Full,
+            "lite" => Variant::Lite,
+            _ => return Err(PyValueError::new_err(format!("model {model:?}: valid: full, lite"))),
+        };
+        let runtime: RuntimeChoice = runtime.parse().map_err(PyValueError::new_err)?;
+        let dir = models.unwrap_or_else(default_dir);
+        let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
+        let est = Estimator::load(&dir, variant, runtime, threads, Options { mirrored, ..Options::default() }, crop.unwrap_or(DEFAULT_CROP), max_dist.unwrap_or(DEFAULT_MAX_DIST)).map_err(hands_err)?;
+        Ok(Self { est })
+    }
+
+    /// The runtime in use ("ort" or "tract").
+    #[getter]
+    fn runtime(&self) -> &'static str {
+        self.est.runtime
+    }
+
+    /// The hands of one image (static mode), as a JSON frame line.
+    #[pyo3(signature = (image, wrists))]
+    fn estimate(&self, py: Python<'_>, image: &Bound<'_, PyAny>, wrists: Option<WristsArg>) -> PyResult<String> {
+        let frame = Frame::from_py(image)?;
+        let wrists = wrists_of(wrists);
+        let est = &self.est;
+        let rec = py
+            .detach(|| -> Result<FrameHands, HandsError> {
+                let (img, name) = frame.decode()?;
+                let hands = est.hands(&img, None, wrists.as_ref(), None)?;
+                frame_record(&img, name, hands, wrists.as_ref())
+            })
+            .map_err(hands_err)?;
+        serde_json::to_string(&rec).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    /// The hands of consecutive frames (video mode: tracked from frame to frame, the next
+    /// frame's palms looked for ahead), with missing hands filled from earlier frames unless
+    /// `fill` is false; JSON lines, one per frame.
+    #[pyo3(signature = (frames, wrists, fill))]
+    fn estimate_video(&self, py: Python<'_>, frames: Vec<Bound<'_, PyAny>>, wrists: Option<Vec<Option<WristsArg>>>, fill: bool) -> PyResult<String> {
+        let frames: Vec<Frame> = frames.iter().map(Frame::from_py).collect::<PyResult<_>>()?;
+        let wrists: Option<Vec<Option<BodyWrists>>> = wrists.map(|w| w.into_iter().map(wrists_of).collect());
+        if let Some(w) = &wrists {
+            if w.len() != frames.len() {
+                return Err(PyValueError::new_err(format!("{} frames but {} body wrists", frames.len(), w.len())));
+            }
+        }
+        let est = &self.est;
+        let out = py
+            .detach(|| -> Result<Vec<FrameHands>, HandsError> {
+                let mut state = Tracking::default();
+                let mut out = Vec::with_capacity(frames.len());
+                let mut frames = frames.into_iter();
+                let mut next = frames.next().map(Frame::decode);
+                let mut t = 0;
+                while let Some(cur) = next.take() {
+                    let (img, name) = cur?;
+                    next = frames.next().map(Frame::decode);
+                    let ahead = match &next {
+                        Some(Ok((n, _))) => Some(n),
+                        _ => None,
+                    };
+                    let w = wrists.as_ref().and_then(|w| w[t].as_ref());
+                    let hands = est.hands(&img, ahead, w, Some(&mut state))?;
+                    out.push(frame_record(&img, name, hands, w)?);
+                    t += 1;
+                }
+                if fill {
+                    fill_missing(&mut out);
+                }
+                Ok(out)
+            })
+            .map_err(hands_err)?;
+        let mut text = String::new();
+        for f in &out {
+            text += &serde_json::to_string(f).map_err(|e| PyValueError::new_err(e.to_string()))?;
+            text.push('\n');
+        }
+        Ok(text)
+    }
+}
+
+/// The default folder of the hand models (SKELFUSE_HAND_MODELS, else ~/.cache/skelfuse/hand-models).
+#[pyfunction]
+fn default_models_dir() -> PathBuf {
+    default_dir()
+}
+
+/// The names of the fusion variants, selections and import formats.
+#[pyfunction]
+fn names(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    use clap::CommandFactory;
+    let d = PyDict::new(py);
+    d.set_item("fusions", Fusion::NAMES.to_vec())?;
+    d.set_item("selections", Selection::NAMES.to_vec())?;
+    let formats: Vec<String> = skelfuse_data::import::cli::ImportCommand::command().get_subcommands().map(|c| c.get_name().to_string()).collect();
+    d.set_item("formats", formats)?;
+    Ok(d)
+}
+
+/// The help text of an import format (its options), as `skelfuse import FORMAT --help` prints it.
+#[pyfunction]
+fn import_help(format: &str) -> PyResult<String> {
+    use clap::CommandFactory;
+    let mut cmd = skelfuse_data::import::cli::ImportCommand::command();
+    let sub = cmd.find_subcommand_mut(format).ok_or_else(|| PyValueError::new_err(format!("unknown import format {format:?}")))?;
+    Ok(sub.render_long_help().to_string())
+}
+
+#[pymodule]
+fn _skelfuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("SkelfuseError", py.get_type::<SkelfuseError>())?;
+    m.add("DataError", py.get_type::<DataError_>())?;
+    m.add("HandsError", py.get_type::<HandsError_>())?;
+    m.add_class::<NativeDataset>()?;
+    m.add_class::<NativeHands>()?;
+    m.add_function(wrap_pyfunction!(synth, m)?)?;
+    m.add_function(wrap_pyfunction!(import_dataset, m)?)?;
+    m.add_function(wrap_pyfunction!(default_models_dir, m)?)?;
+    m.add_function(wrap_pyfunction!(names, m)?)?;
+    m.add_function(wrap_pyfunction!(import_help, m)?)?;
+    Ok(())
+}
