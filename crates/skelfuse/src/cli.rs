@@ -325,6 +325,11 @@ pub struct HandsArgs {
     /// reported with its name and frame and skipped; the others go on.
     #[arg(long, requires = "videos")]
     pub skip_bad: bool,
+    /// With --videos: recordings estimated at the same time (0: one per core where recordings
+    /// are tracked, whose frames go one after another, else 1, since static frames are already
+    /// in flight --threads at a time). Each recording's output is the same at any value.
+    #[arg(long, value_name = "N", default_value_t = 0, requires = "videos")]
+    pub recordings: usize,
     /// Side in pixels of the square patch searched around each body wrist.
     #[arg(long, default_value_t = skelfuse_hands::estimator::DEFAULT_CROP)]
     pub crop: u32,

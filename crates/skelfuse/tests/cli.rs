@@ -364,6 +364,25 @@ fn hands_over_many_recordings_resume_skip_bad_ones_and_fan_out_to_slurm() {
     for name in ["a.jsonl", "b.jsonl"] {
         assert_eq!(std::fs::read(out2.join(name)).unwrap(), std::fs::read(out.join(name)).unwrap(), "{name} after the resumed run");
     }
+    // Tracked recordings run several at a time (one per core by default); each file is what
+    // one at a time writes.
+    let (one_at_a_time, two_at_a_time) = (d.join("tracked-1"), d.join("tracked-2"));
+    ok(&["hands", "--videos", list.to_str().unwrap(), "--out", one_at_a_time.to_str().unwrap(), "--tracking", "--recordings", "1", "--quiet"]);
+    ok(&["hands", "--videos", list.to_str().unwrap(), "--out", two_at_a_time.to_str().unwrap(), "--tracking", "--recordings", "2", "--quiet"]);
+    for name in ["a.jsonl", "b.jsonl"] {
+        let one = std::fs::read(one_at_a_time.join(name)).unwrap();
+        assert_eq!(one, std::fs::read(two_at_a_time.join(name)).unwrap(), "{name}: 2 recordings in flight");
+        assert_eq!(String::from_utf8_lossy(&one).lines().count(), 5);
+    }
+    // With several in flight, a failing recording still stops the run with its name and frame
+    // and the others' files are whole.
+    let out5 = d.join("out5");
+    let err = fails(&["hands", "--videos", v, "--out", out5.to_str().unwrap(), "--tracking", "--recordings", "3", "--quiet"]);
+    assert!(err.contains("c: frame 4 (") && err.contains("--skip-bad"), "{err}");
+    assert!(!out5.join("c.jsonl").exists());
+    for name in ["a.jsonl", "b.jsonl"] {
+        assert_eq!(std::fs::read(out5.join(name)).unwrap(), std::fs::read(two_at_a_time.join(name)).unwrap(), "{name} beside a failing recording");
+    }
     // Bodies from a folder of <name>.jsonl: a's wrists where the whole-frame search found its
     // hand; b has no body file, which --skip-bad reports.
     let bodies = d.join("bodies");

@@ -486,29 +486,69 @@ fn run_many(a: &HandsArgs) -> Result<()> {
     let total: u64 = todo.iter().filter_map(|(_, p)| frame_count(p)).sum();
     let bar = bar(a.quiet, total);
     let t0 = Instant::now();
-    let (mut frames_done, mut skipped) = (0usize, Vec::new());
-    for (k, (name, path)) in todo.iter().enumerate() {
-        bar.set_message(format!("recording {}/{}: {name}", k + 1, todo.len()));
-        let one = || -> Result<usize> {
-            let (files, _tmp) = frame_files(path).with_context(|| format!("{name}: reading its frames"))?;
-            let body = bodies.of(name, files.len())?;
-            let frames = est.recording(name, &files, body.as_deref(), mode(a, path), &bar)?;
-            // Complete or absent: the file appears whole, under its final name.
-            super::write_atomic(&output(name), lines(&frames)?.as_bytes())?;
-            Ok(frames.len())
-        };
-        match one() {
-            Ok(n) => frames_done += n,
-            Err(e) if a.skip_bad => {
-                bar.println(format!("skipped {name}: {e:#}"));
-                skipped.push(format!("{name}: {e:#}"));
-            }
-            Err(e) => {
-                bar.finish_and_clear();
-                return Err(e.context(format!("{name} ({}); finished recordings are kept, run again to go on, or pass --skip-bad", path.display())));
-            }
-        }
+    let tracked = todo.iter().any(|(_, p)| mode(a, p) == Mode::Tracking);
+    let in_flight = match a.recordings {
+        0 if tracked => est.threads,
+        0 => 1,
+        n => n,
     }
+    .clamp(1, todo.len().max(1));
+    // Recordings are taken in list order by `in_flight` workers; each is written whole when
+    // done. Without --skip-bad the first failure stops new ones from starting; those under way
+    // finish and are kept.
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    let next = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let started = AtomicUsize::new(0);
+    let frames_done = AtomicUsize::new(0);
+    let failures: Mutex<Vec<(usize, anyhow::Error)>> = Mutex::new(Vec::new());
+    let one = |name: &str, path: &Path| -> Result<usize> {
+        let (files, _tmp) = frame_files(path).with_context(|| format!("{name}: reading its frames"))?;
+        let body = bodies.of(name, files.len())?;
+        let frames = est.recording(name, &files, body.as_deref(), mode(a, path), &bar)?;
+        // Complete or absent: the file appears whole, under its final name.
+        super::write_atomic(&output(name), lines(&frames)?.as_bytes())?;
+        Ok(frames.len())
+    };
+    std::thread::scope(|scope| {
+        for _ in 0..in_flight {
+            scope.spawn(|| loop {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                let Some((name, path)) = todo.get(k) else { break };
+                let n = started.fetch_add(1, Ordering::Relaxed) + 1;
+                bar.set_message(format!("recording {n}/{}: {name}", todo.len()));
+                match one(name, path) {
+                    Ok(n) => {
+                        frames_done.fetch_add(n, Ordering::Relaxed);
+                    }
+                    Err(e) => {
+                        if a.skip_bad {
+                            bar.println(format!("skipped {name}: {e:#}"));
+                        } else {
+                            stop.store(true, Ordering::Relaxed);
+                        }
+                        failures.lock().expect("no worker panicked holding the list").push((k, e));
+                    }
+                }
+            });
+        }
+    });
+    let mut failures = failures.into_inner().expect("no worker panicked holding the list");
+    failures.sort_by_key(|(k, _)| *k);
+    if !a.skip_bad {
+        if let Some((k, e)) = failures.into_iter().next() {
+            bar.finish_and_clear();
+            let (name, path) = todo[k];
+            return Err(e.context(format!("{name} ({}); finished recordings are kept, run again to go on, or pass --skip-bad", path.display())));
+        }
+        failures = Vec::new();
+    }
+    let skipped: Vec<String> = failures.iter().map(|(k, e)| format!("{}: {e:#}", todo[*k].0)).collect();
+    let frames_done = frames_done.into_inner();
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     println!(
