@@ -43,7 +43,51 @@ enum Plan {
     Tract(std::sync::Arc<TypedRunnableModel>),
     /// One session, or a pool of single-threaded ones for calls from several threads.
     #[cfg(feature = "ort")]
-    Ort(Vec<std::sync::Mutex<ort::session::Session>>),
+    Ort(SessionPool),
+}
+
+/// ONNX Runtime sessions shared by threads: a call takes whichever session is free, and waits
+/// for the first one given back when all are busy.
+#[cfg(feature = "ort")]
+struct SessionPool {
+    sessions: Vec<std::sync::Mutex<ort::session::Session>>,
+    free: std::sync::Mutex<Vec<usize>>,
+    given_back: std::sync::Condvar,
+}
+
+#[cfg(feature = "ort")]
+impl SessionPool {
+    fn new(sessions: Vec<ort::session::Session>) -> Self {
+        let free = (0..sessions.len()).rev().collect();
+        Self { sessions: sessions.into_iter().map(std::sync::Mutex::new).collect(), free: std::sync::Mutex::new(free), given_back: std::sync::Condvar::new() }
+    }
+
+    /// Runs `f` on a free session.
+    fn with<T>(&self, f: impl FnOnce(&mut ort::session::Session) -> T) -> T {
+        let i = {
+            let mut free = self.free.lock().expect("session pool lock");
+            loop {
+                match free.pop() {
+                    Some(i) => break i,
+                    None => free = self.given_back.wait(free).expect("session pool lock"),
+                }
+            }
+        };
+        // Gives session i back even where `f` panics.
+        struct Back<'a>(&'a SessionPool, usize);
+        impl Drop for Back<'_> {
+            fn drop(&mut self) {
+                if let Ok(mut free) = self.0.free.lock() {
+                    free.push(self.1);
+                }
+                self.0.given_back.notify_one();
+            }
+        }
+        let _back = Back(self, i);
+        // Uncontended: only the holder of index i locks session i.
+        let mut session = self.sessions[i].lock().unwrap_or_else(|e| e.into_inner());
+        f(&mut session)
+    }
 }
 
 #[cfg(feature = "ort")]
@@ -66,9 +110,9 @@ fn ort_session(path: &Path, sessions: usize) -> Result<Plan> {
         if sessions > 1 {
             builder = builder.with_intra_threads(1).map_err(|e| bad(e.to_string()))?;
         }
-        pool.push(std::sync::Mutex::new(builder.commit_from_file(path).map_err(|e| bad(e.to_string()))?));
+        pool.push(builder.commit_from_file(path).map_err(|e| bad(e.to_string()))?);
     }
-    Ok(Plan::Ort(pool))
+    Ok(Plan::Ort(SessionPool::new(pool)))
 }
 
 /// Raw outputs of the landmark model for one crop.
@@ -161,10 +205,10 @@ impl Models {
             #[cfg(feature = "ort")]
             Plan::Ort(pool) => {
                 let x = ort::value::Tensor::from_array(([1usize, side, side, 3], input.to_vec())).map_err(|e| TractError::msg(e.to_string()))?;
-                // A free session, else wait for the first.
-                let mut s = pool.iter().find_map(|m| m.try_lock().ok()).unwrap_or_else(|| pool[0].lock().expect("session lock"));
-                let out = s.run(ort::inputs![x]).map_err(|e| TractError::msg(e.to_string()))?;
-                out.iter().map(|(_, v)| Ok(v.try_extract_tensor::<f32>().map_err(|e| TractError::msg(e.to_string()))?.1.to_vec())).collect()
+                pool.with(|s| {
+                    let out = s.run(ort::inputs![x]).map_err(|e| TractError::msg(e.to_string()))?;
+                    out.iter().map(|(_, v)| Ok(v.try_extract_tensor::<f32>().map_err(|e| TractError::msg(e.to_string()))?.1.to_vec())).collect()
+                })
             }
         }
     }
