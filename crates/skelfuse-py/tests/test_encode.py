@@ -117,19 +117,23 @@ def test_encode_split_releases_the_gil(synth_dir):
 
 
 def test_encode_split_is_faster_on_two_threads(synth_dir):
+    """Two threads encode a batch faster than one (the GIL is released and the work split).
+    The batch is the training split 8 times over (about 0.2 s on one thread), so that thread
+    start-up and timer noise do not decide it; best of 5 each."""
     ds = skelfuse.Dataset(synth_dir)
+    clips = ds.splits["train"] * 8
 
     def best(threads):
         times = []
-        for _ in range(3):
+        for _ in range(5):
             t0 = time.perf_counter()
-            ds.encode_split("train", fusion="stacked-s8", size=224, threads=threads)
+            ds.encode_clips(clips, fusion="stacked-s8", size=224, threads=threads)
             times.append(time.perf_counter() - t0)
         return min(times)
 
     best(2)  # warm up
     one, two = best(1), best(2)
-    assert two < 0.85 * one, f"1 thread {one:.3f} s, 2 threads {two:.3f} s"
+    assert two < 0.8 * one, f"1 thread {one:.3f} s, 2 threads {two:.3f} s"
 
 
 def test_bad_arguments_say_what_is_valid(synth_dir):
