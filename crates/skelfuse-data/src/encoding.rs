@@ -47,11 +47,6 @@ impl ClipEncoder {
         Ok(Self { selection, encode, stats })
     }
 
-    /// Channels of the images ([`image_channels`]).
-    pub fn channels(&self) -> usize {
-        image_channels(&self.selection, self.encode.fusion)
-    }
-
     /// Clip `i` of `ds` as the images of the fusion.
     pub fn encode_clip(&self, ds: &Dataset, i: usize) -> Result<Vec<EncodedImage>> {
         let clip = ds.clip(i, self.selection)?;

@@ -9,7 +9,7 @@ use pyo3::exceptions::{PyException, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use skelfuse_core::encode::{Fusion, ValueRange};
-use skelfuse_data::encoding::{split_clips, ClipEncoder};
+use skelfuse_data::encoding::ClipEncoder;
 use skelfuse_data::{DataError, Dataset, Selection};
 use skelfuse_hands::estimator::{place_in_body, Estimator, RuntimeChoice, DEFAULT_CROP, DEFAULT_MAX_DIST};
 use skelfuse_hands::pipeline::{Options, Tracking};
@@ -119,11 +119,6 @@ impl NativeDataset {
             py.detach(|| enc.encode_clips_into(ds, &clips, &mut buffers, &sizes, threads)).map_err(data_err)?;
         }
         Ok(arrays)
-    }
-
-    /// The clips of `split`, in manifest order.
-    fn split_clips(&self, split: &str) -> Vec<usize> {
-        split_clips(&self.ds, split)
     }
 }
 

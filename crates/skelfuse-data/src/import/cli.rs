@@ -362,7 +362,6 @@ pub fn rewrite_import_format(mut args: Vec<std::ffi::OsString>) -> Vec<std::ffi:
     args
 }
 
-
 /// `import`'s arguments alone (`--format` rewritten first): what the Python package parses its
 /// options with.
 #[derive(Debug, clap::Parser)]

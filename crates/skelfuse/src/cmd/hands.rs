@@ -500,7 +500,6 @@ fn run_many(a: &HandsArgs) -> Result<()> {
     use std::sync::Mutex;
     let next = AtomicUsize::new(0);
     let stop = AtomicBool::new(false);
-    let started = AtomicUsize::new(0);
     let frames_done = AtomicUsize::new(0);
     let failures: Mutex<Vec<(usize, anyhow::Error)>> = Mutex::new(Vec::new());
     let one = |name: &str, path: &Path| -> Result<usize> {
@@ -519,8 +518,7 @@ fn run_many(a: &HandsArgs) -> Result<()> {
                 }
                 let k = next.fetch_add(1, Ordering::Relaxed);
                 let Some((name, path)) = todo.get(k) else { break };
-                let n = started.fetch_add(1, Ordering::Relaxed) + 1;
-                bar.set_message(format!("recording {n}/{}: {name}", todo.len()));
+                bar.set_message(format!("recording {}/{}: {name}", k + 1, todo.len()));
                 match one(name, path) {
                     Ok(n) => {
                         frames_done.fetch_add(n, Ordering::Relaxed);
@@ -540,12 +538,11 @@ fn run_many(a: &HandsArgs) -> Result<()> {
     let mut failures = failures.into_inner().expect("no worker panicked holding the list");
     failures.sort_by_key(|(k, _)| *k);
     if !a.skip_bad {
-        if let Some((k, e)) = failures.into_iter().next() {
+        if let Some((k, e)) = failures.drain(..).next() {
             bar.finish_and_clear();
             let (name, path) = todo[k];
             return Err(e.context(format!("{name} ({}); finished recordings are kept, run again to go on, or pass --skip-bad", path.display())));
         }
-        failures = Vec::new();
     }
     let skipped: Vec<String> = failures.iter().map(|(k, e)| format!("{}: {e:#}", todo[*k].0)).collect();
     let frames_done = frames_done.into_inner();
