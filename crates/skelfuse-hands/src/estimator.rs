@@ -97,9 +97,10 @@ impl Estimator {
         let wrist_points: Vec<[f32; 2]> = [w.left, w.right].into_iter().flatten().collect();
         let around = |p: &[f32; 2]| pipe.detect_around(img, p[0], p[1], self.crop);
         // Tracking: detection around the wrists is needed whenever fewer regions than hands
-        // are tracked, and then runs beside the tracked regions' landmarks (a thread each).
+        // are tracked, and then runs beside the tracked regions' landmarks (a thread each)
+        // where models may overlap; else after them.
         let (tracked_hands, mut detected) = std::thread::scope(|scope| {
-            let early: Vec<_> = if tracking.is_some() && tracked.len() < pipe.options.max_hands {
+            let early: Vec<_> = if pipe.overlap && tracking.is_some() && tracked.len() < pipe.options.max_hands {
                 wrist_points.iter().map(|p| scope.spawn(move || around(p))).collect()
             } else {
                 Vec::new()

@@ -49,6 +49,12 @@ pub struct Pipeline {
     pub models: Models,
     anchors: Vec<Anchor>,
     pub options: Options,
+    /// Model runs independent of each other within a frame run side by side, a thread each
+    /// (a frame's hands, the next frame's palms in [`Pipeline::track_ahead`]). Off, every model
+    /// runs on the calling thread: what a caller keeping other frames or recordings in flight
+    /// on every core wants, where the extra threads only add switching and looked-ahead palms
+    /// the next frame may not need. The hands are the same either way.
+    pub overlap: bool,
 }
 
 /// The hand rectangles (in pixels) of the palms found in `img`, best first.
@@ -70,9 +76,23 @@ pub fn palm_rects(models: &Models, anchors: &[Anchor], img: &RgbImage, o: &Optio
         .collect())
 }
 
+/// A frame's hand regions as MediaPipe merges them: palms first, then the tracked regions
+/// (with their index in `tracked`), each new region removing the earlier ones it overlaps
+/// (IoU above 0.5).
+fn merge_regions(palms: &[(Rect, f32)], tracked: &[Rect]) -> Vec<(Rect, Option<usize>)> {
+    let mut regions: Vec<(Rect, Option<usize>)> = Vec::new();
+    let candidates = palms.iter().map(|(r, _)| (*r, None)).chain(tracked.iter().enumerate().map(|(i, r)| (*r, Some(i))));
+    for (r, t) in candidates {
+        regions.retain(|(o, _)| r.iou(o) <= 0.5);
+        regions.push((r, t));
+    }
+    regions
+}
+
 impl Pipeline {
+    /// A pipeline whose independent model runs overlap ([`Pipeline::overlap`] on).
     pub fn new(models: Models, options: Options) -> Self {
-        Self { models, anchors: anchors(&AnchorOptions::palm()), options }
+        Self { models, anchors: anchors(&AnchorOptions::palm()), options, overlap: true }
     }
 
     /// The hand in `rect` of `img`, where the landmark model finds one (presence at least
@@ -115,55 +135,60 @@ impl Pipeline {
     /// caller's promise): where this frame needed palm detection, `next`'s palms are detected
     /// at the same time as this frame's landmarks, for the next call to use if it needs them.
     /// The hands are those of [`Self::track`] on every frame: only independent model runs are
-    /// moved earlier and run side by side (a thread each), none is left out or changed. The
-    /// tracked regions' landmarks also run beside this frame's palm detection.
+    /// moved earlier and run side by side (a thread each), none is left out or changed. Where
+    /// this frame's palms are known at the start (found ahead), all its regions' landmarks run
+    /// side by side; where they are not, the tracked regions' landmarks run beside this frame's
+    /// palm detection, then the new regions'. With [`Pipeline::overlap`] off, `next` is not
+    /// used and every model runs on the calling thread, one after the other.
     pub fn track_ahead(&self, img: &RgbImage, next: Option<&RgbImage>, state: &mut Tracking) -> Result<Vec<Hand>> {
         let need_palms = state.rects.len() < self.options.max_hands;
         let ready = std::mem::take(&mut state.ahead);
         let tracked = std::mem::take(&mut state.rects);
+        let next = next.filter(|_| self.overlap);
         let palm_job = |im: &RgbImage| palm_rects(&self.models, &self.anchors, im, &self.options);
+        let hand_job = |r: &Rect| self.hand_in(img, r);
         // The next frame's palms run from the start to the end of this frame's work.
         std::thread::scope(|scope| {
             let ahead = match next {
                 Some(n) if need_palms => Some(scope.spawn(move || palm_job(n))),
                 _ => None,
             };
-            // This frame's palms: none needed, found ahead, or detected beside the tracked
-            // regions' landmarks.
-            let now = match (need_palms, ready) {
-                (false, _) => None,
-                (true, Some(p)) => Some(Ok(Ok(p))),
-                (true, None) if tracked.is_empty() => Some(Ok(palm_job(img))),
-                (true, None) => Some(Err(scope.spawn(move || palm_job(img)))),
+            // This frame's palms: none needed, found ahead, or detected now (beside the tracked
+            // regions' landmarks where there are some and models may run side by side).
+            let known = match (need_palms, ready) {
+                (false, _) => Some(Vec::new()),
+                (true, Some(p)) => Some(p),
+                (true, None) if tracked.is_empty() || !self.overlap => Some(palm_job(img)?),
+                (true, None) => None,
             };
-            let tracked_hands: Vec<Result<Option<Hand>>> = run_each(scope, &tracked, |r| self.hand_in(img, r));
-            let palms = match now {
-                None => Vec::new(),
-                Some(Ok(p)) => p?,
-                Some(Err(h)) => h.join().expect("a palm thread panicked")?,
+            let (regions, results) = match known {
+                Some(palms) => {
+                    let regions = merge_regions(&palms, &tracked);
+                    let rects: Vec<Rect> = regions.iter().map(|(r, _)| *r).collect();
+                    let results = self.run_each(scope, &rects, hand_job);
+                    (regions, results)
+                }
+                None => {
+                    let palms = scope.spawn(move || palm_job(img));
+                    let tracked_hands = self.run_each(scope, &tracked, hand_job);
+                    let palms = palms.join().expect("a palm thread panicked")?;
+                    let regions = merge_regions(&palms, &tracked);
+                    let fresh: Vec<Rect> = regions.iter().filter(|(_, t)| t.is_none()).map(|(r, _)| *r).collect();
+                    let mut fresh_hands = self.run_each(scope, &fresh, hand_job).into_iter();
+                    let mut tracked_hands: Vec<Option<Result<Option<Hand>>>> = tracked_hands.into_iter().map(Some).collect();
+                    let results = regions
+                        .iter()
+                        .map(|(_, t)| match t {
+                            Some(i) => tracked_hands[*i].take().expect("each tracked region once"),
+                            None => fresh_hands.next().expect("a result per new region"),
+                        })
+                        .collect();
+                    (regions, results)
+                }
             };
-            // The regions as MediaPipe merges them: palms first, then the tracked ones, each
-            // new region removing the earlier ones it overlaps.
-            let mut rects: Vec<(Rect, Option<usize>)> = Vec::new();
-            let mut add = |r: Rect, tracked: Option<usize>| {
-                rects.retain(|(o, _)| r.iou(o) <= 0.5);
-                rects.push((r, tracked));
-            };
-            for (r, _) in palms {
-                add(r, None);
-            }
-            for (i, r) in tracked.iter().enumerate() {
-                add(*r, Some(i));
-            }
-            let fresh: Vec<Rect> = rects.iter().filter(|(_, t)| t.is_none()).map(|(r, _)| *r).collect();
-            let mut fresh_hands = run_each(scope, &fresh, |r| self.hand_in(img, r)).into_iter();
-            let mut tracked_hands: Vec<Option<Result<Option<Hand>>>> = tracked_hands.into_iter().map(Some).collect();
-            let mut hands = Vec::with_capacity(rects.len());
-            for (_, t) in &rects {
-                let h = match t {
-                    Some(i) => tracked_hands[*i].take().expect("each tracked region once"),
-                    None => fresh_hands.next().expect("a result per fresh region"),
-                };
+            debug_assert_eq!(regions.len(), results.len());
+            let mut hands = Vec::with_capacity(results.len());
+            for h in results {
                 if let Some(h) = h? {
                     state.rects.push(Rect::from_landmarks(&h.landmarks));
                     hands.push(h);
@@ -174,6 +199,16 @@ impl Pipeline {
             }
             Ok(hands)
         })
+    }
+
+    /// `f` on every item, one scoped thread each where there are several and
+    /// [`Pipeline::overlap`] is on, results in order.
+    fn run_each<'scope, 'env, T: Copy + Send + 'scope, R: Send + 'scope>(&self, scope: &'scope std::thread::Scope<'scope, 'env>, items: &[T], f: impl Fn(&T) -> R + Send + Sync + Copy + 'scope) -> Vec<R> {
+        if items.len() < 2 || !self.overlap {
+            return items.iter().map(f).collect();
+        }
+        let runs: Vec<_> = items.iter().map(|&x| scope.spawn(move || f(&x))).collect();
+        runs.into_iter().map(|h| h.join().expect("a landmark thread panicked")).collect()
     }
 
     /// Hands in the `size` x `size` patch of `img` centred on `(cx, cy)` (shifted to lie inside
@@ -193,13 +228,4 @@ impl Pipeline {
         }
         Ok(hands)
     }
-}
-
-/// `f` on every item, one scoped thread each where there are several, results in order.
-fn run_each<'scope, 'env, T: Copy + Send + 'scope, R: Send + 'scope>(scope: &'scope std::thread::Scope<'scope, 'env>, items: &[T], f: impl Fn(&T) -> R + Send + Sync + Copy + 'scope) -> Vec<R> {
-    if items.len() < 2 {
-        return items.iter().map(f).collect();
-    }
-    let runs: Vec<_> = items.iter().map(|&x| scope.spawn(move || f(&x))).collect();
-    runs.into_iter().map(|h| h.join().expect("a landmark thread panicked")).collect()
 }

@@ -16,43 +16,66 @@ pub enum Border {
     Replicate,
 }
 
+/// `v / 255` for every byte `v`.
+const UNIT: [f32; 256] = {
+    let mut t = [0f32; 256];
+    let mut v = 0;
+    while v < 256 {
+        t[v] = v as f32 / 255.0;
+        v += 1;
+    }
+    t
+};
+
+/// `v.round()` (half away from zero) as an integer, for `|v|` below 2^23, without the libm
+/// call `f32::round` is on x86-64's baseline: the truncation and the remainder `v - t` are
+/// exact there.
+#[inline]
+fn round(v: f32) -> i64 {
+    let t = v as i64;
+    let r = v - t as f32;
+    t + (r >= 0.5) as i64 - (r <= -0.5) as i64
+}
+
 /// Bilinear sample at pixel coordinates `(x, y)` (pixel centres on integers) of the `w` x `h`
-/// RGB pixels `px`, each channel rounded to 8 bits.
+/// RGB pixels `px`, each channel rounded to 8 bits (half away from zero).
+///
+/// The position is rounded to 1/32 pixel, so with `kx = 32 (x - floor x)` and `ky` likewise,
+/// `32 top = 32 a + (b - a) kx`, `32 bottom = 32 c + (d - c) kx` and
+/// `1024 value = 32 (32 top) + (32 bottom - 32 top) ky` are exact integers: the same bytes as
+/// interpolating in f32 (where every one of these steps is exact too), with integer arithmetic.
 #[inline]
 fn sample(px: &[u8], w: i64, h: i64, x: f32, y: f32, border: Border) -> [u8; 3] {
-    let (x, y) = ((x * 32.0).round() / 32.0, (y * 32.0).round() / 32.0);
-    let (x0, y0) = (x.floor(), y.floor());
-    let (fx, fy) = (x - x0, y - y0);
-    let (x0, y0) = (x0 as i64, y0 as i64);
+    let (gx, gy) = (round(x * 32.0), round(y * 32.0));
+    let (x0, y0) = (gx >> 5, gy >> 5);
+    let (kx, ky) = ((gx & 31) as i32, (gy & 31) as i32);
     let at = |xi: i64, yi: i64| ((yi * w + xi) * 3) as usize;
-    let (a, b, c, d);
+    let lerp = |a: i32, b: i32, c: i32, d: i32| -> u8 {
+        let top = 32 * a + (b - a) * kx;
+        let bottom = 32 * c + (d - c) * kx;
+        // value >= 0 and at most 255 * 1024: round half up is round half away from zero.
+        ((32 * top + (bottom - top) * ky + 512) >> 10) as u8
+    };
+    let mut out = [0u8; 3];
     if x0 >= 0 && y0 >= 0 && x0 + 1 < w && y0 + 1 < h {
         let i = at(x0, y0);
-        let row = (w * 3) as usize;
-        (a, b, c, d) = (i, i + 3, i + row, i + row + 3);
-    } else {
-        // At or beyond the edge: a zero border has no index (None), a replicated one the
-        // nearest pixel's.
-        let idx = |xi: i64, yi: i64| -> Option<usize> {
-            let inside = xi >= 0 && yi >= 0 && xi < w && yi < h;
-            (inside || border == Border::Replicate).then(|| at(xi.clamp(0, w - 1), yi.clamp(0, h - 1)))
-        };
-        let v = |i: Option<usize>, k: usize| i.map_or(0.0, |i| px[i + k] as f32);
-        let (ia, ib, ic, id) = (idx(x0, y0), idx(x0 + 1, y0), idx(x0, y0 + 1), idx(x0 + 1, y0 + 1));
-        let mut out = [0u8; 3];
+        let j = i + (w * 3) as usize;
+        let (top, bottom) = (&px[i..i + 6], &px[j..j + 6]);
         for k in 0..3 {
-            let top = v(ia, k) + (v(ib, k) - v(ia, k)) * fx;
-            let bottom = v(ic, k) + (v(id, k) - v(ic, k)) * fx;
-            out[k] = (top + (bottom - top) * fy).round().clamp(0.0, 255.0) as u8;
+            out[k] = lerp(top[k] as i32, top[k + 3] as i32, bottom[k] as i32, bottom[k + 3] as i32);
         }
         return out;
     }
-    let mut out = [0u8; 3];
+    // At or beyond the edge: a zero border has no index (None), a replicated one the nearest
+    // pixel's.
+    let idx = |xi: i64, yi: i64| -> Option<usize> {
+        let inside = xi >= 0 && yi >= 0 && xi < w && yi < h;
+        (inside || border == Border::Replicate).then(|| at(xi.clamp(0, w - 1), yi.clamp(0, h - 1)))
+    };
+    let v = |i: Option<usize>, k: usize| i.map_or(0, |i| px[i + k] as i32);
+    let (ia, ib, ic, id) = (idx(x0, y0), idx(x0 + 1, y0), idx(x0, y0 + 1), idx(x0 + 1, y0 + 1));
     for k in 0..3 {
-        let (pa, pb, pc, pd) = (px[a + k] as f32, px[b + k] as f32, px[c + k] as f32, px[d + k] as f32);
-        let top = pa + (pb - pa) * fx;
-        let bottom = pc + (pd - pc) * fx;
-        out[k] = (top + (bottom - top) * fy).round().clamp(0.0, 255.0) as u8;
+        out[k] = lerp(v(ia, k), v(ib, k), v(ic, k), v(id, k));
     }
     out
 }
@@ -64,16 +87,17 @@ pub fn crop(img: &RgbImage, rect: &Rect, size: usize, border: Border) -> Vec<f32
     let (w, h) = (img.width() as i64, img.height() as i64);
     let px = img.as_raw();
     let (s, c) = rect.rotation.sin_cos();
+    // The column offsets, the same for every row.
+    let dxs: Vec<f32> = (0..size).map(|j| (j as f32 / size as f32 - 0.5) * rect.w).collect();
     let mut out = vec![0f32; size * size * 3];
     for (i, row) in out.chunks_exact_mut(size * 3).enumerate() {
         let dy = (i as f32 / size as f32 - 0.5) * rect.h;
-        for (j, o) in row.chunks_exact_mut(3).enumerate() {
+        for (o, &dx) in row.chunks_exact_mut(3).zip(&dxs) {
             // Rect::to_image, its rotation's sine and cosine taken once.
-            let dx = (j as f32 / size as f32 - 0.5) * rect.w;
             let (x, y) = (rect.cx + c * dx - s * dy, rect.cy + s * dx + c * dy);
             let p = sample(px, w, h, x, y, border);
             for k in 0..3 {
-                o[k] = p[k] as f32 / 255.0;
+                o[k] = UNIT[p[k] as usize];
             }
         }
     }
@@ -174,6 +198,18 @@ mod tests {
                     assert_eq!(crop(&img, r, size, border), crop_reference(&img, r, size, border), "{r:?} {border:?} {size}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn rounding_is_f32_round() {
+        for v in [0.0f32, 0.5, -0.5, 1.5, -1.5, 2.4999998, -2.4999998, 0.49999997, 1e6 + 0.5, -7.25, 31.75, -1e-9] {
+            assert_eq!(round(v), v.round() as i64, "{v}");
+        }
+        let mut v = -3000.0f32;
+        while v < 3000.0 {
+            assert_eq!(round(v), v.round() as i64, "{v}");
+            v += 0.013;
         }
     }
 

@@ -85,10 +85,13 @@ fn tracking_on_onnx_runtime_too() {
 }
 
 /// Looking ahead ([`Pipeline::track_ahead`], the next frame's palms beside this frame's
-/// landmarks) gives exactly the hands of [`Pipeline::track`] frame by frame.
+/// landmarks, a frame's regions side by side) gives exactly the hands of [`Pipeline::track`]
+/// with every model run one after the other ([`Pipeline::overlap`] off), frame by frame.
 #[test]
 fn looking_ahead_changes_no_hand() {
     let Some((pipeline, photos)) = setup() else { return };
+    let Some((mut sequential, _)) = setup() else { return };
+    sequential.overlap = false;
     let golden: Value = serde_json::from_str(include_str!("fixtures/golden_video.json")).unwrap();
     let mut images = std::collections::BTreeMap::new();
     let windows: Vec<image::RgbImage> = golden["frames"].as_array().unwrap().iter().map(|f| window(&mut images, &photos, f)).collect();
@@ -96,8 +99,9 @@ fn looking_ahead_changes_no_hand() {
     let mut used = 0;
     for (t, w) in windows.iter().enumerate() {
         used += usize::from(ahead.ahead.is_some());
-        let a = pipeline.track(w, &mut plain).unwrap();
+        let a = sequential.track_ahead(w, windows.get(t + 1), &mut plain).unwrap();
         let b = pipeline.track_ahead(w, windows.get(t + 1), &mut ahead).unwrap();
+        assert!(plain.ahead.is_none(), "frame {t}: no palms looked for ahead without overlap");
         assert_eq!(a, b, "frame {t}");
         assert_eq!(plain.rects, ahead.rects, "frame {t}");
     }

@@ -482,7 +482,7 @@ fn run_many(a: &HandsArgs) -> Result<()> {
         eprintln!("{done} of {} recordings already have their output in {}; skipping them", chosen.len(), a.out.display());
     }
     let bodies = Bodies::from_arg(a.body.as_deref())?;
-    let (est, variant) = estimator(a)?;
+    let (mut est, variant) = estimator(a)?;
     let total: u64 = todo.iter().filter_map(|(_, p)| frame_count(p)).sum();
     let bar = bar(a.quiet, total);
     let t0 = Instant::now();
@@ -493,6 +493,11 @@ fn run_many(a: &HandsArgs) -> Result<()> {
         n => n,
     }
     .clamp(1, todo.len().max(1));
+    // With a recording in flight per core, each runs its models one at a time (no palms
+    // looked for ahead, no thread per hand): the other recordings keep the cores busy.
+    if in_flight >= est.threads && std::env::var_os("SKELFUSE_OVERLAP").is_none() {
+        est.est.pipeline.overlap = false;
+    }
     // Recordings are taken in list order by `in_flight` workers; each is written whole when
     // done. Without --skip-bad the first failure stops new ones from starting; those under way
     // finish and are kept.
