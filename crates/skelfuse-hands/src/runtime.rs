@@ -91,7 +91,7 @@ impl SessionPool {
 }
 
 #[cfg(feature = "ort")]
-fn ort_session(path: &Path, sessions: usize) -> Result<Plan> {
+fn ort_session(path: &Path, shape: [usize; 4], sessions: usize) -> Result<Plan> {
     use std::sync::OnceLock;
     // One ONNX Runtime environment for the whole process.
     static ENV: OnceLock<std::result::Result<ort::environment::Environment, Option<String>>> = OnceLock::new();
@@ -110,7 +110,12 @@ fn ort_session(path: &Path, sessions: usize) -> Result<Plan> {
         if sessions > 1 {
             builder = builder.with_intra_threads(1).map_err(|e| bad(e.to_string()))?;
         }
-        pool.push(builder.commit_from_file(path).map_err(|e| bad(e.to_string()))?);
+        let mut session = builder.commit_from_file(path).map_err(|e| bad(e.to_string()))?;
+        // A session's first run plans and allocates its buffers (about twice a run's time):
+        // done here, with the loading, so that no frame pays for it.
+        let x = ort::value::Tensor::from_array((shape, vec![0.5f32; shape.iter().product()])).map_err(|e| bad(e.to_string()))?;
+        session.run(ort::inputs![x]).map_err(|e| bad(format!("first run: {e}")))?;
+        pool.push(session);
     }
     Ok(Plan::Ort(SessionPool::new(pool)))
 }
@@ -144,7 +149,7 @@ fn load(path: &Path, shape: [usize; 4], runtime: Runtime, sessions: usize) -> Re
     match runtime {
         Runtime::Tract => {}
         #[cfg(feature = "ort")]
-        Runtime::Ort => return ort_session(path, sessions),
+        Runtime::Ort => return ort_session(path, shape, sessions),
         #[cfg(not(feature = "ort"))]
         Runtime::Ort => return Err(HandsError::OrtNotBuilt),
     }

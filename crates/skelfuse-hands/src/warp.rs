@@ -37,16 +37,16 @@ fn round(v: f32) -> i64 {
     t + (r >= 0.5) as i64 - (r <= -0.5) as i64
 }
 
-/// Bilinear sample at pixel coordinates `(x, y)` (pixel centres on integers) of the `w` x `h`
-/// RGB pixels `px`, each channel rounded to 8 bits (half away from zero).
+/// Bilinear sample at pixel coordinates `(gx / 32, gy / 32)` (pixel centres on integers; the
+/// position rounded to 1/32 pixel) of the `w` x `h` RGB pixels `px`, each channel rounded to 8
+/// bits (half away from zero).
 ///
-/// The position is rounded to 1/32 pixel, so with `kx = 32 (x - floor x)` and `ky` likewise,
+/// With `kx = 32 (x - floor x)` and `ky` likewise,
 /// `32 top = 32 a + (b - a) kx`, `32 bottom = 32 c + (d - c) kx` and
 /// `1024 value = 32 (32 top) + (32 bottom - 32 top) ky` are exact integers: the same bytes as
 /// interpolating in f32 (where every one of these steps is exact too), with integer arithmetic.
 #[inline]
-fn sample(px: &[u8], w: i64, h: i64, x: f32, y: f32, border: Border) -> [u8; 3] {
-    let (gx, gy) = (round(x * 32.0), round(y * 32.0));
+fn sample(px: &[u8], w: i64, h: i64, gx: i64, gy: i64, border: Border) -> [u8; 3] {
     let (x0, y0) = (gx >> 5, gy >> 5);
     let (kx, ky) = ((gx & 31) as i32, (gy & 31) as i32);
     let at = |xi: i64, yi: i64| ((yi * w + xi) * 3) as usize;
@@ -87,15 +87,20 @@ pub fn crop(img: &RgbImage, rect: &Rect, size: usize, border: Border) -> Vec<f32
     let (w, h) = (img.width() as i64, img.height() as i64);
     let px = img.as_raw();
     let (s, c) = rect.rotation.sin_cos();
-    // The column offsets, the same for every row.
-    let dxs: Vec<f32> = (0..size).map(|j| (j as f32 / size as f32 - 0.5) * rect.w).collect();
+    // Rect::to_image, `cx + c dx - s dy` and `cy + s dx + c dy`, with the terms of each
+    // column (dx) and row (dy) taken once: the same f32 operations in the same order.
+    let dxs = (0..size).map(|j| (j as f32 / size as f32 - 0.5) * rect.w);
+    let (xs, ys): (Vec<f32>, Vec<f32>) = dxs.map(|dx| (rect.cx + c * dx, rect.cy + s * dx)).unzip();
     let mut out = vec![0f32; size * size * 3];
+    let mut grid = vec![(0i64, 0i64); size];
     for (i, row) in out.chunks_exact_mut(size * 3).enumerate() {
         let dy = (i as f32 / size as f32 - 0.5) * rect.h;
-        for (o, &dx) in row.chunks_exact_mut(3).zip(&dxs) {
-            // Rect::to_image, its rotation's sine and cosine taken once.
-            let (x, y) = (rect.cx + c * dx - s * dy, rect.cy + s * dx + c * dy);
-            let p = sample(px, w, h, x, y, border);
+        let (sdy, cdy) = (s * dy, c * dy);
+        for ((g, &x), &y) in grid.iter_mut().zip(&xs).zip(&ys) {
+            *g = (round((x - sdy) * 32.0), round((y + cdy) * 32.0));
+        }
+        for (o, &(gx, gy)) in row.chunks_exact_mut(3).zip(&grid) {
+            let p = sample(px, w, h, gx, gy, border);
             for k in 0..3 {
                 o[k] = UNIT[p[k] as usize];
             }
