@@ -17,6 +17,7 @@ use crate::select::{Hand, HandSide};
 use crate::warp::{crop, letterbox_rect, Border};
 use crate::Result;
 use image::RgbImage;
+use std::sync::Arc;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Options {
@@ -36,18 +37,53 @@ impl Default for Options {
 }
 
 /// Video-mode state: the hand regions the previous frame's landmarks give, and the palms of
-/// the next frame where [`Pipeline::track_ahead`] found them ahead of time.
-#[derive(Debug, Clone, Default)]
+/// the next frame where [`Pipeline::track_ahead`] looks for them ahead of time.
+#[derive(Debug, Default)]
 pub struct Tracking {
     pub rects: Vec<Rect>,
-    /// Palm regions of the frame the next call is given (the `next` of the call before).
-    pub ahead: Option<Vec<(Rect, f32)>>,
+    /// Palm regions of the frame the next call is given (the `next` of the call before), being
+    /// detected on a thread of their own.
+    pub ahead: Option<Ahead>,
+}
+
+/// Palm detection of a frame ahead of its turn, on a thread of its own: it goes on past the
+/// end of the call that started it, beside the next frame's landmarks.
+pub struct Ahead(std::thread::JoinHandle<Result<Vec<(Rect, f32)>>>);
+
+impl Ahead {
+    /// Starts detecting the palms of `img` (its letterboxed input cut here, the model run on
+    /// the new thread).
+    fn start(models: &Arc<Models>, anchors: &Arc<[Anchor]>, img: &RgbImage, o: &Options) -> Self {
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let input = crop(img, &letterbox_rect(w, h), 192, Border::Zero);
+        let (models, anchors, o) = (Arc::clone(models), Arc::clone(anchors), *o);
+        Self(std::thread::spawn(move || {
+            // Looking ahead gives way to the frame at hand.
+            lower_priority();
+            palms_of_input(&models, &anchors, &input, w, h, &o)
+        }))
+    }
+
+    /// The palms, once found.
+    fn wait(self) -> Result<Vec<(Rect, f32)>> {
+        self.0.join().expect("a palm thread panicked")
+    }
+
+    fn done(&self) -> bool {
+        self.0.is_finished()
+    }
+}
+
+impl std::fmt::Debug for Ahead {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.done() { "Ahead(done)" } else { "Ahead(running)" })
+    }
 }
 
 /// A palm-detection and landmark pipeline with its anchors.
 pub struct Pipeline {
-    pub models: Models,
-    anchors: Vec<Anchor>,
+    pub models: Arc<Models>,
+    anchors: Arc<[Anchor]>,
     pub options: Options,
     /// Model runs independent of each other within a frame run side by side, a thread each
     /// (a frame's hands, the next frame's palms in [`Pipeline::track_ahead`]). Off, every model
@@ -61,7 +97,12 @@ pub struct Pipeline {
 pub fn palm_rects(models: &Models, anchors: &[Anchor], img: &RgbImage, o: &Options) -> Result<Vec<(Rect, f32)>> {
     let (w, h) = (img.width() as usize, img.height() as usize);
     let input = crop(img, &letterbox_rect(w, h), 192, Border::Zero);
-    let (raw, logits) = models.palm(&input)?;
+    palms_of_input(models, anchors, &input, w, h, o)
+}
+
+/// [`palm_rects`] of a `w` x `h` image from its letterboxed 192 x 192 input.
+fn palms_of_input(models: &Models, anchors: &[Anchor], input: &[f32], w: usize, h: usize, o: &Options) -> Result<Vec<(Rect, f32)>> {
+    let (raw, logits) = models.palm(input)?;
     let palms = weighted_nms(decode(&raw, &logits, anchors, 192.0, o.min_palm_score), 0.3);
     let lb = Letterbox::new(w, h);
     let (fw, fh) = (w as f32, h as f32);
@@ -74,6 +115,24 @@ pub fn palm_rects(models: &Models, anchors: &[Anchor], img: &RgbImage, o: &Optio
             (Rect::from_palm([p.xmin * fw, p.ymin * fh, p.xmax * fw, p.ymax * fh], px(0), px(2)), p.score)
         })
         .collect())
+}
+
+/// Lowers the calling thread's priority (nice 10; on Linux each thread has its own, elsewhere
+/// nothing changes), for work done ahead of its turn: it then runs on cores the work at hand
+/// leaves idle.
+pub fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: setpriority on this thread's own id; it only lowers its priority.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, 10);
+    }
+}
+
+/// A frame's palms in [`Pipeline::track_ahead`].
+enum Palms {
+    Known(Vec<(Rect, f32)>),
+    Ahead(Ahead),
+    Detect,
 }
 
 /// A frame's hand regions as MediaPipe merges them: palms first, then the tracked regions
@@ -92,7 +151,7 @@ fn merge_regions(palms: &[(Rect, f32)], tracked: &[Rect]) -> Vec<(Rect, Option<u
 impl Pipeline {
     /// A pipeline whose independent model runs overlap ([`Pipeline::overlap`] on).
     pub fn new(models: Models, options: Options) -> Self {
-        Self { models, anchors: anchors(&AnchorOptions::palm()), options, overlap: true }
+        Self { models: Arc::new(models), anchors: anchors(&AnchorOptions::palm()).into(), options, overlap: true }
     }
 
     /// The hand in `rect` of `img`, where the landmark model finds one (presence at least
@@ -133,45 +192,51 @@ impl Pipeline {
 
     /// [`Self::track`] on `img`, with `next` the frame the next call will be given (the
     /// caller's promise): where this frame needed palm detection, `next`'s palms are detected
-    /// at the same time as this frame's landmarks, for the next call to use if it needs them.
+    /// on a thread of their own from the start of this call until they are found, beside this
+    /// frame's landmarks and, past the end of this call, the next frame's ([`Tracking::ahead`]).
     /// The hands are those of [`Self::track`] on every frame: only independent model runs are
     /// moved earlier and run side by side (a thread each), none is left out or changed. Where
-    /// this frame's palms are known at the start (found ahead), all its regions' landmarks run
-    /// side by side; where they are not, the tracked regions' landmarks run beside this frame's
-    /// palm detection, then the new regions'. With [`Pipeline::overlap`] off, `next` is not
-    /// used and every model runs on the calling thread, one after the other.
+    /// this frame's palms are found by the start of the call, all its regions' landmarks run
+    /// side by side; where they are not, the tracked regions' landmarks run beside the palm
+    /// detection, then the new regions'. With [`Pipeline::overlap`] off, `next` is not used
+    /// and every model runs on the calling thread, one after the other.
     pub fn track_ahead(&self, img: &RgbImage, next: Option<&RgbImage>, state: &mut Tracking) -> Result<Vec<Hand>> {
         let need_palms = state.rects.len() < self.options.max_hands;
-        let ready = std::mem::take(&mut state.ahead);
+        // Palms looked for ahead that this frame does not need are left to finish unread.
+        let pending = std::mem::take(&mut state.ahead).filter(|_| need_palms);
         let tracked = std::mem::take(&mut state.rects);
-        let next = next.filter(|_| self.overlap);
+        if let Some(n) = next.filter(|_| self.overlap && need_palms) {
+            state.ahead = Some(Ahead::start(&self.models, &self.anchors, n, &self.options));
+        }
         let palm_job = |im: &RgbImage| palm_rects(&self.models, &self.anchors, im, &self.options);
         let hand_job = |r: &Rect| self.hand_in(img, r);
-        // The next frame's palms run from the start to the end of this frame's work.
         std::thread::scope(|scope| {
-            let ahead = match next {
-                Some(n) if need_palms => Some(scope.spawn(move || palm_job(n))),
-                _ => None,
+            // This frame's palms: none needed, found (ahead or now), being found ahead, or to
+            // be found beside the tracked regions' landmarks.
+            let palms = match (need_palms, pending) {
+                (false, _) => Palms::Known(Vec::new()),
+                (true, Some(a)) if a.done() || tracked.is_empty() => Palms::Known(a.wait()?),
+                (true, Some(a)) => Palms::Ahead(a),
+                (true, None) if tracked.is_empty() || !self.overlap => Palms::Known(palm_job(img)?),
+                (true, None) => Palms::Detect,
             };
-            // This frame's palms: none needed, found ahead, or detected now (beside the tracked
-            // regions' landmarks where there are some and models may run side by side).
-            let known = match (need_palms, ready) {
-                (false, _) => Some(Vec::new()),
-                (true, Some(p)) => Some(p),
-                (true, None) if tracked.is_empty() || !self.overlap => Some(palm_job(img)?),
-                (true, None) => None,
-            };
-            let (regions, results) = match known {
-                Some(palms) => {
+            let (regions, results) = match palms {
+                Palms::Known(palms) => {
                     let regions = merge_regions(&palms, &tracked);
                     let rects: Vec<Rect> = regions.iter().map(|(r, _)| *r).collect();
                     let results = self.run_each(scope, &rects, hand_job);
                     (regions, results)
                 }
-                None => {
-                    let palms = scope.spawn(move || palm_job(img));
+                later => {
+                    let palms = match later {
+                        Palms::Ahead(ahead) => Err(ahead),
+                        _ => Ok(scope.spawn(move || palm_job(img))),
+                    };
                     let tracked_hands = self.run_each(scope, &tracked, hand_job);
-                    let palms = palms.join().expect("a palm thread panicked")?;
+                    let palms = match palms {
+                        Err(ahead) => ahead.wait()?,
+                        Ok(h) => h.join().expect("a palm thread panicked")?,
+                    };
                     let regions = merge_regions(&palms, &tracked);
                     let fresh: Vec<Rect> = regions.iter().filter(|(_, t)| t.is_none()).map(|(r, _)| *r).collect();
                     let mut fresh_hands = self.run_each(scope, &fresh, hand_job).into_iter();
@@ -194,21 +259,20 @@ impl Pipeline {
                     hands.push(h);
                 }
             }
-            if let Some(h) = ahead {
-                state.ahead = Some(h.join().expect("a palm thread panicked")?);
-            }
             Ok(hands)
         })
     }
 
-    /// `f` on every item, one scoped thread each where there are several and
-    /// [`Pipeline::overlap`] is on, results in order.
+    /// `f` on every item, results in order: where there are several and [`Pipeline::overlap`]
+    /// is on, side by side (the first on the calling thread, the others a scoped thread each).
     fn run_each<'scope, 'env, T: Copy + Send + 'scope, R: Send + 'scope>(&self, scope: &'scope std::thread::Scope<'scope, 'env>, items: &[T], f: impl Fn(&T) -> R + Send + Sync + Copy + 'scope) -> Vec<R> {
         if items.len() < 2 || !self.overlap {
             return items.iter().map(f).collect();
         }
-        let runs: Vec<_> = items.iter().map(|&x| scope.spawn(move || f(&x))).collect();
-        runs.into_iter().map(|h| h.join().expect("a landmark thread panicked")).collect()
+        // The first on this thread: it holds a core already, the new threads go to others.
+        let runs: Vec<_> = items[1..].iter().map(|&x| scope.spawn(move || f(&x))).collect();
+        let first = f(&items[0]);
+        std::iter::once(first).chain(runs.into_iter().map(|h| h.join().expect("a landmark thread panicked"))).collect()
     }
 
     /// Hands in the `size` x `size` patch of `img` centred on `(cx, cy)` (shifted to lie inside

@@ -327,7 +327,9 @@ pub struct HandsArgs {
     pub skip_bad: bool,
     /// With --videos: recordings estimated at the same time (0: one per core where recordings
     /// are tracked, whose frames go one after another, else 1, since static frames are already
-    /// in flight --threads at a time). Each recording's output is the same at any value.
+    /// in flight --threads at a time). With at least one per core, each recording runs its
+    /// models one after the other (below that, a recording's independent model runs go side by
+    /// side). Each recording's output is the same at any value.
     #[arg(long, value_name = "N", default_value_t = 0, requires = "videos")]
     pub recordings: usize,
     /// Side in pixels of the square patch searched around each body wrist.

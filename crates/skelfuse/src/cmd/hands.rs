@@ -495,7 +495,7 @@ fn run_many(a: &HandsArgs) -> Result<()> {
     .clamp(1, todo.len().max(1));
     // With a recording in flight per core, each runs its models one at a time (no palms
     // looked for ahead, no thread per hand): the other recordings keep the cores busy.
-    if in_flight >= est.threads && std::env::var_os("SKELFUSE_OVERLAP").is_none() {
+    if in_flight >= est.threads {
         est.est.pipeline.overlap = false;
     }
     // Recordings are taken in list order by `in_flight` workers; each is written whole when
