@@ -52,6 +52,15 @@ def cpu_self():
     return r.ru_utime + r.ru_stime
 
 
+def cpu_model():
+    """The CPU's model name (Linux /proc/cpuinfo), as timings differ from one to another."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next((l.split(":", 1)[1].strip() for l in f if l.startswith("model name")), None)
+    except OSError:
+        return None
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--bin", default=os.path.join(ROOT, "target", "release", "skelfuse"))
@@ -141,7 +150,7 @@ def main():
              "video_recordings": med["skelfuse recordings"] / med["mediapipe recordings"]}
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"frames": len(frames), "recordings": a.recordings, "recording_frames": len(golden["frames"]), "rounds": a.rounds, "runtime": a.runtime, "cores": os.cpu_count(), "frames_per_s": fps, "cpu_over_wall": busy,
+            json.dump({"frames": len(frames), "recordings": a.recordings, "recording_frames": len(golden["frames"]), "rounds": a.rounds, "runtime": a.runtime, "cores": os.cpu_count(), "cpu": cpu_model(), "frames_per_s": fps, "cpu_over_wall": busy,
                        "median": med, "median_cpu_over_wall": cores, "ratio": ratio}, f, indent=1)
     print(f"\n| {len(frames)} frames of 300 x 300, full models, median of {a.rounds} rounds | skelfuse ({a.runtime}) | MediaPipe 0.10.21 Python | skelfuse / MediaPipe |")
     print("|---|---|---|---|")
