@@ -8,13 +8,7 @@ import json
 import os
 import sys
 
-
-def cpu_model():
-    try:
-        with open("/proc/cpuinfo") as f:
-            return next((l.split(":", 1)[1].strip() for l in f if l.startswith("model name")), None)
-    except OSError:
-        return None
+from machine import cpu_model
 
 
 def main():

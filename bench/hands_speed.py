@@ -39,6 +39,8 @@ import time
 import cv2
 import mediapipe as mp
 
+from machine import cpu_model
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -50,15 +52,6 @@ def cpu_children():
 def cpu_self():
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
-
-
-def cpu_model():
-    """The CPU's model name (Linux /proc/cpuinfo), as timings differ from one to another."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            return next((l.split(":", 1)[1].strip() for l in f if l.startswith("model name")), None)
-    except OSError:
-        return None
 
 
 def main():
