@@ -343,9 +343,10 @@ pub struct HandsArgs {
     /// Folder of the converted models (default: $SKELFUSE_HAND_MODELS, else ~/.cache/skelfuse/hand-models).
     #[arg(long)]
     pub models: Option<PathBuf>,
-    /// Inference library: tract (pure Rust) or ort (ONNX Runtime, 2-3x faster; needs a build
-    /// with `--features ort` and ORT_DYLIB_PATH naming libonnxruntime.so, e.g. from the PyPI
-    /// onnxruntime wheel's onnxruntime/capi/); auto takes ort where it can load, else tract.
+    /// Inference library: tract (pure Rust) or ort (ONNX Runtime, about 2x faster; needs
+    /// ORT_DYLIB_PATH naming libonnxruntime.so, e.g. from the PyPI onnxruntime wheel's
+    /// onnxruntime/capi/, and a build with the default feature `ort`); auto takes ort where it
+    /// loads, else tract.
     #[arg(long, value_enum, default_value_t = HandRuntimeArg::Auto)]
     pub runtime: HandRuntimeArg,
     /// The frames are mirrored (selfie camera): keep MediaPipe's handedness labels.

@@ -97,7 +97,7 @@ fn hint(err: &anyhow::Error) -> Option<&'static str> {
         if let Some(e) = cause.downcast_ref::<HandsError>() {
             match e {
                 HandsError::NoOrtLibrary => return Some("--runtime ort loads ONNX Runtime at run time: set ORT_DYLIB_PATH, or use --runtime tract"),
-                HandsError::OrtNotBuilt => return Some("build with `cargo build --release -p skelfuse --features ort` for --runtime ort, or use --runtime tract"),
+                HandsError::OrtNotBuilt => return Some("this build leaves out ONNX Runtime (built with --no-default-features): rebuild with the default features or `--features ort` for --runtime ort, or use --runtime tract"),
                 HandsError::MissingModels { .. } => return Some("--models DIR names another folder of the converted models"),
                 _ => {}
             }
