@@ -119,20 +119,22 @@ def test_encode_split_releases_the_gil(synth_dir):
 def test_encode_split_is_faster_on_two_threads(synth_dir):
     """Two threads encode a batch faster than one (the GIL is released and the work split).
     The batch is the training split 8 times over (about 0.2 s on one thread), so that thread
-    start-up and timer noise do not decide it; best of 5 each."""
+    start-up and timer noise do not decide it; best of 9 each, the two taken in turn so that
+    a spell of a busy or slowed core (a shared virtual machine) falls on both alike."""
     ds = skelfuse.Dataset(synth_dir)
     clips = ds.splits["train"] * 8
 
-    def best(threads):
-        times = []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            ds.encode_clips(clips, fusion="stacked-s8", size=224, threads=threads)
-            times.append(time.perf_counter() - t0)
-        return min(times)
+    def timed(threads):
+        t0 = time.perf_counter()
+        ds.encode_clips(clips, fusion="stacked-s8", size=224, threads=threads)
+        return time.perf_counter() - t0
 
-    best(2)  # warm up
-    one, two = best(1), best(2)
+    timed(2)  # warm up
+    times = {1: [], 2: []}
+    for _ in range(9):
+        for threads in (1, 2):
+            times[threads].append(timed(threads))
+    one, two = min(times[1]), min(times[2])
     assert two < 0.8 * one, f"1 thread {one:.3f} s, 2 threads {two:.3f} s"
 
 
