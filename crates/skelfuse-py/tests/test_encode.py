@@ -1,6 +1,7 @@
 """Python encodings equal, bit for bit, what `skelfuse encode --save` writes (the tensors the
 model receives), for every fusion variant, on the synthetic data and the shared recordings."""
 
+import os
 import threading
 import time
 
@@ -116,26 +117,38 @@ def test_encode_split_releases_the_gil(synth_dir):
     assert len(during) > 0.3 * (t1 - t0) / 0.0012, f"{len(during)} ticks in {t1 - t0:.3f} s"
 
 
-def test_encode_split_is_faster_on_two_threads(synth_dir):
-    """Two threads encode a batch faster than one (the GIL is released and the work split).
-    The batch is the training split 8 times over (about 0.2 s on one thread), so that thread
-    start-up and timer noise do not decide it; best of 9 each, the two taken in turn so that
-    a spell of a busy or slowed core (a shared virtual machine) falls on both alike."""
+def os_threads():
+    """The threads of this process, as Linux lists them."""
+    return len(os.listdir("/proc/self/task"))
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux's /proc/self/task")
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_encode_clips_splits_the_work_over_its_threads(synth_dir, threads):
+    """`threads=N` encodes on N threads of its own at once (the work split, not queued on one):
+    a watcher thread, free to run while the native call holds no GIL, sees the process's
+    thread count rise by N and no more. How much faster that is depends on the machine's cores
+    and is not asserted here."""
     ds = skelfuse.Dataset(synth_dir)
     clips = ds.splits["train"] * 8
+    assert len(clips) >= threads
+    base = os_threads()
+    seen = []
+    stop = threading.Event()
 
-    def timed(threads):
-        t0 = time.perf_counter()
-        ds.encode_clips(clips, fusion="stacked-s8", size=224, threads=threads)
-        return time.perf_counter() - t0
+    def watch():
+        while not stop.is_set():
+            seen.append(os_threads())
 
-    timed(2)  # warm up
-    times = {1: [], 2: []}
-    for _ in range(9):
-        for threads in (1, 2):
-            times[threads].append(timed(threads))
-    one, two = min(times[1]), min(times[2])
-    assert two < 0.8 * one, f"1 thread {one:.3f} s, 2 threads {two:.3f} s"
+    watcher = threading.Thread(target=watch)
+    watcher.start()
+    while not seen:
+        time.sleep(0.001)
+    ds.encode_clips(clips, fusion="stacked-s8", size=224, threads=threads)
+    stop.set()
+    watcher.join()
+    # base + the watcher + the encoding threads (the calling thread waits on them).
+    assert max(seen) == base + 1 + threads, f"{max(seen) - base - 1} encoding threads seen, {len(seen)} looks"
 
 
 def test_bad_arguments_say_what_is_valid(synth_dir):
