@@ -134,6 +134,37 @@ impl Estimator {
         }
         Ok(hands)
     }
+
+    /// The hands of the consecutive frames of one video, tracked from frame to frame
+    /// ([`Self::hands`] with one [`Tracking`] for the whole sequence). `frames` gives each
+    /// decoded frame in order, with what the caller keeps of it (`T`); frame t + 1 is taken
+    /// before frame t's hands are estimated, for its palms to be looked for ahead, and a bad
+    /// frame t + 1 ends the run after frame t has been handed on. `wrists(t)` is frame t's body
+    /// wrists; `each(t, frame, kept, hands)` gets every frame's hands, in order. The first
+    /// error (a bad frame, a model or `each`) ends the run with it.
+    pub fn track<'w, T, E: From<HandsError>>(
+        &self,
+        frames: impl IntoIterator<Item = std::result::Result<(RgbImage, T), E>>,
+        wrists: impl Fn(usize) -> Option<&'w BodyWrists>,
+        mut each: impl FnMut(usize, RgbImage, T, Vec<Hand>) -> std::result::Result<(), E>,
+    ) -> std::result::Result<(), E> {
+        let mut frames = frames.into_iter();
+        let mut state = Tracking::default();
+        let mut next = frames.next();
+        let mut t = 0;
+        while let Some(cur) = next.take() {
+            let (img, kept) = cur?;
+            next = frames.next();
+            let ahead = match &next {
+                Some(Ok((n, _))) => Some(n),
+                _ => None,
+            };
+            let hands = self.hands(&img, ahead, wrists(t), Some(&mut state))?;
+            each(t, img, kept, hands)?;
+            t += 1;
+        }
+        Ok(())
+    }
 }
 
 /// `hands`' world landmarks in the body's frame where `wrists` has 3D wrists (each hand's world

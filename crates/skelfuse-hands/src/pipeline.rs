@@ -54,8 +54,7 @@ impl Ahead {
     /// Starts detecting the palms of `img` (its letterboxed input cut here, the model run on
     /// the new thread).
     fn start(models: &Arc<Models>, anchors: &Arc<[Anchor]>, img: &RgbImage, o: &Options) -> Self {
-        let (w, h) = (img.width() as usize, img.height() as usize);
-        let input = crop(img, &letterbox_rect(w, h), 192, Border::Zero);
+        let (input, w, h) = palm_input(img);
         let (models, anchors, o) = (Arc::clone(models), Arc::clone(anchors), *o);
         Self(std::thread::spawn(move || {
             // Looking ahead gives way to the frame at hand.
@@ -95,9 +94,15 @@ pub struct Pipeline {
 
 /// The hand rectangles (in pixels) of the palms found in `img`, best first.
 pub fn palm_rects(models: &Models, anchors: &[Anchor], img: &RgbImage, o: &Options) -> Result<Vec<(Rect, f32)>> {
-    let (w, h) = (img.width() as usize, img.height() as usize);
-    let input = crop(img, &letterbox_rect(w, h), 192, Border::Zero);
+    let (input, w, h) = palm_input(img);
     palms_of_input(models, anchors, &input, w, h, o)
+}
+
+/// The palm model's input for `img` (the whole image letterboxed into 192 x 192, zero borders),
+/// with the image's width and height.
+fn palm_input(img: &RgbImage) -> (Vec<f32>, usize, usize) {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    (crop(img, &letterbox_rect(w, h), 192, Border::Zero), w, h)
 }
 
 /// [`palm_rects`] of a `w` x `h` image from its letterboxed 192 x 192 input.
@@ -128,11 +133,23 @@ pub fn lower_priority() {
     }
 }
 
-/// A frame's palms in [`Pipeline::track_ahead`].
-enum Palms {
+/// A frame's palms in [`Pipeline::track_ahead`]: found, being found on the thread that looked
+/// ahead, or being found on a scoped thread of this call.
+enum Palms<'scope> {
     Known(Vec<(Rect, f32)>),
     Ahead(Ahead),
-    Detect,
+    Detecting(std::thread::ScopedJoinHandle<'scope, Result<Vec<(Rect, f32)>>>),
+}
+
+impl Palms<'_> {
+    /// The palms, once found.
+    fn wait(self) -> Result<Vec<(Rect, f32)>> {
+        match self {
+            Palms::Known(palms) => Ok(palms),
+            Palms::Ahead(ahead) => ahead.wait(),
+            Palms::Detecting(handle) => handle.join().expect("a palm thread panicked"),
+        }
+    }
 }
 
 /// A frame's hand regions as MediaPipe merges them: palms first, then the tracked regions
@@ -211,14 +228,14 @@ impl Pipeline {
         let palm_job = |im: &RgbImage| palm_rects(&self.models, &self.anchors, im, &self.options);
         let hand_job = |r: &Rect| self.hand_in(img, r);
         std::thread::scope(|scope| {
-            // This frame's palms: none needed, found (ahead or now), being found ahead, or to
-            // be found beside the tracked regions' landmarks.
+            // This frame's palms: none needed, found (ahead or now), or being found (ahead, or
+            // from now) beside the tracked regions' landmarks.
             let palms = match (need_palms, pending) {
                 (false, _) => Palms::Known(Vec::new()),
                 (true, Some(a)) if a.done() || tracked.is_empty() => Palms::Known(a.wait()?),
                 (true, Some(a)) => Palms::Ahead(a),
                 (true, None) if tracked.is_empty() || !self.overlap => Palms::Known(palm_job(img)?),
-                (true, None) => Palms::Detect,
+                (true, None) => Palms::Detecting(scope.spawn(move || palm_job(img))),
             };
             let (regions, results) = match palms {
                 Palms::Known(palms) => {
@@ -228,15 +245,8 @@ impl Pipeline {
                     (regions, results)
                 }
                 later => {
-                    let palms = match later {
-                        Palms::Ahead(ahead) => Err(ahead),
-                        _ => Ok(scope.spawn(move || palm_job(img))),
-                    };
                     let tracked_hands = self.run_each(scope, &tracked, hand_job);
-                    let palms = match palms {
-                        Err(ahead) => ahead.wait()?,
-                        Ok(h) => h.join().expect("a palm thread panicked")?,
-                    };
+                    let palms = later.wait()?;
                     let regions = merge_regions(&palms, &tracked);
                     let fresh: Vec<Rect> = regions.iter().filter(|(_, t)| t.is_none()).map(|(r, _)| *r).collect();
                     let mut fresh_hands = self.run_each(scope, &fresh, hand_job).into_iter();

@@ -12,7 +12,7 @@ use skelfuse_core::encode::{Fusion, ValueRange};
 use skelfuse_data::encoding::ClipEncoder;
 use skelfuse_data::{DataError, Dataset, Selection};
 use skelfuse_hands::estimator::{place_in_body, Estimator, RuntimeChoice, DEFAULT_CROP, DEFAULT_MAX_DIST};
-use skelfuse_hands::pipeline::{Options, Tracking};
+use skelfuse_hands::pipeline::Options;
 use skelfuse_hands::runtime::{default_dir, Variant};
 use skelfuse_hands::select::{fill_missing, BodyWrists, FrameHands, Hand};
 use skelfuse_hands::HandsError;
@@ -283,23 +283,12 @@ impl NativeHands {
         let est = &self.est;
         let out = py
             .detach(|| -> Result<Vec<FrameHands>, HandsError> {
-                let mut state = Tracking::default();
                 let mut out = Vec::with_capacity(frames.len());
-                let mut frames = frames.into_iter();
-                let mut next = frames.next().map(Frame::decode);
-                let mut t = 0;
-                while let Some(cur) = next.take() {
-                    let (img, name) = cur?;
-                    next = frames.next().map(Frame::decode);
-                    let ahead = match &next {
-                        Some(Ok((n, _))) => Some(n),
-                        _ => None,
-                    };
-                    let w = wrists.as_ref().and_then(|w| w[t].as_ref());
-                    let hands = est.hands(&img, ahead, w, Some(&mut state))?;
-                    out.push(frame_record(&img, name, hands, w)?);
-                    t += 1;
-                }
+                let wrists_at = |t: usize| wrists.as_ref().and_then(|w| w[t].as_ref());
+                est.track(frames.into_iter().map(Frame::decode), wrists_at, |t, img, name, hands| {
+                    out.push(frame_record(&img, name, hands, wrists_at(t))?);
+                    Ok(())
+                })?;
                 if fill {
                     fill_missing(&mut out);
                 }

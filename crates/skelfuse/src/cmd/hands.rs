@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use image::RgbImage;
 use skelfuse_hands::estimator::{place_in_body, RuntimeChoice};
-use skelfuse_hands::pipeline::{Options, Tracking};
+use skelfuse_hands::pipeline::Options;
 use skelfuse_hands::runtime::{default_dir, Variant};
 use skelfuse_hands::select::{fill_missing, BodyWrists, FrameHands, Hand};
 use std::path::{Path, PathBuf};
@@ -161,11 +161,6 @@ impl Estimator {
         skelfuse_hands::frame::decode_rgb(&bytes).map_err(|e| frame_error(recording, t, file, e))
     }
 
-    /// The hands of one decoded frame ([`skelfuse_hands::estimator::Estimator::hands`]).
-    fn hands(&self, img: &RgbImage, next: Option<&RgbImage>, wrists: Option<&BodyWrists>, tracking: Option<&mut Tracking>) -> Result<Vec<Hand>> {
-        Ok(self.est.hands(img, next, wrists, tracking)?)
-    }
-
     /// Frame `t`'s record: the hands, in the body's frame where 3D wrists are given.
     fn record(recording: &str, t: usize, file: &Path, img: &RgbImage, hands: Vec<Hand>, wrists: Option<&BodyWrists>) -> Result<FrameHands> {
         let (world_frame, hands) = place_in_body(hands, wrists).map_err(|e| frame_error(recording, t, file, e))?;
@@ -204,7 +199,7 @@ impl Estimator {
                     }
                     let wrists = body.map(|b| &b[t]);
                     let r = Self::decode(recording, t, &files[t]).and_then(|img| {
-                        let hands = self.hands(&img, None, wrists, None)?;
+                        let hands = self.est.hands(&img, None, wrists, None)?;
                         Self::record(recording, t, &files[t], &img, hands, wrists)
                     });
                     failed.fetch_or(r.is_err(), Ordering::Relaxed);
@@ -245,21 +240,18 @@ impl Estimator {
                     }
                 });
             }
-            let recv = |t: usize| -> Result<RgbImage> { rx[t % decoders].recv().map_err(|_| anyhow::anyhow!("{recording}: a decoding thread ended early"))? };
-            let mut state = Tracking::default();
+            let recv = |t: usize| -> Result<(RgbImage, ())> {
+                let img = rx[t % decoders].recv().map_err(|_| anyhow::anyhow!("{recording}: a decoding thread ended early"))??;
+                Ok((img, ()))
+            };
+            let wrists = |t: usize| body.map(|b| &b[t]);
             let mut frames = Vec::with_capacity(n);
-            // Frame t + 1 is decoded before frame t is estimated, for its palms to be looked
-            // for ahead; a bad frame t + 1 is reported after frame t.
-            let mut next = if n > 0 { Some(recv(0)) } else { None };
-            for (t, file) in files.iter().enumerate() {
-                let img = next.take().expect("frame t was received")?;
-                next = (t + 1 < n).then(|| recv(t + 1));
-                let wrists = body.map(|b| &b[t]);
-                let hands = self.hands(&img, next.as_ref().and_then(|r| r.as_ref().ok()), wrists, Some(&mut state))?;
-                frames.push(Self::record(recording, t, file, &img, hands, wrists)?);
+            // A bad frame t + 1 is reported after frame t (see `track`).
+            self.est.track((0..n).map(recv), wrists, |t, img, (), hands| {
+                frames.push(Self::record(recording, t, &files[t], &img, hands, wrists(t))?);
                 bar.inc(1);
-            }
-            drop(rx);
+                Ok(())
+            })?;
             Ok(frames)
         })
     }
