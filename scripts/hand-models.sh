@@ -91,9 +91,13 @@ for m in $MODELS; do
   "$WORK/venv/bin/python" -m tf2onnx.convert --tflite "$WORK/$m.tflite" --output "$WORK/$m.onnx" --opset 17 >"$WORK/$m.log" 2>&1 \
     || { tail -20 "$WORK/$m.log" >&2; echo "hand-models: converting $m failed" >&2; exit 1; }
 done
+# Each file copied beside its place, then renamed into it; a failed copy ends the script
+# (one command per line: `set -e` does not stop inside an && list).
 for m in $MODELS; do
-  cp "$WORK/$m.tflite" "$DEST/$m.tflite.tmp" && mv "$DEST/$m.tflite.tmp" "$DEST/$m.tflite"
-  cp "$WORK/$m.onnx" "$DEST/$m.onnx.tmp" && mv "$DEST/$m.onnx.tmp" "$DEST/$m.onnx"
+  for f in "$m.tflite" "$m.onnx"; do
+    cp "$WORK/$f" "$DEST/$f.tmp"
+    mv "$DEST/$f.tmp" "$DEST/$f"
+  done
 done
 cat > "$DEST/SOURCE.txt" <<EOF
 MediaPipe hand models (Apache-2.0) from the PyPI wheel mediapipe==0.10.21
