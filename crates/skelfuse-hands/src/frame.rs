@@ -1,7 +1,7 @@
 //! Reading frames as MediaPipe's Python users read them: JPEG through libjpeg-turbo's decoder
 //! (the one OpenCV's `imread` uses; here its mozjpeg fork, with the same integer IDCT, fancy
 //! upsampling and colour conversion, so the pixels are the same), everything else (PNG, ...)
-//! through the `image` crate.
+//! through the `image` crate; videos through ffmpeg, streamed ([`VideoFrames`]).
 
 use crate::{HandsError, Result};
 use image::RgbImage;
@@ -39,6 +39,111 @@ fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     };
     let (w, h, pixels) = std::panic::catch_unwind(run).map_err(|_| "cannot decode: corrupt JPEG data".to_string())?.map_err(|e| format!("cannot decode JPEG: {e}"))?;
     RgbImage::from_raw(w as u32, h as u32, pixels).ok_or_else(|| "cannot decode JPEG: short pixel data".into())
+}
+
+/// The frames of a video file, decoded by ffmpeg (which must be installed) and streamed through
+/// a pipe one at a time, so that no frame is stored: ffmpeg's decoder, every decoded frame in
+/// order (none dropped or repeated, as OpenCV's `VideoCapture` gives them), converted to 8-bit
+/// RGB by ffmpeg's default converter. Each item is the next frame, or why it cannot be had (a
+/// stream cut short, or ffmpeg ending with an error, with its own message); after an error the
+/// iterator ends. Dropping it stops ffmpeg.
+pub struct VideoFrames {
+    path: std::path::PathBuf,
+    child: std::process::Child,
+    out: std::io::BufReader<std::process::ChildStdout>,
+    /// ffmpeg's error output, read beside the frames (a full pipe would stall it).
+    errors: Option<std::thread::JoinHandle<String>>,
+    done: bool,
+}
+
+impl VideoFrames {
+    /// Starts decoding the video at `path`.
+    pub fn open(path: &Path) -> Result<Self> {
+        let image_err = |msg: String| HandsError::Image { path: path.to_path_buf(), msg };
+        if !path.is_file() {
+            return Err(image_err("no such video file".into()));
+        }
+        let mut child = std::process::Command::new("ffmpeg")
+            .args(["-nostdin", "-loglevel", "error", "-i"])
+            .arg(path)
+            .args(["-map", "0:v:0", "-fps_mode", "passthrough", "-pix_fmt", "rgb24", "-c:v", "ppm", "-f", "image2pipe", "-"])
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .map_err(|e| image_err(format!("running ffmpeg to decode it: {e} (install it, e.g. Debian's ffmpeg, or pass a folder of frames)")))?;
+        let out = std::io::BufReader::with_capacity(1 << 20, child.stdout.take().expect("stdout is piped"));
+        let mut err = child.stderr.take().expect("stderr is piped");
+        let errors = std::thread::spawn(move || {
+            let mut text = String::new();
+            let _ = std::io::Read::read_to_string(&mut err, &mut text);
+            text
+        });
+        Ok(Self { path: path.to_path_buf(), child, out, errors: Some(errors), done: false })
+    }
+
+    /// The video's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// ffmpeg's exit, once its output has ended: an error with its message unless it succeeded.
+    fn finish(&mut self) -> std::result::Result<(), String> {
+        let status = self.child.wait().map_err(|e| format!("waiting for ffmpeg: {e}"))?;
+        let errors = self.errors.take().map(|h| h.join().unwrap_or_default()).unwrap_or_default();
+        if status.success() {
+            return Ok(());
+        }
+        let said = errors.lines().filter(|l| !l.trim().is_empty()).last().unwrap_or("no message");
+        Err(format!("ffmpeg could not decode it ({status}): {said}"))
+    }
+
+    fn stop(&mut self) {
+        if !self.done {
+            self.done = true;
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+impl Iterator for VideoFrames {
+    type Item = std::result::Result<RgbImage, String>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        use std::io::BufRead;
+        if self.done {
+            return None;
+        }
+        let ended = match self.out.fill_buf() {
+            Ok(b) => b.is_empty(),
+            Err(e) => {
+                self.stop();
+                return Some(Err(format!("reading ffmpeg's output: {e}")));
+            }
+        };
+        if ended {
+            self.done = true;
+            return self.finish().err().map(Err);
+        }
+        let frame = image::codecs::pnm::PnmDecoder::new(&mut self.out).and_then(image::DynamicImage::from_decoder);
+        match frame {
+            Ok(img) => Some(Ok(img.into_rgb8())),
+            Err(e) => {
+                // A frame cut short: ffmpeg's own message says why where it failed.
+                self.stop();
+                let said = self.errors.take().map(|h| h.join().unwrap_or_default()).unwrap_or_default();
+                let said = said.lines().filter(|l| !l.trim().is_empty()).last().map(|l| format!(" (ffmpeg: {l})")).unwrap_or_default();
+                Some(Err(format!("a decoded frame cut short: {e}{said}")))
+            }
+        }
+    }
+}
+
+impl Drop for VideoFrames {
+    fn drop(&mut self) {
+        self.stop();
+    }
 }
 
 #[cfg(test)]

@@ -414,6 +414,79 @@ fn hands_over_many_recordings_resume_skip_bad_ones_and_fan_out_to_slurm() {
     assert!(fails(&["hands", "--videos", list.to_str().unwrap(), "--out", out3.to_str().unwrap(), "--only", "2"]).contains("--only 2"));
 }
 
+/// Runs ffmpeg (Debian's; CI installs it) with `args`, or `None` with a message (a failure
+/// under CI) where it is missing.
+fn ffmpeg(args: &[&str]) -> Option<()> {
+    let Ok(o) = std::process::Command::new("ffmpeg").args(["-loglevel", "error", "-y"]).args(args).output() else {
+        skelfuse_core::testing::skip("no ffmpeg (apt-get install ffmpeg)");
+        return None;
+    };
+    assert!(o.status.success(), "ffmpeg {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    Some(())
+}
+
+#[test]
+fn a_video_is_estimated_as_the_frames_ffmpeg_extracts_from_it() {
+    let Some(models) = hand_models() else { return };
+    let d = common::scratch("hands-video");
+    let _ = std::fs::remove_dir_all(&d);
+    // Eight frames of the photo's hand moving, as an H.264 video (yuv420p, as cameras record).
+    let photo = image::open(models.join("photos/zidane.png")).unwrap().to_rgb8();
+    let hand = image::imageops::crop_imm(&photo, 900, 300, 300, 300).to_image();
+    let made = d.join("made");
+    std::fs::create_dir_all(&made).unwrap();
+    for t in 0..8 {
+        let mut f = image::RgbImage::from_pixel(480, 400, image::Rgb([90, 90, 90]));
+        image::imageops::replace(&mut f, &hand, 20 + 12 * t as i64, 50 + 4 * t as i64);
+        f.save(made.join(format!("frame_{t:03}.png"))).unwrap();
+    }
+    let video = d.join("moving.mp4");
+    let (v, made_pattern) = (video.to_str().unwrap(), made.join("frame_%03d.png"));
+    if ffmpeg(&["-framerate", "10", "-i", made_pattern.to_str().unwrap(), "-c:v", "libx264", "-pix_fmt", "yuv420p", v]).is_none() {
+        return;
+    }
+    // The same video cut into PNG files by ffmpeg, named as the streamed frames are.
+    let cut = d.join("cut");
+    std::fs::create_dir_all(&cut).unwrap();
+    ffmpeg(&["-i", v, cut.join("frame_%06d.png").to_str().unwrap()]).unwrap();
+    assert_eq!(std::fs::read_dir(&cut).unwrap().count(), 8);
+    for mode in ["--tracking", "--no-tracking"] {
+        let (streamed, from_files) = (d.join(format!("streamed{mode}.jsonl")), d.join(format!("files{mode}.jsonl")));
+        let msg = ok(&["hands", "--frames", v, "--out", streamed.to_str().unwrap(), mode, "--quiet"]);
+        assert!(msg.contains("8 frames"), "{msg}");
+        ok(&["hands", "--frames", cut.to_str().unwrap(), "--out", from_files.to_str().unwrap(), mode, "--quiet"]);
+        let text = std::fs::read_to_string(&streamed).unwrap();
+        assert_eq!(text, std::fs::read_to_string(&from_files).unwrap(), "{mode}: the video streamed and its frames as files");
+        assert!(text.lines().all(|l| l.contains("\"side\"")), "{mode}: a hand in every frame");
+        assert!(text.lines().next().unwrap().starts_with("{\"frame\":\"frame_000001.png\""), "{text}");
+    }
+    // A body file one line short: the frame without a skeleton is named, and nothing written.
+    let body = d.join("body.jsonl");
+    std::fs::write(&body, "{\"left\": [100, 300], \"right\": null}\n".repeat(7)).unwrap();
+    let out = d.join("short-body.jsonl");
+    let err = fails(&["hands", "--frames", v, "--body", body.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(err.contains("frame 8 (") && err.contains("moving.mp4") && err.contains("no body skeleton"), "{err}");
+    assert!(!out.exists());
+    // One line too many: the counts are compared once the video is decoded.
+    std::fs::write(&body, "{\"left\": [100, 300], \"right\": null}\n".repeat(9)).unwrap();
+    let err = fails(&["hands", "--frames", v, "--body", body.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(err.contains("8 frames but 9 body skeletons"), "{err}");
+    assert!(!out.exists());
+    // A file that is no video, among good recordings: named, skipped with --skip-bad, the
+    // others written.
+    let many = d.join("many");
+    std::fs::create_dir_all(&many).unwrap();
+    std::fs::copy(&video, many.join("good.mp4")).unwrap();
+    std::fs::write(many.join("broken.mp4"), b"not a video at all").unwrap();
+    let outs = d.join("outs");
+    let err = fails(&["hands", "--videos", many.to_str().unwrap(), "--out", outs.to_str().unwrap(), "--recordings", "1", "--quiet"]);
+    assert!(err.contains("broken") && err.contains("ffmpeg could not decode it"), "{err}");
+    let msg = ok(&["hands", "--videos", many.to_str().unwrap(), "--out", outs.to_str().unwrap(), "--skip-bad", "--quiet"]);
+    assert!(msg.contains("skipped 1 bad recording") && msg.contains("broken"), "{msg}");
+    assert!(!outs.join("broken.jsonl").exists());
+    assert_eq!(std::fs::read_to_string(outs.join("good.jsonl")).unwrap(), std::fs::read_to_string(d.join("streamed--tracking.jsonl")).unwrap());
+}
+
 #[test]
 fn a_closed_stdout_ends_skelfuse_quietly() {
     // `skelfuse ... | head -1`: the reader goes away before skelfuse writes; skelfuse must end by

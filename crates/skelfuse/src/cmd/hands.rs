@@ -6,6 +6,7 @@ use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use image::RgbImage;
 use skelfuse_hands::estimator::{place_in_body, RuntimeChoice};
+use skelfuse_hands::frame::VideoFrames;
 use skelfuse_hands::pipeline::Options;
 use skelfuse_hands::runtime::{default_dir, Variant};
 use skelfuse_hands::select::{fill_missing, BodyWrists, FrameHands, Hand};
@@ -86,53 +87,97 @@ fn wrists_of_clip(ds: &skelfuse_data::Dataset, i: usize, spec: &str) -> Result<V
     Ok((0..v2.frames()).map(|t| BodyWrists { left: joint2(t, lw), right: joint2(t, rw), left_3d: joint3(t, lw), right_3d: joint3(t, rw) }).collect())
 }
 
-/// Frame images: a folder's PNG/JPEG files in name order, or a video decoded by ffmpeg into a
-/// temporary folder (returned to keep it alive).
-fn frame_files(input: &Path) -> Result<(Vec<PathBuf>, Option<tempdir::Dir>)> {
-    if input.is_dir() {
-        let mut files: Vec<PathBuf> = std::fs::read_dir(input)
-            .with_context(|| format!("reading {}", input.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| ["png", "jpg", "jpeg"].contains(&x.to_string_lossy().to_lowercase().as_str())))
-            .collect();
-        files.sort();
-        if files.is_empty() {
-            bail!("{}: no PNG or JPEG frames", input.display());
-        }
-        return Ok((files, None));
-    }
-    if !input.exists() {
-        bail!("{}: no such folder or video", input.display());
-    }
-    let dir = tempdir::Dir::new()?;
-    let status = std::process::Command::new("ffmpeg")
-        .args(["-loglevel", "error", "-i"])
-        .arg(input)
-        .arg(dir.0.join("frame_%06d.png"))
-        .status()
-        .context("running ffmpeg to decode the video (install it, e.g. Debian's ffmpeg, or pass a folder of frames)")?;
-    if !status.success() {
-        bail!("{}: ffmpeg could not decode it ({status})", input.display());
-    }
-    let (files, _) = frame_files(&dir.0)?;
-    Ok((files, Some(dir)))
+/// A recording's frames: image files in frame order, or a video file streamed from ffmpeg
+/// ([`VideoFrames`]: no frame stored on disk).
+enum Source {
+    Files(Vec<PathBuf>),
+    Video(PathBuf),
 }
 
-mod tempdir {
-    /// A temporary folder removed on drop.
-    pub struct Dir(pub std::path::PathBuf);
-    impl Dir {
-        pub fn new() -> anyhow::Result<Self> {
-            let p = std::env::temp_dir().join(format!("skelfuse-frames-{}-{}", std::process::id(), std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0)));
-            std::fs::create_dir_all(&p)?;
-            Ok(Self(p))
+impl Source {
+    /// A folder's PNG/JPEG files in name order, or a video file.
+    fn of(input: &Path) -> Result<Self> {
+        if input.is_dir() {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(input)
+                .with_context(|| format!("reading {}", input.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| ["png", "jpg", "jpeg"].contains(&x.to_string_lossy().to_lowercase().as_str())))
+                .collect();
+            files.sort();
+            if files.is_empty() {
+                bail!("{}: no PNG or JPEG frames", input.display());
+            }
+            return Ok(Source::Files(files));
+        }
+        if !input.exists() {
+            bail!("{}: no such folder or video", input.display());
+        }
+        Ok(Source::Video(input.to_path_buf()))
+    }
+
+    /// The number of frames, where known before decoding (frame files).
+    fn known_len(&self) -> Option<usize> {
+        match self {
+            Source::Files(f) => Some(f.len()),
+            Source::Video(_) => None,
         }
     }
-    impl Drop for Dir {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
+
+    /// Frame `t`'s name in the output: its file name; in a video `frame_NNNNNN.png`, its
+    /// 1-based number as ffmpeg numbers the images it extracts.
+    fn frame_name(&self, t: usize) -> String {
+        match self {
+            Source::Files(f) => f[t].file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            Source::Video(_) => format!("frame_{:06}.png", t + 1),
         }
     }
+
+    /// Where frame `t` is read from (errors name it): its file, or the video.
+    fn place(&self, t: usize) -> &Path {
+        match self {
+            Source::Files(f) => &f[t],
+            Source::Video(v) => v,
+        }
+    }
+}
+
+/// A recording's body wrists, frame by frame.
+struct Body {
+    wrists: Vec<BodyWrists>,
+    /// Where they come from (errors name it).
+    from: String,
+    /// Frames past the end have no wrists (a dataset's clips cover some frames of a recording);
+    /// else there is one per frame.
+    open_ended: bool,
+    none: BodyWrists,
+}
+
+impl Body {
+    fn new(wrists: Vec<BodyWrists>, from: impl Into<String>, open_ended: bool) -> Self {
+        Self { wrists, from: from.into(), open_ended, none: BodyWrists::default() }
+    }
+
+    /// Frame `t`'s wrists.
+    fn at(&self, t: usize) -> std::result::Result<&BodyWrists, String> {
+        match self.wrists.get(t) {
+            Some(w) => Ok(w),
+            None if self.open_ended => Ok(&self.none),
+            None => Err(format!("no body skeleton for it ({} has {})", self.from, self.wrists.len())),
+        }
+    }
+
+    /// That a recording of `n` frames has a body skeleton for each, and no more.
+    fn check(&self, recording: &str, n: usize) -> Result<()> {
+        if !self.open_ended && self.wrists.len() != n {
+            bail!("{recording}: {n} frames but {} body skeletons in {}", self.wrists.len(), self.from);
+        }
+        Ok(())
+    }
+}
+
+/// Frame `t`'s body wrists, where there is a body.
+fn wrists_at<'b>(body: Option<&'b Body>, recording: &str, t: usize, place: &Path) -> Result<Option<&'b BodyWrists>> {
+    body.map(|b| b.at(t).map_err(|e| frame_error(recording, t, place, e))).transpose()
 }
 
 /// What every frame of a run is estimated with.
@@ -162,93 +207,128 @@ impl Estimator {
     }
 
     /// Frame `t`'s record: the hands, in the body's frame where 3D wrists are given.
-    fn record(recording: &str, t: usize, file: &Path, img: &RgbImage, hands: Vec<Hand>, wrists: Option<&BodyWrists>) -> Result<FrameHands> {
-        let (world_frame, hands) = place_in_body(hands, wrists).map_err(|e| frame_error(recording, t, file, e))?;
-        let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        Ok(FrameHands { frame: name, width: img.width(), height: img.height(), world_frame, hands })
+    fn record(recording: &str, t: usize, source: &Source, img: &RgbImage, hands: Vec<Hand>, wrists: Option<&BodyWrists>) -> Result<FrameHands> {
+        let (world_frame, hands) = place_in_body(hands, wrists).map_err(|e| frame_error(recording, t, source.place(t), e))?;
+        Ok(FrameHands { frame: source.frame_name(t), width: img.width(), height: img.height(), world_frame, hands })
     }
 
     /// Every frame of a recording, in frame order; the first bad frame (in frame order) ends it
-    /// with its error. Static: `threads` frames in flight. Tracking: frames are decoded ahead
-    /// on `threads - 1` threads (at least one) and estimated one after the other, each from the
-    /// one before.
-    fn recording(&self, recording: &str, files: &[PathBuf], body: Option<&[BodyWrists]>, mode: Mode, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
+    /// with its error, as does a body without a skeleton for every frame. Static: `threads`
+    /// frames in flight. Tracking: frames are estimated one after the other, each from the one
+    /// before, with the next ones decoded ahead (frame files on `threads - 1` threads, at least
+    /// one; a video by ffmpeg).
+    fn recording(&self, recording: &str, source: &Source, body: Option<&Body>, mode: Mode, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
         let mut frames = match mode {
-            Mode::Static => self.parallel(recording, files, body, bar)?,
-            Mode::Tracking => self.tracked(recording, files, body, bar)?,
+            Mode::Static => self.parallel(recording, source, body, bar)?,
+            Mode::Tracking => self.tracked(recording, source, body, bar)?,
         };
+        if frames.is_empty() {
+            bail!("{recording}: no frames in {}", source.place(0).display());
+        }
+        if let Some(b) = body {
+            b.check(recording, frames.len())?;
+        }
         if self.fill {
             fill_missing(&mut frames);
         }
         Ok(frames)
     }
 
-    fn parallel(&self, recording: &str, files: &[PathBuf], body: Option<&[BodyWrists]>, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
+    fn parallel(&self, recording: &str, source: &Source, body: Option<&Body>, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
         use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-        let n = files.len();
-        let slots: Vec<std::sync::OnceLock<Result<FrameHands>>> = (0..n).map(|_| std::sync::OnceLock::new()).collect();
+        use std::sync::Mutex;
+        // Frames handed out in frame order, one at a time, to the threads that estimate them.
         let next = AtomicUsize::new(0);
+        let video = match source {
+            Source::Video(path) => Some(Mutex::new(VideoFrames::open(path).with_context(|| recording.to_string())?.enumerate())),
+            Source::Files(_) => None,
+        };
+        let take = || -> Option<(usize, Result<RgbImage>)> {
+            match (source, &video) {
+                (Source::Files(files), _) => {
+                    let t = next.fetch_add(1, Ordering::Relaxed);
+                    (t < files.len()).then(|| (t, Self::decode(recording, t, &files[t])))
+                }
+                (Source::Video(path), Some(v)) => {
+                    let (t, r) = v.lock().expect("no frame reader panicked").next()?;
+                    Some((t, r.map_err(|e| frame_error(recording, t, path, e))))
+                }
+                (Source::Video(_), None) => unreachable!("a video is opened above"),
+            }
+        };
+        let done: Mutex<std::collections::BTreeMap<usize, Result<FrameHands>>> = Mutex::new(Default::default());
         let failed = AtomicBool::new(false);
-        let threads = self.threads.clamp(1, n.max(1));
+        let threads = self.threads.clamp(1, source.known_len().unwrap_or(usize::MAX).max(1));
         std::thread::scope(|scope| {
             for _ in 0..threads {
-                scope.spawn(|| loop {
-                    let t = next.fetch_add(1, Ordering::Relaxed);
-                    if t >= n || failed.load(Ordering::Relaxed) {
-                        break;
+                scope.spawn(|| {
+                    while !failed.load(Ordering::Relaxed) {
+                        let Some((t, img)) = take() else { break };
+                        let r = img.and_then(|img| {
+                            let wrists = wrists_at(body, recording, t, source.place(t))?;
+                            let hands = self.est.hands(&img, None, wrists, None)?;
+                            Self::record(recording, t, source, &img, hands, wrists)
+                        });
+                        failed.fetch_or(r.is_err(), Ordering::Relaxed);
+                        done.lock().expect("no estimating thread panicked").insert(t, r);
+                        bar.inc(1);
                     }
-                    let wrists = body.map(|b| &b[t]);
-                    let r = Self::decode(recording, t, &files[t]).and_then(|img| {
-                        let hands = self.est.hands(&img, None, wrists, None)?;
-                        Self::record(recording, t, &files[t], &img, hands, wrists)
-                    });
-                    failed.fetch_or(r.is_err(), Ordering::Relaxed);
-                    let _ = slots[t].set(r);
-                    bar.inc(1);
                 });
             }
         });
-        let mut frames = Vec::with_capacity(n);
-        for slot in slots {
-            match slot.into_inner() {
-                Some(r) => frames.push(r?),
-                None => break, // after a failed frame
-            }
-        }
-        if frames.len() < n {
-            bail!("{recording}: stopped before frame {}", frames.len() + 1);
-        }
-        Ok(frames)
+        // The frames taken are the first ones, each with its result: the first error in frame
+        // order, else all of them.
+        done.into_inner().expect("no estimating thread panicked").into_values().collect()
     }
 
-    fn tracked(&self, recording: &str, files: &[PathBuf], body: Option<&[BodyWrists]>, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
+    fn tracked(&self, recording: &str, source: &Source, body: Option<&Body>, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
         use std::sync::mpsc::sync_channel;
-        let n = files.len();
-        let decoders = self.threads.saturating_sub(1).clamp(1, n.max(1));
         std::thread::scope(|scope| -> Result<Vec<FrameHands>> {
-            // Decoder k decodes frames k, k + decoders, ...; each hands them over in order
-            // through its own bounded channel.
-            let mut rx = Vec::with_capacity(decoders);
-            for k in 0..decoders {
-                let (tx, r) = sync_channel::<Result<RgbImage>>(2);
-                rx.push(r);
-                scope.spawn(move || {
-                    for t in (k..n).step_by(decoders) {
-                        if tx.send(Self::decode(recording, t, &files[t])).is_err() {
-                            break;
-                        }
+            let decoded: Box<dyn Iterator<Item = Result<RgbImage>> + '_> = match source {
+                Source::Files(files) => {
+                    let n = files.len();
+                    let decoders = self.threads.saturating_sub(1).clamp(1, n.max(1));
+                    // Decoder k decodes frames k, k + decoders, ...; each hands them over in
+                    // order through its own bounded channel.
+                    let mut rx = Vec::with_capacity(decoders);
+                    for k in 0..decoders {
+                        let (tx, r) = sync_channel::<Result<RgbImage>>(2);
+                        rx.push(r);
+                        scope.spawn(move || {
+                            for t in (k..n).step_by(decoders) {
+                                if tx.send(Self::decode(recording, t, &files[t])).is_err() {
+                                    break;
+                                }
+                            }
+                        });
                     }
-                });
-            }
-            let recv = |t: usize| -> Result<(RgbImage, ())> {
-                let img = rx[t % decoders].recv().map_err(|_| anyhow::anyhow!("{recording}: a decoding thread ended early"))??;
-                Ok((img, ()))
+                    Box::new((0..n).map(move |t| rx[t % decoders].recv().map_err(|_| anyhow::anyhow!("{recording}: a decoding thread ended early"))?))
+                }
+                Source::Video(path) => {
+                    // ffmpeg decodes ahead; a thread keeps up to two frames read from it.
+                    let frames = VideoFrames::open(path).with_context(|| recording.to_string())?;
+                    let (tx, rx) = sync_channel(2);
+                    scope.spawn(move || {
+                        for f in frames {
+                            if tx.send(f).is_err() {
+                                break;
+                            }
+                        }
+                    });
+                    Box::new(rx.into_iter().enumerate().map(move |(t, r)| r.map_err(|e| frame_error(recording, t, path, e))))
+                }
             };
-            let wrists = |t: usize| body.map(|b| &b[t]);
-            let mut frames = Vec::with_capacity(n);
+            // A frame past the body's skeletons is a bad frame.
+            let frames_in = decoded.enumerate().map(|(t, img)| -> Result<(RgbImage, ())> {
+                let img = img?;
+                wrists_at(body, recording, t, source.place(t))?;
+                Ok((img, ()))
+            });
+            let wrists = |t: usize| body.and_then(|b| b.at(t).ok());
+            let mut frames = Vec::new();
             // A bad frame t + 1 is reported after frame t (see `track`).
-            self.est.track((0..n).map(recv), wrists, |t, img, (), hands| {
-                frames.push(Self::record(recording, t, &files[t], &img, hands, wrists(t))?);
+            self.est.track(frames_in, wrists, |t, img, (), hands| {
+                frames.push(Self::record(recording, t, source, &img, hands, wrists(t))?);
                 bar.inc(1);
                 Ok(())
             })?;
@@ -313,21 +393,20 @@ pub fn run(a: HandsArgs) -> Result<()> {
     }
     let frames_in = a.frames.as_ref().expect("clap requires --frames or --videos");
     let (est, variant) = estimator(&a)?;
-    let (files, _tmp) = frame_files(frames_in)?;
+    let source = Source::of(frames_in)?;
     let body = match &a.body {
         None => None,
-        Some(spec) if spec.contains('#') && !Path::new(spec).exists() => Some(body_from_clip(spec)?),
-        Some(path) => Some(read_body_lines(Path::new(path))?),
+        Some(spec) if spec.contains('#') && !Path::new(spec).exists() => Some(Body::new(body_from_clip(spec)?, spec, false)),
+        Some(path) => Some(Body::new(read_body_lines(Path::new(path))?, path, false)),
     };
-    if let Some(b) = &body {
-        if b.len() != files.len() {
-            bail!("{} frames but {} body skeletons in {}", files.len(), b.len(), a.body.as_deref().unwrap_or_default());
-        }
-    }
-    let bar = bar(a.quiet, files.len() as u64);
-    let t0 = Instant::now();
     let name = frames_in.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let frames = est.recording(&name, &files, body.as_deref(), mode(&a, frames_in), &bar);
+    if let (Some(b), Some(n)) = (&body, source.known_len()) {
+        b.check(&name, n)?;
+    }
+    let total = source.known_len().map(|n| n as u64).or_else(|| frame_count(frames_in));
+    let bar = bar(a.quiet, total.unwrap_or(0));
+    let t0 = Instant::now();
+    let frames = est.recording(&name, &source, body.as_ref(), mode(&a, frames_in), &bar);
     bar.finish_and_clear();
     let frames = frames?;
     super::write_atomic(&a.out, lines(&frames)?.as_bytes())?;
@@ -398,9 +477,10 @@ impl Bodies {
         })
     }
 
-    /// The wrists of every frame of `recording` (`frames` frames); from a dataset, frames no
-    /// clip covers have none (no hands are searched there).
-    fn of(&self, recording: &str, frames: usize) -> Result<Option<Vec<BodyWrists>>> {
+    /// The wrists of every frame of `recording`; from a dataset, frames no clip covers have
+    /// none (no hands are searched there). Where `frames` is known, a body file is checked
+    /// against it here (else once the recording is decoded).
+    fn of(&self, recording: &str, frames: Option<usize>) -> Result<Option<Body>> {
         match self {
             Bodies::None => Ok(None),
             Bodies::Folder(dir) => {
@@ -408,14 +488,14 @@ impl Bodies {
                 if !path.is_file() {
                     bail!("{recording}: no body file {}", path.display());
                 }
-                let b = read_body_lines(&path)?;
-                if b.len() != frames {
-                    bail!("{recording}: {frames} frames but {} body skeletons in {}", b.len(), path.display());
+                let b = Body::new(read_body_lines(&path)?, path.display().to_string(), false);
+                if let Some(n) = frames {
+                    b.check(recording, n)?;
                 }
                 Ok(Some(b))
             }
             Bodies::Dataset(ds) => {
-                let mut out = vec![BodyWrists::default(); frames];
+                let mut out: Vec<BodyWrists> = Vec::new();
                 let mut any = false;
                 for (i, c) in ds.manifest.clips.iter().enumerate() {
                     if c.recording.as_deref() != Some(recording) {
@@ -423,17 +503,18 @@ impl Bodies {
                     }
                     let start = c.start_frame.unwrap_or(0);
                     let w = wrists_of_clip(ds, i, &format!("{}#{}", recording, c.id))?;
+                    if out.len() < start + w.len() {
+                        out.resize(start + w.len(), BodyWrists::default());
+                    }
                     for (t, w) in w.into_iter().enumerate() {
-                        if let Some(slot) = out.get_mut(start + t) {
-                            *slot = w;
-                        }
+                        out[start + t] = w;
                     }
                     any = true;
                 }
                 if !any {
                     bail!("{recording}: the dataset has no clip of this recording");
                 }
-                Ok(Some(out))
+                Ok(Some(Body::new(out, format!("the dataset's clips of {recording}"), true)))
             }
         }
     }
@@ -442,7 +523,7 @@ impl Bodies {
 /// Frames of a recording without decoding a video: its frame files, or ffprobe's frame count.
 fn frame_count(path: &Path) -> Option<u64> {
     if path.is_dir() {
-        return frame_files(path).ok().map(|(f, _)| f.len() as u64);
+        return Source::of(path).ok().and_then(|s| s.known_len()).map(|n| n as u64);
     }
     let out = std::process::Command::new("ffprobe")
         .args(["-v", "error", "-select_streams", "v:0", "-count_packets", "-show_entries", "stream=nb_read_packets", "-of", "csv=p=0"])
@@ -500,9 +581,9 @@ fn run_many(a: &HandsArgs) -> Result<()> {
     let frames_done = AtomicUsize::new(0);
     let failures: Mutex<Vec<(usize, anyhow::Error)>> = Mutex::new(Vec::new());
     let one = |name: &str, path: &Path| -> Result<usize> {
-        let (files, _tmp) = frame_files(path).with_context(|| format!("{name}: reading its frames"))?;
-        let body = bodies.of(name, files.len())?;
-        let frames = est.recording(name, &files, body.as_deref(), mode(a, path), &bar)?;
+        let source = Source::of(path).with_context(|| format!("{name}: reading its frames"))?;
+        let body = bodies.of(name, source.known_len())?;
+        let frames = est.recording(name, &source, body.as_ref(), mode(a, path), &bar)?;
         // Complete or absent: the file appears whole, under its final name.
         super::write_atomic(&output(name), lines(&frames)?.as_bytes())?;
         Ok(frames.len())
