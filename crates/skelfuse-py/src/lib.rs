@@ -12,6 +12,7 @@ use skelfuse_core::encode::{Fusion, ValueRange};
 use skelfuse_data::encoding::ClipEncoder;
 use skelfuse_data::{DataError, Dataset, Selection};
 use skelfuse_hands::estimator::{place_in_body, Estimator, RuntimeChoice, DEFAULT_CROP, DEFAULT_MAX_DIST};
+use skelfuse_hands::frame::VideoFrames;
 use skelfuse_hands::pipeline::Options;
 use skelfuse_hands::runtime::{default_dir, Variant};
 use skelfuse_hands::select::{fill_missing, BodyWrists, FrameHands, Hand};
@@ -281,27 +282,60 @@ impl NativeHands {
             }
         }
         let est = &self.est;
+        let out = py.detach(|| tracked(est, frames.into_iter().map(Frame::decode), wrists.as_deref(), fill)).map_err(hands_err)?;
+        lines(&out)
+    }
+
+    /// [`Self::estimate_video`] of a video file, its frames streamed from ffmpeg (none stored)
+    /// and named `frame_NNNNNN.png` (1-based) as ffmpeg numbers the images it extracts.
+    #[pyo3(signature = (path, wrists, fill))]
+    fn estimate_video_file(&self, py: Python<'_>, path: PathBuf, wrists: Option<Vec<Option<WristsArg>>>, fill: bool) -> PyResult<String> {
+        let wrists: Option<Vec<Option<BodyWrists>>> = wrists.map(|w| w.into_iter().map(wrists_of).collect());
+        let est = &self.est;
         let out = py
             .detach(|| -> Result<Vec<FrameHands>, HandsError> {
-                let mut out = Vec::with_capacity(frames.len());
-                let wrists_at = |t: usize| wrists.as_ref().and_then(|w| w[t].as_ref());
-                est.track(frames.into_iter().map(Frame::decode), wrists_at, |t, img, name, hands| {
-                    out.push(frame_record(&img, name, hands, wrists_at(t))?);
-                    Ok(())
-                })?;
-                if fill {
-                    fill_missing(&mut out);
+                let at = |t: usize, msg: String| HandsError::Image { path: path.clone(), msg: format!("frame {}: {msg}", t + 1) };
+                let frames = VideoFrames::open(&path)?.enumerate().map(|(t, r)| match r {
+                    Ok(img) => match &wrists {
+                        Some(w) if t >= w.len() => Err(at(t, format!("no body wrists for it ({} given)", w.len()))),
+                        _ => Ok((img, format!("frame_{:06}.png", t + 1))),
+                    },
+                    Err(msg) => Err(at(t, msg)),
+                });
+                let out = tracked(est, frames, wrists.as_deref(), fill)?;
+                match &wrists {
+                    Some(w) if w.len() != out.len() => Err(HandsError::Input { path: path.clone(), msg: format!("{} frames but {} body wrists", out.len(), w.len()) }),
+                    _ if out.is_empty() => Err(HandsError::Image { path: path.clone(), msg: "no frames in the video".into() }),
+                    _ => Ok(out),
                 }
-                Ok(out)
             })
             .map_err(hands_err)?;
-        let mut text = String::new();
-        for f in &out {
-            text += &serde_json::to_string(f).map_err(|e| PyValueError::new_err(e.to_string()))?;
-            text.push('\n');
-        }
-        Ok(text)
+        lines(&out)
     }
+}
+
+/// The tracked hands of `frames` (each with its name), frame t with `wrists[t]` where given.
+fn tracked(est: &Estimator, frames: impl Iterator<Item = Result<(image::RgbImage, String), HandsError>>, wrists: Option<&[Option<BodyWrists>]>, fill: bool) -> Result<Vec<FrameHands>, HandsError> {
+    let mut out = Vec::new();
+    let wrists_at = |t: usize| wrists.and_then(|w| w.get(t)).and_then(Option::as_ref);
+    est.track(frames, wrists_at, |t, img, name, hands| {
+        out.push(frame_record(&img, name, hands, wrists_at(t))?);
+        Ok(())
+    })?;
+    if fill {
+        fill_missing(&mut out);
+    }
+    Ok(out)
+}
+
+/// Frames as JSON lines.
+fn lines(frames: &[FrameHands]) -> PyResult<String> {
+    let mut text = String::new();
+    for f in frames {
+        text += &serde_json::to_string(f).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        text.push('\n');
+    }
+    Ok(text)
 }
 
 /// The default folder of the hand models (SKELFUSE_HAND_MODELS, else ~/.cache/skelfuse/hand-models).

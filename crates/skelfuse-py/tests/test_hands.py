@@ -75,6 +75,29 @@ def test_video_mode_equals_the_cli(cli, crops, tmp_path):
         assert [h.landmarks.tolist() for h in a.hands] == [h.landmarks.tolist() for h in g.hands]
 
 
+def test_a_video_file_equals_the_cli(cli, crops, tmp_path):
+    """A video file is streamed from ffmpeg and tracked as `skelfuse hands --frames VIDEO` does."""
+    import shutil
+    import subprocess
+
+    need(shutil.which("ffmpeg") is not None, "ffmpeg (apt-get install ffmpeg)")
+    video = tmp_path / "crops.mp4"
+    subprocess.run(["ffmpeg", "-loglevel", "error", "-framerate", "10", "-i", str(crops / "crop_%03d.png"), "-c:v", "libx264", "-pix_fmt", "yuv420p", str(video)], check=True)
+    want = cli_lines(cli, video, tmp_path / "cli.jsonl")
+    est = skelfuse.HandEstimator(runtime="tract")
+    got = est.estimate_video(video)
+    assert len(got) == len(list(crops.iterdir()))
+    assert [g.raw for g in got] == want
+    assert got[0].frame == "frame_000001.png"
+    with pytest.raises(skelfuse.HandsError, match=r"frame 4: no body wrists for it \(3 given\)"):
+        est.estimate_video(video, body_wrists=[None] * 3)
+    with pytest.raises(skelfuse.HandsError, match=f"{len(got)} frames but {len(got) + 1} body wrists"):
+        est.estimate_video(video, body_wrists=[None] * (len(got) + 1))
+    (tmp_path / "broken.mp4").write_bytes(b"not a video")
+    with pytest.raises(skelfuse.HandsError, match="broken.mp4: frame 1: ffmpeg could not decode it"):
+        est.estimate_video(tmp_path / "broken.mp4")
+
+
 def test_body_wrists_guide_the_search(cli, crops, tmp_path):
     f = sorted(crops.iterdir())[0]
     est = skelfuse.HandEstimator(runtime="tract")

@@ -274,7 +274,7 @@ impl HandRuntimeArg {
 #[derive(Debug, Args)]
 pub struct HandsArgs {
     /// Frames of one recording: a folder of images (PNG/JPEG, in name order) or a video file
-    /// (decoded with ffmpeg, which must be installed).
+    /// (decoded with ffmpeg, which must be installed, and streamed: no frame stored on disk).
     #[arg(long, required_unless_present = "videos", conflicts_with = "videos")]
     pub frames: Option<PathBuf>,
     /// Many recordings: a folder of videos and/or frame folders, or a text file listing them

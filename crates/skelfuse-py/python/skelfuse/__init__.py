@@ -16,9 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import subprocess
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
@@ -386,31 +383,26 @@ class HandEstimator:
         fill: bool = True,
     ) -> List[FrameHands]:
         """The hands of consecutive frames, tracked from frame to frame (MediaPipe's video
-        mode), as ``skelfuse hands`` does for a video: ``video`` is a video file (decoded by
-        ffmpeg), a folder of PNG / JPEG frames (in name order), or a sequence of images /
-        frame files. ``body_wrists``: one entry (or None) per frame. ``fill`` copies a missing
-        hand from the frame before, marked ``filled``."""
-        tmp = None
-        try:
-            if isinstance(video, (str, os.PathLike)):
-                path = Path(video)
-                if path.is_dir():
-                    frames: List[Any] = sorted(str(p) for p in path.iterdir() if p.suffix.lower() in _FRAME_EXTENSIONS)
-                    if not frames:
-                        raise HandsError(f"{path}: no PNG or JPEG frames")
-                elif path.is_file():
-                    tmp = tempfile.mkdtemp(prefix="skelfuse-frames-")
-                    _ffmpeg_frames(path, Path(tmp))
-                    frames = sorted(str(p) for p in Path(tmp).iterdir())
-                else:
-                    raise HandsError(f"{path}: no such folder or video")
+        mode), as ``skelfuse hands`` does for a video: ``video`` is a video file (streamed from
+        ffmpeg, which must be installed; its frames are named ``frame_000001.png``, ...), a
+        folder of PNG / JPEG frames (in name order), or a sequence of images / frame files.
+        ``body_wrists``: one entry (or None) per frame. ``fill`` copies a missing hand from the
+        frame before, marked ``filled``."""
+        wrists = None if body_wrists is None else [_wrists(w) for w in body_wrists]
+        if isinstance(video, (str, os.PathLike)):
+            path = Path(video)
+            if path.is_dir():
+                frames: List[Any] = sorted(str(p) for p in path.iterdir() if p.suffix.lower() in _FRAME_EXTENSIONS)
+                if not frames:
+                    raise HandsError(f"{path}: no PNG or JPEG frames")
+            elif path.is_file():
+                text = self._native.estimate_video_file(str(path), wrists, bool(fill))
+                return [_frame(line) for line in text.splitlines() if line]
             else:
-                frames = [_image_arg(f) for f in video]
-            wrists = None if body_wrists is None else [_wrists(w) for w in body_wrists]
-            text = self._native.estimate_video(frames, wrists, bool(fill))
-        finally:
-            if tmp is not None:
-                shutil.rmtree(tmp, ignore_errors=True)
+                raise HandsError(f"{path}: no such folder or video")
+        else:
+            frames = [_image_arg(f) for f in video]
+        text = self._native.estimate_video(frames, wrists, bool(fill))
         return [_frame(line) for line in text.splitlines() if line]
 
 
@@ -422,12 +414,3 @@ def _image_arg(image: Any) -> Any:
     if isinstance(image, (str, os.PathLike)):
         return os.fspath(image)
     raise ValueError(f"an image is an (H, W, 3) uint8 array or a file path, not {type(image).__name__}")
-
-
-def _ffmpeg_frames(video: Path, into: Path) -> None:
-    exe = shutil.which("ffmpeg")
-    if exe is None:
-        raise HandsError(f"{video}: decoding a video needs ffmpeg (e.g. Debian's ffmpeg), or pass a folder of frames")
-    r = subprocess.run([exe, "-loglevel", "error", "-i", str(video), str(into / "frame_%06d.png")], capture_output=True, text=True)
-    if r.returncode != 0:
-        raise HandsError(f"{video}: ffmpeg could not decode it: {r.stderr.strip()}")
