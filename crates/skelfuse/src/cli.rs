@@ -297,7 +297,8 @@ pub struct HandsArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Frames processed at the same time (0: one per core); the output is in frame order.
-    /// With tracking, frames are decoded ahead on these threads and estimated in order.
+    /// With tracking, frame files are decoded ahead on these threads (a video by ffmpeg) and
+    /// estimated in order.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Track hands from frame to frame as MediaPipe's video mode does: each hand is looked for
