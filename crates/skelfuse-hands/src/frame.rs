@@ -87,6 +87,12 @@ impl VideoFrames {
         &self.path
     }
 
+    /// Frame `t`'s name (0-based `t`): `frame_NNNNNN.png`, its 1-based number as ffmpeg numbers
+    /// the images it extracts (`ffmpeg -i VIDEO frame_%06d.png`).
+    pub fn frame_name(t: usize) -> String {
+        format!("frame_{:06}.png", t + 1)
+    }
+
     /// ffmpeg's exit, once its output has ended: an error with its message unless it succeeded.
     fn finish(&mut self) -> std::result::Result<(), String> {
         let status = self.child.wait().map_err(|e| format!("waiting for ffmpeg: {e}"))?;

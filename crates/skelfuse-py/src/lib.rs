@@ -298,7 +298,7 @@ impl NativeHands {
                 let frames = VideoFrames::open(&path)?.enumerate().map(|(t, r)| match r {
                     Ok(img) => match &wrists {
                         Some(w) if t >= w.len() => Err(at(t, format!("no body wrists for it ({} given)", w.len()))),
-                        _ => Ok((img, format!("frame_{:06}.png", t + 1))),
+                        _ => Ok((img, VideoFrames::frame_name(t))),
                     },
                     Err(msg) => Err(at(t, msg)),
                 });

@@ -128,7 +128,7 @@ impl Source {
     fn frame_name(&self, t: usize) -> String {
         match self {
             Source::Files(f) => f[t].file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-            Source::Video(_) => format!("frame_{:06}.png", t + 1),
+            Source::Video(_) => VideoFrames::frame_name(t),
         }
     }
 
