@@ -15,7 +15,15 @@ fn bench_encode(c: &mut Criterion) {
         .clips
         .iter()
         .take(8)
-        .map(|s| Clip { id: s.id.clone(), label: s.label, person: s.person.clone(), source: String::new(), body: s.body_3d.clone(), left_hand: Some(s.left_2d.clone()), right_hand: Some(s.right_2d.clone()) })
+        .map(|s| Clip {
+            id: s.id.clone(),
+            label: s.label,
+            person: s.person.clone(),
+            source: String::new(),
+            body: s.body_3d.clone(),
+            left_hand: Some(s.left_2d.clone()),
+            right_hand: Some(s.right_2d.clone()),
+        })
         .collect();
     let stats = NormStats {
         body: PartStats::fit(clips.iter().map(|c| &c.body), NormMode::PerChannel).unwrap(),

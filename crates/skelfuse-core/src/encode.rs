@@ -48,8 +48,19 @@ pub enum Fusion {
 impl Fusion {
     /// Every accepted spelling (what `--help` and a parse error list).
     pub const NAMES: &'static [&'static str] = &[
-        "body", "naive", "stacked", "stacked-s1", "stacked-s2", "stacked-s3", "stacked-s4", "stacked-s5", "stacked-s6", "stacked-s7",
-        "stacked-s8", "multi2", "multi3",
+        "body",
+        "naive",
+        "stacked",
+        "stacked-s1",
+        "stacked-s2",
+        "stacked-s3",
+        "stacked-s4",
+        "stacked-s5",
+        "stacked-s6",
+        "stacked-s7",
+        "stacked-s8",
+        "multi2",
+        "multi3",
     ];
 
     /// Builds a fusion from its name and, for `stacked`, a scale in 1..=8.
@@ -131,7 +142,8 @@ impl FromStr for Fusion {
         match s.strip_prefix("stacked-s") {
             Some(n) => {
                 let scale = n.parse().map_err(|_| CoreError::Config(format!("bad stacked scale in {s:?}; valid: stacked-s1 .. stacked-s8")))?;
-                Fusion::from_name("stacked", Some(scale)).map_err(|_| CoreError::Config(format!("fusion {s:?}: the stacked scale must be in 1..=8 (stacked-s1 .. stacked-s8)")))
+                Fusion::from_name("stacked", Some(scale))
+                    .map_err(|_| CoreError::Config(format!("fusion {s:?}: the stacked scale must be in 1..=8 (stacked-s1 .. stacked-s8)")))
             }
             None => Fusion::from_name(s, None),
         }
@@ -239,12 +251,7 @@ struct PartMatrix {
 impl PartMatrix {
     fn from_sequence(seq: &Sequence, stats: &PartStats, channels: usize) -> Result<Self> {
         if stats.dims() != seq.dims() {
-            return Err(CoreError::Incompatible(format!(
-                "{}: {}D joints with {}D statistics",
-                seq.layout,
-                seq.dims(),
-                stats.dims()
-            )));
+            return Err(CoreError::Incompatible(format!("{}: {}D joints with {}D statistics", seq.layout, seq.dims(), stats.dims())));
         }
         let (t_n, j_n, d) = (seq.frames(), seq.joints(), seq.dims());
         let (filled, seen) = seq.filled();
@@ -301,23 +308,21 @@ fn parts(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Parts> {
     if !cfg.fusion.uses_hands() {
         return Ok(Parts { body: PartMatrix::from_sequence(&clip.body, &stats.body, clip.body.dims())?, hands: None });
     }
-    let hand_stats = stats
-        .hands
+    let hand_stats = stats.hands.as_ref().ok_or_else(|| CoreError::Incompatible(format!("fusion {} needs hand statistics", cfg.fusion)))?;
+    let reference_hand = clip
+        .right_hand
         .as_ref()
-        .ok_or_else(|| CoreError::Incompatible(format!("fusion {} needs hand statistics", cfg.fusion)))?;
-    let reference_hand = clip.right_hand.as_ref().or(clip.left_hand.as_ref()).ok_or_else(|| {
-        CoreError::Incompatible(format!("fusion {} needs hands; clip {} has none", cfg.fusion, clip.id))
-    })?;
+        .or(clip.left_hand.as_ref())
+        .ok_or_else(|| CoreError::Incompatible(format!("fusion {} needs hands; clip {} has none", cfg.fusion, clip.id)))?;
     let hand_dims = reference_hand.dims();
     let channels = clip.body.dims().max(hand_dims);
     let hand_joints = reference_hand.joints();
     let t = clip.frames();
     let hand = |s: &Option<Sequence>| -> Result<PartMatrix> {
         match s {
-            Some(s) if s.joints() != hand_joints || s.dims() != hand_dims => Err(CoreError::Incompatible(format!(
-                "clip {}: left and right hands differ in layout or dims",
-                clip.id
-            ))),
+            Some(s) if s.joints() != hand_joints || s.dims() != hand_dims => {
+                Err(CoreError::Incompatible(format!("clip {}: left and right hands differ in layout or dims", clip.id)))
+            }
             Some(s) => PartMatrix::from_sequence(s, hand_stats, channels),
             None => Ok(PartMatrix::zeros(channels, hand_joints, t)),
         }

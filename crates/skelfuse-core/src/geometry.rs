@@ -60,10 +60,7 @@ pub fn project_point(p: [f32; 3], k: &Intrinsics) -> Option<[f32; 2]> {
 /// behind the camera, are missing in the result; confidences are kept otherwise.
 pub fn project(seq: &Sequence, k: &Intrinsics, extrinsics: Option<&Extrinsics>) -> Result<Sequence> {
     if !matches!(seq.space, CoordSpace::Camera { .. }) {
-        return Err(CoreError::Incompatible(format!(
-            "projection needs camera-frame 3D joints, got {:?}",
-            seq.space
-        )));
+        return Err(CoreError::Incompatible(format!("projection needs camera-frame 3D joints, got {:?}", seq.space)));
     }
     let (t_n, j_n) = (seq.frames(), seq.joints());
     let mut coords = Vec::with_capacity(t_n * j_n * 2);
@@ -87,13 +84,7 @@ pub fn project(seq: &Sequence, k: &Intrinsics, extrinsics: Option<&Extrinsics>) 
             }
         }
     }
-    Sequence::new(
-        seq.layout,
-        CoordSpace::ImagePixels { width: k.width, height: k.height },
-        t_n,
-        coords,
-        conf,
-    )
+    Sequence::new(seq.layout, CoordSpace::ImagePixels { width: k.width, height: k.height }, t_n, coords, conf)
 }
 
 /// Moves a hand-centred 3D hand into the body's metric camera frame: per frame, the hand is
@@ -113,9 +104,7 @@ pub fn hand_into_body_frame(hand: &Sequence, body: &Sequence, side: Side) -> Res
     let (Some(hw), LayoutKind::Hand) = (hl.hand_wrist, hl.kind) else {
         return Err(CoreError::Incompatible(format!("{} is not a hand layout", hand.layout)));
     };
-    let bw = bl
-        .wrist(side)
-        .ok_or_else(|| CoreError::Incompatible(format!("{} is not a body layout", body.layout)))?;
+    let bw = bl.wrist(side).ok_or_else(|| CoreError::Incompatible(format!("{} is not a body layout", body.layout)))?;
     if hand.frames() != body.frames() {
         return Err(CoreError::Shape(format!("hand has {} frames, body {}", hand.frames(), body.frames())));
     }
@@ -171,8 +160,7 @@ mod tests {
         let mut coords = vec![0.0; 32 * 3];
         coords[..3].copy_from_slice(&[100.0, -50.0, 1000.0]);
         coords[3..6].copy_from_slice(&[0.0, 0.0, -5.0]);
-        let s = Sequence::from_coords(LayoutId::AzureKinect32, CoordSpace::Camera { unit: LengthUnit::Mm }, 1, coords)
-            .unwrap();
+        let s = Sequence::from_coords(LayoutId::AzureKinect32, CoordSpace::Camera { unit: LengthUnit::Mm }, 1, coords).unwrap();
         let p = project(&s, &k, Some(&e)).unwrap();
         assert_eq!(p.joint(0, 0), &[320.0, 240.0]);
         assert!(!p.is_present(0, 1), "behind the camera becomes missing");
@@ -182,18 +170,11 @@ mod tests {
     fn hand_wrist_lands_on_the_body_wrist_in_body_units() {
         let mut body = vec![0.0; 32 * 3];
         body[14 * 3..14 * 3 + 3].copy_from_slice(&[200.0, 100.0, 1500.0]);
-        let body =
-            Sequence::from_coords(LayoutId::AzureKinect32, CoordSpace::Camera { unit: LengthUnit::Mm }, 1, body).unwrap();
+        let body = Sequence::from_coords(LayoutId::AzureKinect32, CoordSpace::Camera { unit: LengthUnit::Mm }, 1, body).unwrap();
         let mut hand = vec![0.0; 21 * 3];
         hand[..3].copy_from_slice(&[0.01, 0.02, 0.0]); // wrist
         hand[8 * 3..8 * 3 + 3].copy_from_slice(&[0.01, -0.08, 0.03]); // index tip
-        let hand = Sequence::from_coords(
-            LayoutId::MediaPipeHand21,
-            CoordSpace::HandCentred { unit: LengthUnit::M },
-            1,
-            hand,
-        )
-        .unwrap();
+        let hand = Sequence::from_coords(LayoutId::MediaPipeHand21, CoordSpace::HandCentred { unit: LengthUnit::M }, 1, hand).unwrap();
         let moved = hand_into_body_frame(&hand, &body, Side::Right).unwrap();
         assert_eq!(moved.space, CoordSpace::Camera { unit: LengthUnit::Mm });
         assert_eq!(moved.joint(0, 0), &[200.0, 100.0, 1500.0]);

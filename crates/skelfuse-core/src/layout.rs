@@ -224,16 +224,11 @@ impl fmt::Display for LayoutId {
 impl FromStr for LayoutId {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        LayoutId::ALL
-            .iter()
-            .copied()
-            .find(|l| l.as_str() == s)
-            .or_else(|| custom::find(s))
-            .ok_or_else(|| {
-                let mut names: Vec<String> = LayoutId::ALL.iter().map(|l| l.as_str().to_string()).collect();
-                names.extend(custom::registered());
-                format!("unknown layout {s:?}; known: {} (or a layout file NAME.toml)", names.join(", "))
-            })
+        LayoutId::ALL.iter().copied().find(|l| l.as_str() == s).or_else(|| custom::find(s)).ok_or_else(|| {
+            let mut names: Vec<String> = LayoutId::ALL.iter().map(|l| l.as_str().to_string()).collect();
+            names.extend(custom::registered());
+            format!("unknown layout {s:?}; known: {} (or a layout file NAME.toml)", names.join(", "))
+        })
     }
 }
 
@@ -261,19 +256,12 @@ impl Layout {
 
     /// The root joint (the one without a parent).
     pub fn root(&self) -> usize {
-        self.joints
-            .iter()
-            .position(|j| j.1.is_none())
-            .expect("every layout has a root")
+        self.joints.iter().position(|j| j.1.is_none()).expect("every layout has a root")
     }
 
     /// Bones as `(parent, child)` pairs, in child order.
     pub fn bones(&self) -> Vec<(usize, usize)> {
-        self.joints
-            .iter()
-            .enumerate()
-            .filter_map(|(i, j)| j.1.map(|p| (p, i)))
-            .collect()
+        self.joints.iter().enumerate().filter_map(|(i, j)| j.1.map(|p| (p, i))).collect()
     }
 
     /// Left/right mirror pairs `(left, right)`, derived from the joint names.
@@ -408,32 +396,32 @@ static COCO_17: Layout = Layout {
 
 /// OpenPose BODY_25, tree of OpenPose's own pose pairs, rooted at the neck.
 const BODY_25_JOINTS: &[(&str, Option<usize>)] = &[
-        ("nose", p(1)),
-        ("neck", None),
-        ("right_shoulder", p(1)),
-        ("right_elbow", p(2)),
-        ("right_wrist", p(3)),
-        ("left_shoulder", p(1)),
-        ("left_elbow", p(5)),
-        ("left_wrist", p(6)),
-        ("mid_hip", p(1)),
-        ("right_hip", p(8)),
-        ("right_knee", p(9)),
-        ("right_ankle", p(10)),
-        ("left_hip", p(8)),
-        ("left_knee", p(12)),
-        ("left_ankle", p(13)),
-        ("right_eye", p(0)),
-        ("left_eye", p(0)),
-        ("right_ear", p(15)),
-        ("left_ear", p(16)),
-        ("left_big_toe", p(14)),
-        ("left_small_toe", p(19)),
-        ("left_heel", p(14)),
-        ("right_big_toe", p(11)),
-        ("right_small_toe", p(22)),
-        ("right_heel", p(11)),
-    ];
+    ("nose", p(1)),
+    ("neck", None),
+    ("right_shoulder", p(1)),
+    ("right_elbow", p(2)),
+    ("right_wrist", p(3)),
+    ("left_shoulder", p(1)),
+    ("left_elbow", p(5)),
+    ("left_wrist", p(6)),
+    ("mid_hip", p(1)),
+    ("right_hip", p(8)),
+    ("right_knee", p(9)),
+    ("right_ankle", p(10)),
+    ("left_hip", p(8)),
+    ("left_knee", p(12)),
+    ("left_ankle", p(13)),
+    ("right_eye", p(0)),
+    ("left_eye", p(0)),
+    ("right_ear", p(15)),
+    ("left_ear", p(16)),
+    ("left_big_toe", p(14)),
+    ("left_small_toe", p(19)),
+    ("left_heel", p(14)),
+    ("right_big_toe", p(11)),
+    ("right_small_toe", p(22)),
+    ("right_heel", p(11)),
+];
 
 static OPENPOSE_BODY_25: Layout = Layout {
     id: LayoutId::OpenPoseBody25,
@@ -717,12 +705,7 @@ mod tests {
             for j in 0..l.num_joints() {
                 assert_eq!(map[map[j]], j, "{id}: mirroring twice is the identity");
                 // The mirror of a joint's parent is the parent of its mirror.
-                assert_eq!(
-                    l.parent(j).map(|p| map[p]),
-                    l.parent(map[j]),
-                    "{id}: bones mirror onto bones at joint {}",
-                    l.name(j)
-                );
+                assert_eq!(l.parent(j).map(|p| map[p]), l.parent(map[j]), "{id}: bones mirror onto bones at joint {}", l.name(j));
                 // A joint without a side in its name lies on the midline.
                 let lower = l.name(j).to_ascii_lowercase();
                 if !lower.contains("left") && !lower.contains("right") {

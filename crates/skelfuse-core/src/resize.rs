@@ -53,7 +53,17 @@ pub fn resize_bilinear(src: &[f32], channels: usize, h_in: usize, w_in: usize, h
 /// # Panics
 /// As [`resize_bilinear`], and if `dst` is too short (internal contract).
 #[allow(clippy::too_many_arguments)]
-pub fn resize_bilinear_into(src: &[f32], channels: usize, h_in: usize, w_in: usize, h_out: usize, w_out: usize, dst: &mut [f32], plane_stride: usize, post: impl Fn(f32) -> f32) {
+pub fn resize_bilinear_into(
+    src: &[f32],
+    channels: usize,
+    h_in: usize,
+    w_in: usize,
+    h_out: usize,
+    w_out: usize,
+    dst: &mut [f32],
+    plane_stride: usize,
+    post: impl Fn(f32) -> f32,
+) {
     assert!(h_in > 0 && w_in > 0 && h_out > 0 && w_out > 0, "resize: zero size");
     assert_eq!(src.len(), channels * h_in * w_in, "resize: input length");
     assert!(plane_stride >= h_out * w_out && dst.len() >= (channels - 1) * plane_stride + h_out * w_out, "resize: output length");

@@ -72,13 +72,7 @@ pub struct Sequence {
 impl Sequence {
     /// Builds a sequence, checking every invariant. Coordinates of missing joints (conf 0) are
     /// set to 0, so NaN placeholders for missing joints are accepted.
-    pub fn new(
-        layout: LayoutId,
-        space: CoordSpace,
-        frames: usize,
-        mut coords: Vec<f32>,
-        conf: Vec<f32>,
-    ) -> Result<Self> {
+    pub fn new(layout: LayoutId, space: CoordSpace, frames: usize, mut coords: Vec<f32>, conf: Vec<f32>) -> Result<Self> {
         let joints = layout.num_joints();
         let dims = space.dims();
         if coords.len() != frames * joints * dims {
@@ -89,29 +83,18 @@ impl Sequence {
             )));
         }
         if conf.len() != frames * joints {
-            return Err(CoreError::Shape(format!(
-                "{layout}: {} confidences for {frames} frames x {joints} joints",
-                conf.len()
-            )));
+            return Err(CoreError::Shape(format!("{layout}: {} confidences for {frames} frames x {joints} joints", conf.len())));
         }
         for (i, &c) in conf.iter().enumerate() {
             let (t, j) = (i / joints, i % joints);
             if !c.is_finite() || !(0.0..=1.0).contains(&c) {
-                return Err(CoreError::BadValue {
-                    frame: t,
-                    joint: layout.layout().name(j).to_string(),
-                    what: format!("confidence {c} is not in [0, 1]"),
-                });
+                return Err(CoreError::BadValue { frame: t, joint: layout.layout().name(j).to_string(), what: format!("confidence {c} is not in [0, 1]") });
             }
             let xyz = &mut coords[i * dims..(i + 1) * dims];
             if c == 0.0 {
                 xyz.iter_mut().for_each(|v| *v = 0.0);
             } else if let Some(v) = xyz.iter().find(|v| !v.is_finite()) {
-                return Err(CoreError::BadValue {
-                    frame: t,
-                    joint: layout.layout().name(j).to_string(),
-                    what: format!("coordinate {v} is not finite"),
-                });
+                return Err(CoreError::BadValue { frame: t, joint: layout.layout().name(j).to_string(), what: format!("coordinate {v} is not finite") });
             }
         }
         Ok(Self { layout, space, frames, coords, conf })
@@ -247,12 +230,7 @@ impl Clip {
         for (side, h) in [("left", &self.left_hand), ("right", &self.right_hand)] {
             if let Some(h) = h {
                 if h.frames() != self.body.frames() {
-                    return Err(CoreError::Shape(format!(
-                        "clip {}: {side} hand has {} frames, body {}",
-                        self.id,
-                        h.frames(),
-                        self.body.frames()
-                    )));
+                    return Err(CoreError::Shape(format!("clip {}: {side} hand has {} frames, body {}", self.id, h.frames(), self.body.frames())));
                 }
             }
         }
@@ -285,8 +263,7 @@ mod tests {
                 conf.push(if present[t] { 1.0 } else { 0.0 });
             }
         }
-        Sequence::new(LayoutId::MediaPipeHand21, CoordSpace::ImagePixels { width: 100, height: 100 }, frames, coords, conf)
-            .unwrap()
+        Sequence::new(LayoutId::MediaPipeHand21, CoordSpace::ImagePixels { width: 100, height: 100 }, frames, coords, conf).unwrap()
     }
 
     #[test]

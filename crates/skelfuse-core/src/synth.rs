@@ -26,16 +26,7 @@ use std::f32::consts::PI;
 /// The classes that share one arm and trunk motion and differ only in the fingers.
 pub const FINGER_ONLY_CLASSES: [&str; 3] = ["screw", "hold_part", "attach_small_part"];
 
-pub const CLASSES: [&str; 8] = [
-    "screw",
-    "hold_part",
-    "attach_small_part",
-    "reach_shelf",
-    "pick_from_bin",
-    "hand_over",
-    "push_part",
-    "idle",
-];
+pub const CLASSES: [&str; 8] = ["screw", "hold_part", "attach_small_part", "reach_shelf", "pick_from_bin", "hand_over", "push_part", "idle"];
 
 /// Settings of the synthetic dataset.
 #[derive(Debug, Clone)]
@@ -482,10 +473,7 @@ mod tests {
                 assert!(b.joint(t, 26)[1] < b.joint(t, 0)[1] - 400.0, "{}", clip.id);
                 assert!((0..32).all(|j| b.joint(t, j)[2] > 1000.0));
                 // Forearm length is kept by the IK (up to sensor noise).
-                let d = sub(
-                    [b.joint(t, 14)[0], b.joint(t, 14)[1], b.joint(t, 14)[2]],
-                    [b.joint(t, 13)[0], b.joint(t, 13)[1], b.joint(t, 13)[2]],
-                );
+                let d = sub([b.joint(t, 14)[0], b.joint(t, 14)[1], b.joint(t, 14)[2]], [b.joint(t, 13)[0], b.joint(t, 13)[1], b.joint(t, 13)[2]]);
                 let len = dot(d, d).sqrt();
                 assert!((180.0..340.0).contains(&len), "{} forearm {len}", clip.id);
                 // 2D hand wrist near the projected body wrist.
@@ -518,11 +506,7 @@ mod tests {
             let mut total = 0.0;
             let mut n = 0;
             for c in out.clips.iter().filter(|c| c.label == label) {
-                let h = if out.persons.iter().find(|p| p.id == c.person).unwrap().dominant == Side::Left {
-                    &c.left_3d
-                } else {
-                    &c.right_3d
-                };
+                let h = if out.persons.iter().find(|p| p.id == c.person).unwrap().dominant == Side::Left { &c.left_3d } else { &c.right_3d };
                 let ys: Vec<f32> = (0..h.frames()).filter(|&t| h.is_present(t, 8)).map(|t| h.joint(t, 8)[1] - h.joint(t, 0)[1]).collect();
                 let lo = ys.iter().copied().fold(f32::INFINITY, f32::min);
                 let hi = ys.iter().copied().fold(f32::NEG_INFINITY, f32::max);

@@ -79,10 +79,16 @@ fn every_built_in_layout_round_trips_through_its_toml() {
 #[test]
 fn malformed_layout_files_are_refused_naming_the_key() {
     let cases: Vec<(String, &str)> = vec![
-        (with("\"shoulder_left\", \"neck\", \"shoulder_right\"]", "\"shoulder_left\", \"nekc\", \"shoulder_right\"]"), "parents[5] (of \"shoulder_right\"): unknown joint \"nekc\""),
+        (
+            with("\"shoulder_left\", \"neck\", \"shoulder_right\"]", "\"shoulder_left\", \"nekc\", \"shoulder_right\"]"),
+            "parents[5] (of \"shoulder_right\"): unknown joint \"nekc\"",
+        ),
         (with("parents = [\"\", \"pelvis\"", "parents = [\"neck\", \"pelvis\""), "no root"),
         (with("parents = [\"\", \"pelvis\", \"spine\"", "parents = [\"\", \"neck\", \"spine\""), "cycle"),
-        (with("\"wrist_left\", \"shoulder_right\", \"wrist_right\"]", "\"wrist_left\", \"neck\", \"wrist_right\"]"), "joints[5]: \"neck\" occurs twice (also joints[2])"),
+        (
+            with("\"wrist_left\", \"shoulder_right\", \"wrist_right\"]", "\"wrist_left\", \"neck\", \"wrist_right\"]"),
+            "joints[5]: \"neck\" occurs twice (also joints[2])",
+        ),
         (with("right = \"wrist_right\"", "right = \"wrist_rihgt\""), "wrists.right: \"wrist_rihgt\" is not a joint"),
         (with("right = \"wrist_right\"", "right = \"wrist_left\""), "same joint"),
         (with("\"neck\", \"shoulder_right\"]", "\"neck\"]"), "parents: 6 entries for 7 joints"),

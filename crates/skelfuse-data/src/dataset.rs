@@ -22,247 +22,15 @@
 //! previous dataset readable.
 
 use crate::error::{DataError, Result};
-use crate::store::{MappedStore, ShardInfo, ShardWriter, DEFAULT_SHARD_BYTES};
-use serde::{Deserialize, Serialize};
-use skelfuse_core::geometry::{hand_into_body_frame, Intrinsics};
+use crate::manifest::check_clip_views;
+pub use crate::manifest::{ClipData, ClipInfo, Manifest, Normalization, Selection, ShardInfo, ViewInfo, ViewKey, FORMAT, MANIFEST, VERSION};
+use crate::store::{MappedStore, ShardWriter, DEFAULT_SHARD_BYTES};
+use skelfuse_core::geometry::hand_into_body_frame;
 use skelfuse_core::normalize::{NormMode, NormStats, StatsAccumulator};
-use skelfuse_core::{Clip, CoordSpace, LayoutId, Part, Sequence, Side};
+use skelfuse_core::{Clip, CoordSpace, Part, Sequence, Side};
 use std::collections::BTreeMap;
-use std::fmt;
 use std::path::{Path, PathBuf};
-use std::str::FromStr;
 use std::sync::Arc;
-
-pub const FORMAT: &str = "skelfuse-dataset";
-/// The version this build writes; it reads this one and version 1.
-pub const VERSION: u32 = 2;
-pub const MANIFEST: &str = "manifest.json";
-
-/// Serializes a type as its `Display` string and deserializes it through `FromStr`, so that it
-/// can key a JSON object.
-macro_rules! serde_via_str {
-    ($t:ty) => {
-        impl Serialize for $t {
-            fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-                s.collect_str(self)
-            }
-        }
-
-        impl<'de> Deserialize<'de> for $t {
-            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-                let s = String::deserialize(d)?;
-                s.parse().map_err(serde::de::Error::custom)
-            }
-        }
-    };
-}
-
-/// A stored view of a clip: one part in 2D or 3D.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct ViewKey {
-    pub part: Part,
-    pub dims: usize,
-}
-
-impl ViewKey {
-    pub fn new(part: Part, dims: usize) -> Self {
-        Self { part, dims }
-    }
-}
-
-impl fmt::Display for ViewKey {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}_{}d", self.part.as_str(), self.dims)
-    }
-}
-
-impl FromStr for ViewKey {
-    type Err = DataError;
-    fn from_str(s: &str) -> Result<Self> {
-        Self::parse(s).map_err(DataError::Selection)
-    }
-}
-
-impl ViewKey {
-    fn parse(s: &str) -> std::result::Result<Self, String> {
-        let (part, dims) = s.rsplit_once('_').ok_or_else(|| format!("bad view name {s:?}"))?;
-        let part = match part {
-            "body" => Part::Body,
-            "left_hand" => Part::LeftHand,
-            "right_hand" => Part::RightHand,
-            _ => return Err(format!("bad view name {s:?}: unknown part {part:?}")),
-        };
-        let dims = match dims {
-            "2d" => 2,
-            "3d" => 3,
-            _ => return Err(format!("bad view name {s:?}: dims must be 2d or 3d")),
-        };
-        Ok(Self { part, dims })
-    }
-}
-
-serde_via_str!(ViewKey);
-
-/// The layout and coordinate space of a view, the same for every clip.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct ViewInfo {
-    pub layout: LayoutId,
-    pub space: CoordSpace,
-}
-
-/// Which stored views feed the encoding: the body in 2D or 3D, and optionally the hands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct Selection {
-    pub body_dims: usize,
-    pub hand_dims: Option<usize>,
-}
-
-impl fmt::Display for Selection {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "body{}d", self.body_dims)?;
-        if let Some(h) = self.hand_dims {
-            write!(f, "+hands{h}d")?;
-        }
-        Ok(())
-    }
-}
-
-impl Selection {
-    /// Every selection's spelling (what `--help` and a parse error list).
-    pub const NAMES: &'static [&'static str] = &["body3d", "body2d", "body3d+hands3d", "body3d+hands2d", "body2d+hands2d", "body2d+hands3d"];
-
-    /// The body part alone (what a fusion without hands reads).
-    pub fn body_only(self) -> Self {
-        Self { body_dims: self.body_dims, hand_dims: None }
-    }
-
-    /// Whether this selection reads the stored view `key` (the body view of its dims, the hand
-    /// views of its hand dims).
-    pub fn reads(&self, key: &ViewKey) -> bool {
-        if key.part == Part::Body {
-            key.dims == self.body_dims
-        } else {
-            Some(key.dims) == self.hand_dims
-        }
-    }
-}
-
-impl FromStr for Selection {
-    type Err = DataError;
-    /// Parses `body3d`, `body2d`, `body3d+hands2d`, ... ([`Selection::NAMES`]).
-    fn from_str(s: &str) -> Result<Self> {
-        Self::parse(s).map_err(DataError::Selection)
-    }
-}
-
-impl Selection {
-    fn parse(s: &str) -> std::result::Result<Self, String> {
-        let bad = || format!("unknown selection {s:?}; valid: {}", Selection::NAMES.join(", "));
-        let dims = |t: &str| match t {
-            "2d" => Ok(2),
-            "3d" => Ok(3),
-            _ => Err(bad()),
-        };
-        let (body, hands) = match s.split_once('+') {
-            Some((b, h)) => (b, Some(h)),
-            None => (s, None),
-        };
-        let body_dims = dims(body.strip_prefix("body").ok_or_else(bad)?)?;
-        let hand_dims = match hands {
-            Some(h) => Some(dims(h.strip_prefix("hands").ok_or_else(bad)?)?),
-            None => None,
-        };
-        Ok(Self { body_dims, hand_dims })
-    }
-}
-
-serde_via_str!(Selection);
-
-/// Per-clip entry of the manifest.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ClipInfo {
-    pub id: String,
-    /// Index into `classes`.
-    pub label: usize,
-    pub person: String,
-    /// `train`, `val` or `test` (or any name a custom split file uses).
-    pub split: String,
-    pub frames: usize,
-    pub source: String,
-    /// The recording the clip was cut from and the recording frame of its first frame, where
-    /// known (hand attachment matches hands to clips by these).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub recording: Option<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub start_frame: Option<usize>,
-}
-
-/// Normalization statistics fitted on the training split, per selection.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Normalization {
-    pub mode: NormMode,
-    /// The split the statistics were fitted on.
-    pub fitted_on: String,
-    pub stats: BTreeMap<Selection, NormStats>,
-    /// Selections that could not be fitted, and why (hands with no present joint in the split
-    /// fitted on): an encoding with them is refused with this reason.
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub unfitted: BTreeMap<Selection, String>,
-}
-
-/// The manifest, `manifest.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Manifest {
-    pub format: String,
-    pub version: u32,
-    pub name: String,
-    pub description: String,
-    pub fps: f32,
-    pub classes: Vec<String>,
-    pub persons: Vec<String>,
-    pub views: BTreeMap<ViewKey, ViewInfo>,
-    /// Colour camera intrinsics where 2D views are projections of 3D ones.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub camera: Option<Intrinsics>,
-    pub clips: Vec<ClipInfo>,
-    /// Version 1: the one data file.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub data_file: Option<String>,
-    /// Version 2: the shard files, in clip order.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub shards: Vec<ShardInfo>,
-    #[serde(default)]
-    pub normalization: Option<Normalization>,
-}
-
-impl Manifest {
-    /// Split name -> persons in it, sorted.
-    pub fn split_persons(&self) -> BTreeMap<String, Vec<String>> {
-        let mut out: BTreeMap<String, Vec<String>> = BTreeMap::new();
-        for c in &self.clips {
-            let v = out.entry(c.split.clone()).or_default();
-            if !v.contains(&c.person) {
-                v.push(c.person.clone());
-            }
-        }
-        out.values_mut().for_each(|v| v.sort());
-        out
-    }
-
-    /// The data files the manifest points to, in clip order.
-    pub fn shard_list(&self) -> Vec<ShardInfo> {
-        match (&self.data_file, self.shards.is_empty()) {
-            (Some(f), true) => vec![ShardInfo { file: f.clone(), clips: self.clips.len() }],
-            _ => self.shards.clone(),
-        }
-    }
-}
-
-/// One clip's stored sequences.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ClipData {
-    pub views: BTreeMap<ViewKey, Sequence>,
-}
 
 /// Where a dataset's clips are: in memory (made by an import or `synth`, not yet saved) or
 /// in mapped shard files (opened).
@@ -333,11 +101,7 @@ impl Dataset {
             if !overwrite {
                 return Err(DataError::Exists(dir.to_path_buf()));
             }
-            std::fs::read_to_string(&mpath)
-                .ok()
-                .and_then(|t| serde_json::from_str::<Manifest>(&t).ok())
-                .map(|m| m.shard_list())
-                .unwrap_or_default()
+            std::fs::read_to_string(&mpath).ok().and_then(|t| serde_json::from_str::<Manifest>(&t).ok()).map(|m| m.shard_list()).unwrap_or_default()
         } else {
             Vec::new()
         };
@@ -369,10 +133,7 @@ impl Dataset {
 
     /// Stored view `key` of clip `i`.
     pub fn view(&self, i: usize, key: ViewKey) -> Result<Sequence> {
-        self.read_views(i, &|k| *k == key)?
-            .views
-            .remove(&key)
-            .ok_or_else(|| DataError::Selection(format!("no {key} view in this dataset")))
+        self.read_views(i, &|k| *k == key)?.views.remove(&key).ok_or_else(|| DataError::Selection(format!("no {key} view in this dataset")))
     }
 
     /// Every clip's stored views, in order (the whole dataset in memory).
@@ -407,11 +168,7 @@ impl Dataset {
             }
             return Ok(n);
         }
-        self.manifest
-            .clips
-            .iter()
-            .position(|c| c.id == spec)
-            .ok_or_else(|| DataError::UnknownClip(spec.to_string()))
+        self.manifest.clips.iter().position(|c| c.id == spec).ok_or_else(|| DataError::UnknownClip(spec.to_string()))
     }
 
     /// The selections this dataset can serve, richest first.
@@ -444,9 +201,7 @@ impl Dataset {
         if all.contains(&same) {
             return Ok(same);
         }
-        all.into_iter()
-            .find(|s| s.body_dims == body_dims && s.hand_dims.is_some())
-            .ok_or_else(|| DataError::Selection("this dataset has no hand views".into()))
+        all.into_iter().find(|s| s.body_dims == body_dims && s.hand_dims.is_some()).ok_or_else(|| DataError::Selection("this dataset has no hand views".into()))
     }
 
     /// The selection an encoding uses: `asked`, or the dataset's default when none is asked
@@ -533,9 +288,15 @@ impl Dataset {
 
     /// The stored statistics for `sel`.
     pub fn stats(&self, sel: Selection) -> Result<&NormStats> {
-        let n = self.manifest.normalization.as_ref().ok_or_else(|| DataError::Selection("normalization statistics have not been fitted for this dataset".into()))?;
+        let n = self
+            .manifest
+            .normalization
+            .as_ref()
+            .ok_or_else(|| DataError::Selection("normalization statistics have not been fitted for this dataset".into()))?;
         n.stats.get(&sel).ok_or_else(|| match n.unfitted.get(&sel) {
-            Some(why) => DataError::Selection(format!("no normalization statistics for {sel}: {why}; use an encoding without hands (fusion body) or a split with hands in training")),
+            Some(why) => DataError::Selection(format!(
+                "no normalization statistics for {sel}: {why}; use an encoding without hands (fusion body) or a split with hands in training"
+            )),
             None => DataError::Selection(format!("no normalization statistics for {sel}")),
         })
     }
@@ -560,24 +321,6 @@ pub fn assemble(mut clip: Clip, sel: Selection) -> Result<Clip> {
     }
     clip.validate().map_err(|e| DataError::clip(&clip.id, e))?;
     Ok(clip)
-}
-
-/// Checks that `data` has exactly the declared `views`, each with its layout and space and
-/// `info.frames` frames (the one rule for clips built in memory and clips being written).
-pub(crate) fn check_clip_views(info: &ClipInfo, data: &ClipData, views: &BTreeMap<ViewKey, ViewInfo>) -> std::result::Result<(), String> {
-    for (key, view) in views {
-        let seq = data.views.get(key).ok_or_else(|| format!("view {key} missing"))?;
-        if seq.layout != view.layout || seq.space != view.space {
-            return Err(format!("view {key} is {} {:?}, the manifest says {} {:?}", seq.layout, seq.space, view.layout, view.space));
-        }
-        if seq.frames() != info.frames {
-            return Err(format!("view {key} has {} frames, the manifest says {}", seq.frames(), info.frames));
-        }
-    }
-    if data.views.len() != views.len() {
-        return Err(format!("{} views, the manifest declares {}", data.views.len(), views.len()));
-    }
-    Ok(())
 }
 
 /// Checks what the manifest alone can tell: a body view, labels within the classes, no empty

@@ -21,18 +21,30 @@ pub enum DataError {
     Selection(String),
     /// An encoding with hands asked for a selection without hand views.
     #[error("the encoding needs hands; the selection {0} has none")]
-    SelectionWithoutHands(crate::dataset::Selection),
+    SelectionWithoutHands(crate::manifest::Selection),
     /// A selection whose views the dataset does not store.
     #[error("this dataset cannot serve the selection {selection}; it has {available}")]
-    SelectionUnavailable { selection: crate::dataset::Selection, available: String },
+    SelectionUnavailable { selection: crate::manifest::Selection, available: String },
     /// Files that did not parse; nothing was written (the caller may import the rest).
     #[error("{} bad file(s); nothing was written:\n{}", .0.len(), .0.iter().map(|r| format!("  {r}")).collect::<Vec<_>>().join("\n"))]
     BadFiles(Vec<String>),
     /// An import that cannot go ahead (bad files without --skip-bad, inconsistent clips).
     #[error("import failed: {0}")]
     Import(String),
+    /// A joint count that no built-in layout has, so the import's layout setting must name one
+    /// (a built-in layout or a layout TOML file).
+    #[error(
+        "{path}: {place}: {joints} joints: no built-in layout has this joint count, so the layout must be named (a built-in layout or a layout TOML file)"
+    )]
+    UnnamedLayout { path: PathBuf, place: String, joints: usize },
     #[error("{context}: {source}")]
     Core { context: String, source: CoreError },
+}
+
+impl From<crate::manifest::ParseNameError> for DataError {
+    fn from(e: crate::manifest::ParseNameError) -> Self {
+        DataError::Selection(e.0)
+    }
 }
 
 impl DataError {

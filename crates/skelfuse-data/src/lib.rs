@@ -11,6 +11,7 @@ pub mod dataset;
 pub mod encoding;
 pub mod error;
 pub mod import;
+pub mod manifest;
 pub mod split;
 pub mod store;
 pub mod summary;

@@ -9,13 +9,12 @@
 //! dataset is finished, writes header + body under the shard's final name, so that memory
 //! holds one clip at a time whatever the dataset's size.
 
-use crate::dataset::{check_clip_views, ClipData, ClipInfo, ViewInfo, ViewKey};
 use crate::error::{DataError, Result};
+use crate::manifest::{check_clip_views, ClipData, ClipInfo, ShardInfo, ViewInfo, ViewKey, MANIFEST};
+use memmap2::Mmap;
 #[cfg(unix)]
 use memmap2::UncheckedAdvice;
-use memmap2::Mmap;
 use safetensors::tensor::{Dtype, SafeTensors};
-use serde::{Deserialize, Serialize};
 use skelfuse_core::Sequence;
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -25,14 +24,6 @@ use std::path::{Path, PathBuf};
 /// Largest shard file the writer makes by default (a clip bigger than this gets a shard of its
 /// own).
 pub const DEFAULT_SHARD_BYTES: u64 = 2_000_000_000;
-
-/// One shard file of the manifest: its name in the dataset directory and how many clips it
-/// holds (shards hold consecutive clips, in manifest order).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct ShardInfo {
-    pub file: String,
-    pub clips: usize,
-}
 
 /// Byte ranges of one stored view inside its shard's map.
 #[derive(Debug, Clone)]
@@ -68,10 +59,7 @@ impl MappedStore {
     pub fn open(dir: &Path, shards: &[ShardInfo], clips: &[ClipInfo], views: &BTreeMap<ViewKey, ViewInfo>) -> Result<Self> {
         let total: usize = shards.iter().map(|s| s.clips).sum();
         if total != clips.len() {
-            return Err(DataError::Format {
-                path: dir.join(crate::dataset::MANIFEST),
-                msg: format!("{} clips in the manifest, its shards hold {total}", clips.len()),
-            });
+            return Err(DataError::Format { path: dir.join(MANIFEST), msg: format!("{} clips in the manifest, its shards hold {total}", clips.len()) });
         }
         let mut out = MappedStore { shards: Vec::with_capacity(shards.len()), clips: Vec::with_capacity(clips.len()) };
         let mut first = 0;

@@ -12,10 +12,7 @@ use skelfuse_data::Dataset;
 use std::path::{Path, PathBuf};
 
 fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("skelfuse-arrays-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    skelfuse_core::testing::fresh_scratch(&format!("arrays-{name}"))
 }
 
 /// A 5-joint layout: a tiny arm chain with both wrists.
@@ -275,7 +272,9 @@ fn bad_recordings_are_refused_naming_the_file_and_place() {
     std::fs::write(dir.join("trunc.txt"), "a\n".repeat(10)).unwrap();
     std::fs::write(dir.join("nolabels.npy"), cj_t_fortran(0, 10)).unwrap();
     let parsed = arrays::import(&dir, &opts).unwrap();
-    let reason = |stem: &str| parsed.errors.iter().find(|e| e.path.file_stem().unwrap() == stem).map(|e| e.reason.clone()).unwrap_or_else(|| panic!("{stem} not refused"));
+    let reason = |stem: &str| {
+        parsed.errors.iter().find(|e| e.path.file_stem().unwrap() == stem).map(|e| e.reason.clone()).unwrap_or_else(|| panic!("{stem} not refused"))
+    };
     let r = reason("joints");
     assert!(r.contains("joints.npy") && r.contains("12 rows is not a multiple of layout test_arms_5's 5 joints"), "{r}");
     let r = reason("short");

@@ -12,10 +12,7 @@ use skelfuse_data::import::{finish, ImportOptions};
 use std::path::{Path, PathBuf};
 
 fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("skelfuse-bvh-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    skelfuse_core::testing::fresh_scratch(&format!("bvh-{name}"))
 }
 
 const SMALL: &str = "HIERARCHY
@@ -72,18 +69,21 @@ fn forward_kinematics_of_a_hand_computed_pose() {
 
 /// A deterministic pseudo-random value in [-1, 1).
 fn noise(k: u64) -> f64 {
-    let mut x = k.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x94D0_49BB_1331_11EB;
-    x ^= x >> 31;
-    x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x ^= x >> 29;
-    (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    skelfuse_core::testing::noise(0x94D0_49BB_1331_11EB, k)
 }
 
 /// A BVH with every rotation order, position channels below the root, two end sites on one
 /// joint and a fingered hand, `frames` frames of pseudo-random angles.
 fn rich_bvh(seed: u64, frames: usize) -> (String, usize) {
     struct J(&'static str, usize, [f64; 3], &'static str, bool);
-    let orders = ["Zrotation Xrotation Yrotation", "Xrotation Yrotation Zrotation", "Yrotation Zrotation Xrotation", "Zrotation Yrotation Xrotation", "Xrotation Zrotation Yrotation", "Yrotation Xrotation Zrotation"];
+    let orders = [
+        "Zrotation Xrotation Yrotation",
+        "Xrotation Yrotation Zrotation",
+        "Yrotation Zrotation Xrotation",
+        "Zrotation Yrotation Xrotation",
+        "Xrotation Zrotation Yrotation",
+        "Yrotation Xrotation Zrotation",
+    ];
     // (name, depth, offset, channel spec, end site)
     let spec: Vec<J> = vec![
         J("Hips", 0, [0.0, 90.0, 0.0], "6p", false),

@@ -10,19 +10,11 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 fn shared() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        skelfuse_core::testing::skip(&format!("{} is absent (the real recordings are not here)", p.display()));
-        None
-    }
+    skelfuse_core::testing::shared_data("")
 }
 
 fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("skelfuse-import-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    skelfuse_core::testing::absent_scratch(&format!("import-{name}"))
 }
 
 fn skip_bad() -> ImportOptions {
@@ -135,12 +127,18 @@ fn a_streamed_import_writes_the_dataset_the_in_memory_import_writes() {
     }
     // Strict, the bad file stops the import after the parse: nothing is left behind, and an
     // existing dataset stays as it was.
-    let err = import::import_streaming(&a, true, &ImportOptions { shard_bytes: 200_000, ..ImportOptions::default() }, None, None, None, &mut |sink| msr::import_into(&input, sink))
-        .unwrap_err()
-        .to_string();
+    let err = import::import_streaming(&a, true, &ImportOptions { shard_bytes: 200_000, ..ImportOptions::default() }, None, None, None, &mut |sink| {
+        msr::import_into(&input, sink)
+    })
+    .unwrap_err()
+    .to_string();
     assert!(err.contains("a13_s09_e02"), "{err}");
     assert_eq!(Dataset::open(&a).unwrap().manifest.shards, sa.manifest.shards);
-    let leftovers: Vec<_> = std::fs::read_dir(a.parent().unwrap()).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains("stream-a.partial")).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(a.parent().unwrap())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains("stream-a.partial"))
+        .collect();
     assert!(leftovers.is_empty());
 }
 
@@ -296,7 +294,8 @@ fn a_failed_import_after_skipping_lists_what_it_skipped() {
     assert!(err.contains("no clip could be imported") && err.contains("skipped 2 bad file(s)"), "{err}");
     assert!(err.contains("3.npy") && err.contains("frame 2 is missing"), "{err}");
     let out = temp("mp-all-bad-out");
-    let err = import::import_streaming(&out, false, &skip_bad(), None, None, None, &mut |sink| mediapipe_npy::import_into(&root, sink)).unwrap_err().to_string();
+    let err =
+        import::import_streaming(&out, false, &skip_bad(), None, None, None, &mut |sink| mediapipe_npy::import_into(&root, sink)).unwrap_err().to_string();
     assert!(err.contains("no clip could be imported") && err.contains("skipped 2 bad file(s)") && err.contains("3.npy"), "{err}");
     assert!(!out.exists());
 }
@@ -311,7 +310,14 @@ fn mixed_views_name_both_layouts() {
     use skelfuse_data::import::{Parsed, RawClip, SplitRule};
     let clip = |i: usize, space: CoordSpace| {
         let seq = Sequence::from_coords(LayoutId::Coco17, space, 2, vec![0.5; 2 * 17 * 2]).unwrap();
-        RawClip { id: format!("c{i}"), label: "a".into(), person: None, source: format!("rec{i}.json"), origin: None, views: [(ViewKey::new(Part::Body, 2), seq)].into_iter().collect() }
+        RawClip {
+            id: format!("c{i}"),
+            label: "a".into(),
+            person: None,
+            source: format!("rec{i}.json"),
+            origin: None,
+            views: [(ViewKey::new(Part::Body, 2), seq)].into_iter().collect(),
+        }
     };
     let parsed = Parsed {
         name: "mixed".into(),
@@ -323,5 +329,8 @@ fn mixed_views_name_both_layouts() {
         errors: Vec::new(),
     };
     let err = finish(parsed, &ImportOptions::default()).unwrap_err().to_string();
-    assert!(err.contains("rec1.json") && err.contains("rec0.json") && err.contains("ImagePixels") && err.contains("ImageNormalized") && err.contains("coco_17"), "{err}");
+    assert!(
+        err.contains("rec1.json") && err.contains("rec0.json") && err.contains("ImagePixels") && err.contains("ImageNormalized") && err.contains("coco_17"),
+        "{err}"
+    );
 }

@@ -9,10 +9,7 @@ use skelfuse_data::summary::summarize;
 use std::path::{Path, PathBuf};
 
 fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("skelfuse-fmt-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    skelfuse_core::testing::fresh_scratch(&format!("fmt-{name}"))
 }
 
 fn azure_recording(frames: usize, shift: f32) -> serde_json::Value {
@@ -95,7 +92,8 @@ fn separately_estimated_hands_attach_by_recording_and_frame() {
     }
     std::fs::write(d.join("clips.csv"), list).unwrap();
     let hand_file = d.join("hands.json");
-    let file = json!({"format": "skelfuse-hands", "version": 1, "layout": "mediapipe_hand_21", "image": {"width": 1920, "height": 1080}, "recordings": recordings});
+    let file =
+        json!({"format": "skelfuse-hands", "version": 1, "layout": "mediapipe_hand_21", "image": {"width": 1920, "height": 1080}, "recordings": recordings});
     std::fs::write(&hand_file, file.to_string()).unwrap();
     let opts = azure::AzureOptions { clip_list: d.join("clips.csv"), classes: None, camera: None };
     let mut parsed = azure::import(&rec, &opts).unwrap();
@@ -165,7 +163,11 @@ fn hands_written_by_skelfuse_hands_attach_from_a_folder_of_recordings() {
     hands::attach(&mut parsed, &lines.join("p1.jsonl")).unwrap();
     assert_eq!(parsed.clips.len(), 1);
     // A broken line is named.
-    std::fs::write(lines.join("p2.jsonl"), "{\"frame\": \"a.png\", \"width\": 1920, \"height\": 1080, \"hands\": [{\"side\": \"middle\", \"score\": 0.5, \"landmarks\": []}]}\n").unwrap();
+    std::fs::write(
+        lines.join("p2.jsonl"),
+        "{\"frame\": \"a.png\", \"width\": 1920, \"height\": 1080, \"hands\": [{\"side\": \"middle\", \"score\": 0.5, \"landmarks\": []}]}\n",
+    )
+    .unwrap();
     let mut parsed = azure::import(&rec, &opts).unwrap();
     let err = hands::attach(&mut parsed, &lines).unwrap_err().to_string();
     assert!(err.contains("p2.jsonl") && err.contains("line 1") && err.contains("middle"), "{err}");
@@ -207,7 +209,13 @@ fn openpose_body25_and_coco18_with_hands() {
             list += &format!("{r},0,5,wave,person_{r}\n{r},6,11,point,person_{r}\n");
         }
         std::fs::write(d.join("clips.csv"), list).unwrap();
-        let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), image_sizes: None, person_rule: PersonRule::Confident };
+        let opts = openpose::OpenPoseOptions {
+            clip_list: d.join("clips.csv"),
+            classes: None,
+            image_size: (1280, 720),
+            image_sizes: None,
+            person_rule: PersonRule::Confident,
+        };
         let imported = finish(openpose::import(&d.join("in"), &opts).unwrap(), &ImportOptions::default()).unwrap();
         let s = summarize(&imported.dataset);
         assert_eq!(s.clips, 6);
@@ -229,7 +237,13 @@ fn ntu_text(frames: usize, two_bodies: bool) -> String {
         for (b, id) in bodies.iter().enumerate() {
             s += &format!("{id} 0 1 1 1 1 0 0.1 0.2 2\n25\n");
             for j in 0..25 {
-                let state = if j == 3 { 1 } else if j == 21 && t == 0 { 0 } else { 2 };
+                let state = if j == 3 {
+                    1
+                } else if j == 21 && t == 0 {
+                    0
+                } else {
+                    2
+                };
                 s += &format!("{} {} {} 250.1 200.2 {} {} 0.5 0.1 0.2 0.3 {state}\n", j as f32 * 0.01 + b as f32, 0.1 * t as f32, 3.0, 900 + j, 500 + t);
             }
         }
@@ -285,7 +299,9 @@ fn ikea_asm_keypoint_rcnn_with_segments() {
     }
     let db: serde_json::Map<String, serde_json::Value> = scans
         .iter()
-        .map(|(scan, subset)| ((*scan).to_string(), json!({"subset": subset, "annotation": [{"label": "pick up leg", "segment": [0, 9]}, {"label": "NA", "segment": [10, 29]}]})))
+        .map(|(scan, subset)| {
+            ((*scan).to_string(), json!({"subset": subset, "annotation": [{"label": "pick up leg", "segment": [0, 9]}, {"label": "NA", "segment": [10, 29]}]}))
+        })
         .collect();
     std::fs::write(d.join("gt_segments.json"), json!({"version": "1.0", "database": db}).to_string()).unwrap();
     let imported = finish(ikea::import(&d, &ikea::IkeaOptions::default()).unwrap(), &ImportOptions::default()).unwrap();
@@ -352,8 +368,15 @@ fn hands_missing_from_the_training_split_refuse_a_hand_encoding_only() {
     }
     std::fs::write(d.join("clips.csv"), list).unwrap();
     std::fs::write(d.join("split.csv"), "person_r1,test\nperson_r2,train\nperson_r3,train\nperson_r4,val\n").unwrap();
-    let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), image_sizes: None, person_rule: PersonRule::Confident };
-    let imported = finish(openpose::import(&d.join("in"), &opts).unwrap(), &ImportOptions { split_file: Some(d.join("split.csv")), ..ImportOptions::default() }).unwrap();
+    let opts = openpose::OpenPoseOptions {
+        clip_list: d.join("clips.csv"),
+        classes: None,
+        image_size: (1280, 720),
+        image_sizes: None,
+        person_rule: PersonRule::Confident,
+    };
+    let imported =
+        finish(openpose::import(&d.join("in"), &opts).unwrap(), &ImportOptions { split_file: Some(d.join("split.csv")), ..ImportOptions::default() }).unwrap();
     assert!(imported.absent_views.is_empty());
     let ds = &imported.dataset;
     assert_eq!(ds.manifest.views.len(), 3, "hands in some recordings keep their views");
@@ -379,7 +402,9 @@ fn ikea_asm_openpose_19_joint_poses_import_as_openpose_body_19() {
     }
     let db: serde_json::Map<String, serde_json::Value> = scans
         .iter()
-        .map(|(scan, subset)| ((*scan).to_string(), json!({"subset": subset, "annotation": [{"label": "pick up leg", "segment": [0, 9]}, {"label": "NA", "segment": [10, 19]}]})))
+        .map(|(scan, subset)| {
+            ((*scan).to_string(), json!({"subset": subset, "annotation": [{"label": "pick up leg", "segment": [0, 9]}, {"label": "NA", "segment": [10, 19]}]}))
+        })
         .collect();
     std::fs::write(d.join("gt_segments.json"), json!({"version": "1.0", "database": db}).to_string()).unwrap();
     let opts = ikea::IkeaOptions { method: "openpose".into(), ..ikea::IkeaOptions::default() };
@@ -406,7 +431,13 @@ fn openpose_recordings_of_different_sizes_are_normalized_by_their_own() {
     }
     std::fs::write(d.join("clips.csv"), list).unwrap();
     std::fs::write(d.join("sizes.csv"), "recording,size\nr2,640x480\n").unwrap();
-    let opts = openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), image_sizes: Some(d.join("sizes.csv")), person_rule: PersonRule::Confident };
+    let opts = openpose::OpenPoseOptions {
+        clip_list: d.join("clips.csv"),
+        classes: None,
+        image_size: (1280, 720),
+        image_sizes: Some(d.join("sizes.csv")),
+        person_rule: PersonRule::Confident,
+    };
     let parsed = openpose::import(&d.join("in"), &opts).unwrap();
     let body = |i: usize| &parsed.clips[i].views[&skelfuse_data::ViewKey::new(skelfuse_core::Part::Body, 2)];
     assert_eq!(body(0).space, skelfuse_core::CoordSpace::ImageNormalized);

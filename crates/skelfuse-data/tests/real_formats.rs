@@ -7,20 +7,11 @@ use skelfuse_data::import::{finish, openpose, ImportOptions};
 use std::path::{Path, PathBuf};
 
 fn real() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/real_formats");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        skelfuse_core::testing::skip(&format!("{} is absent (the real tool outputs are not here)", p.display()));
-        None
-    }
+    skelfuse_core::testing::shared_data("real_formats")
 }
 
 fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("skelfuse-real-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    skelfuse_core::testing::fresh_scratch(&format!("real-{name}"))
 }
 
 /// Six 50-frame clips of the badminton recording, two labels, one person each.
@@ -35,7 +26,13 @@ fn badminton_clip_list(dir: &Path) -> PathBuf {
 fn openpose_body25_without_hands_imports_body_only() {
     let Some(real) = real() else { return };
     let dir = temp("op-nohands");
-    let opts = openpose::OpenPoseOptions { clip_list: badminton_clip_list(&dir), classes: None, image_size: (1280, 720), image_sizes: None, person_rule: skelfuse_data::import::tracking::PersonRule::Confident };
+    let opts = openpose::OpenPoseOptions {
+        clip_list: badminton_clip_list(&dir),
+        classes: None,
+        image_size: (1280, 720),
+        image_sizes: None,
+        person_rule: skelfuse_data::import::tracking::PersonRule::Confident,
+    };
     let parsed = openpose::import(&real.join("openpose_body25_nohands"), &opts).unwrap();
     assert!(parsed.errors.is_empty(), "{:?}", parsed.errors);
     let imported = finish(parsed, &ImportOptions::default()).unwrap();
@@ -73,7 +70,10 @@ fn ikea_asm_keypoint_rcnn_scores_become_logistic_confidences() {
     assert!(parsed.errors.iter().any(|e| e.reason.contains("outside the scan's 61 frames")));
     let body = &parsed.clips[0].views[&ViewKey::new(Part::Body, 2)];
     assert_eq!(body.layout.as_str(), "coco_17");
-    let frame0: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root.join(scan).join("dev3/predictions/pose2d/keypoint_rcnn/scan_video_000000000000_keypoints.json")).unwrap()).unwrap();
+    let frame0: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root.join(scan).join("dev3/predictions/pose2d/keypoint_rcnn/scan_video_000000000000_keypoints.json")).unwrap(),
+    )
+    .unwrap();
     let kp = frame0["people"][0]["pose_keypoints_2d"].as_array().unwrap();
     for j in 0..17 {
         let logit = kp[j * 3 + 2].as_f64().unwrap();

@@ -10,6 +10,9 @@ pub enum HandsError {
     /// The ONNX Runtime was asked for in a build without it.
     #[error("this build has no ONNX Runtime support (the `ort` cargo feature)")]
     OrtNotBuilt,
+    /// tract was asked for in a build without it.
+    #[error("this build has no tract support (the `tract` cargo feature)")]
+    TractNotBuilt,
     #[error("{path}: {msg}")]
     Model { path: PathBuf, msg: String },
     #[error("{0}")]

@@ -22,7 +22,8 @@ pub const DEFAULT_MAX_DIST: f32 = 100.0;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RuntimeChoice {
     /// ONNX Runtime where the build has it and ORT_DYLIB_PATH names the library (falling back
-    /// to tract, with a note on stderr, where it cannot run the models), else tract.
+    /// to tract, with a note on stderr, where it cannot run the models and the build has
+    /// tract), else tract (or ONNX Runtime's error in a build without tract).
     Auto,
     Tract,
     Ort,
@@ -59,12 +60,13 @@ impl Estimator {
         let want_ort = match runtime {
             RuntimeChoice::Tract => false,
             RuntimeChoice::Ort => true,
-            RuntimeChoice::Auto => cfg!(feature = "ort") && std::env::var_os("ORT_DYLIB_PATH").is_some(),
+            // A build without tract has ONNX Runtime alone to offer (its error says what is missing).
+            RuntimeChoice::Auto => cfg!(feature = "ort") && (std::env::var_os("ORT_DYLIB_PATH").is_some() || !cfg!(feature = "tract")),
         };
         let (models, name) = if want_ort {
             match load(Runtime::Ort, sessions.max(1)) {
                 Ok(m) => (m, "ort"),
-                Err(e) if runtime == RuntimeChoice::Ort || matches!(e, HandsError::MissingModels { .. }) => return Err(e),
+                Err(e) if runtime == RuntimeChoice::Ort || !cfg!(feature = "tract") || matches!(e, HandsError::MissingModels { .. }) => return Err(e),
                 Err(e) => {
                     eprintln!("ONNX Runtime cannot run the hand models ({e}); using tract");
                     (load(Runtime::Tract, 1)?, "tract")

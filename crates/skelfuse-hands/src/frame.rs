@@ -23,7 +23,11 @@ pub fn decode_rgb(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     if is_jpeg(bytes) {
         return decode_jpeg(bytes);
     }
-    let img = image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().map_err(|e| e.to_string())?.decode().map_err(|e| format!("cannot decode: {e}"))?;
+    let img = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| e.to_string())?
+        .decode()
+        .map_err(|e| format!("cannot decode: {e}"))?;
     Ok(img.to_rgb8())
 }
 
@@ -37,7 +41,8 @@ fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
         started.finish()?;
         Ok((w, h, rows.into_iter().flatten().collect()))
     };
-    let (w, h, pixels) = std::panic::catch_unwind(run).map_err(|_| "cannot decode: corrupt JPEG data".to_string())?.map_err(|e| format!("cannot decode JPEG: {e}"))?;
+    let (w, h, pixels) =
+        std::panic::catch_unwind(run).map_err(|_| "cannot decode: corrupt JPEG data".to_string())?.map_err(|e| format!("cannot decode JPEG: {e}"))?;
     RgbImage::from_raw(w as u32, h as u32, pixels).ok_or_else(|| "cannot decode JPEG: short pixel data".into())
 }
 

@@ -1,6 +1,6 @@
 //! Hand skeletons from images, as the paper makes them for datasets that ship only body
 //! skeletons: MediaPipe's palm detector and hand landmark model (converted to ONNX, run with
-//! tract-onnx), on patches around the body skeleton's wrists, with the paper's selection rules.
+//! ONNX Runtime or tract-onnx, cargo features `ort` and `tract`), on patches around the body skeleton's wrists, with the paper's selection rules.
 //!
 //! - [`palm`]: anchors, decoding, weighted NMS, letterbox removal;
 //! - [`roi`]: hand rectangles from palms, landmark projection, world landmark rotation;

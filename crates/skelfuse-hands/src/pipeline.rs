@@ -275,7 +275,12 @@ impl Pipeline {
 
     /// `f` on every item, results in order: where there are several and [`Pipeline::overlap`]
     /// is on, side by side (the first on the calling thread, the others a scoped thread each).
-    fn run_each<'scope, 'env, T: Copy + Send + 'scope, R: Send + 'scope>(&self, scope: &'scope std::thread::Scope<'scope, 'env>, items: &[T], f: impl Fn(&T) -> R + Send + Sync + Copy + 'scope) -> Vec<R> {
+    fn run_each<'scope, 'env, T: Copy + Send + 'scope, R: Send + 'scope>(
+        &self,
+        scope: &'scope std::thread::Scope<'scope, 'env>,
+        items: &[T],
+        f: impl Fn(&T) -> R + Send + Sync + Copy + 'scope,
+    ) -> Vec<R> {
         if items.len() < 2 || !self.overlap {
             return items.iter().map(f).collect();
         }

@@ -1,7 +1,9 @@
-//! The two MediaPipe models (converted to ONNX by `scripts/hand-models.sh`) on tract-onnx.
+//! The two MediaPipe models (converted to ONNX by `scripts/hand-models.sh`) on ONNX Runtime
+//! (cargo feature `ort`) or tract-onnx (pure Rust, cargo feature `tract`).
 
 use crate::error::{HandsError, Result};
 use std::path::{Path, PathBuf};
+#[cfg(feature = "tract")]
 use tract_onnx::prelude::*;
 
 /// `full` (MediaPipe's default, model_complexity 1) or `lite` (model_complexity 0).
@@ -32,7 +34,7 @@ pub fn default_dir() -> PathBuf {
 /// Which inference library runs the models.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Runtime {
-    /// tract-onnx (pure Rust, the default).
+    /// tract-onnx (pure Rust; cargo feature `tract`).
     Tract,
     /// ONNX Runtime, loaded from `$ORT_DYLIB_PATH` (cargo feature `ort`).
     Ort,
@@ -40,10 +42,15 @@ pub enum Runtime {
 
 /// One loaded network.
 enum Plan {
+    #[cfg(feature = "tract")]
     Tract(std::sync::Arc<TypedRunnableModel>),
     /// One session, or a pool of single-threaded ones for calls from several threads.
     #[cfg(feature = "ort")]
     Ort(SessionPool),
+    /// A build without a runtime has no plan to make (`load` refuses first).
+    #[cfg(not(any(feature = "tract", feature = "ort")))]
+    #[allow(dead_code)]
+    None(std::convert::Infallible),
 }
 
 /// ONNX Runtime sessions shared by threads: a call takes whichever session is free, and waits
@@ -146,13 +153,21 @@ fn load(path: &Path, shape: [usize; 4], runtime: Runtime, sessions: usize) -> Re
     if !path.exists() {
         return Err(HandsError::MissingModels { path: path.to_path_buf() });
     }
+    let _ = (shape, sessions);
     match runtime {
-        Runtime::Tract => {}
+        #[cfg(feature = "tract")]
+        Runtime::Tract => tract_plan(path, shape),
+        #[cfg(not(feature = "tract"))]
+        Runtime::Tract => Err(HandsError::TractNotBuilt),
         #[cfg(feature = "ort")]
-        Runtime::Ort => return ort_session(path, shape, sessions),
+        Runtime::Ort => ort_session(path, shape, sessions),
         #[cfg(not(feature = "ort"))]
-        Runtime::Ort => return Err(HandsError::OrtNotBuilt),
+        Runtime::Ort => Err(HandsError::OrtNotBuilt),
     }
+}
+
+#[cfg(feature = "tract")]
+fn tract_plan(path: &Path, shape: [usize; 4]) -> Result<Plan> {
     let bad = |e: TractError| HandsError::Model { path: path.to_path_buf(), msg: format!("{e:#}") };
     let plan = tract_onnx::onnx()
         .model_for_path(path)
@@ -168,12 +183,7 @@ fn load(path: &Path, shape: [usize; 4], runtime: Runtime, sessions: usize) -> Re
 
 impl Models {
     /// Loads `palm_detection_<variant>.onnx` and `hand_landmark_<variant>.onnx` from `dir`
-    /// on tract.
-    pub fn load(dir: &Path, variant: Variant) -> Result<Self> {
-        Self::load_with(dir, variant, Runtime::Tract)
-    }
-
-    /// [`Self::load`] on `runtime`.
+    /// on `runtime`.
     pub fn load_with(dir: &Path, variant: Variant, runtime: Runtime) -> Result<Self> {
         Self::load_pooled(dir, variant, runtime, 1)
     }
@@ -189,7 +199,7 @@ impl Models {
         // Outputs by shape: the two [1, 63] are landmarks then world, the two [1, 1] presence
         // then handedness, in the converted graph's output order (that of the TFLite model:
         // Identity, Identity_1, Identity_2, Identity_3 = landmarks, presence, handedness, world).
-        let out = m.run_landmark_raw(&vec![0.5; 224 * 224 * 3]).map_err(|e| HandsError::Model { path: lm_path.clone(), msg: e.to_string() })?;
+        let out = m.run_landmark_raw(&vec![0.5; 224 * 224 * 3]).map_err(|e| HandsError::Model { path: lm_path.clone(), msg: e })?;
         let sizes: Vec<usize> = out.iter().map(|t| t.len()).collect();
         let big: Vec<usize> = (0..sizes.len()).filter(|&i| sizes[i] == 63).collect();
         let small: Vec<usize> = (0..sizes.len()).filter(|&i| sizes[i] == 1).collect();
@@ -200,20 +210,31 @@ impl Models {
         Ok(m)
     }
 
-    fn run(plan: &Plan, input: &[f32], side: usize) -> TractResult<Vec<Vec<f32>>> {
+    /// The outputs of one run of `plan` on a `[1, side, side, 3]` input, flattened; an error is
+    /// the runtime's message.
+    fn run(plan: &Plan, input: &[f32], side: usize) -> std::result::Result<Vec<Vec<f32>>, String> {
         match plan {
+            #[cfg(feature = "tract")]
             Plan::Tract(plan) => {
-                let x: Tensor = tract_ndarray::Array4::from_shape_vec((1, side, side, 3), input.to_vec())?.into();
-                let out = plan.run(tvec!(x.into()))?;
-                out.iter().map(|t| Ok(t.to_plain_array_view::<f32>()?.iter().copied().collect())).collect()
+                let run = || -> TractResult<Vec<Vec<f32>>> {
+                    let x: Tensor = tract_ndarray::Array4::from_shape_vec((1, side, side, 3), input.to_vec())?.into();
+                    let out = plan.run(tvec!(x.into()))?;
+                    out.iter().map(|t| Ok(t.to_plain_array_view::<f32>()?.iter().copied().collect())).collect()
+                };
+                run().map_err(|e| format!("{e:#}"))
             }
             #[cfg(feature = "ort")]
             Plan::Ort(pool) => {
-                let x = ort::value::Tensor::from_array(([1usize, side, side, 3], input.to_vec())).map_err(|e| TractError::msg(e.to_string()))?;
+                let x = ort::value::Tensor::from_array(([1usize, side, side, 3], input.to_vec())).map_err(|e| e.to_string())?;
                 pool.with(|s| {
-                    let out = s.run(ort::inputs![x]).map_err(|e| TractError::msg(e.to_string()))?;
-                    out.iter().map(|(_, v)| Ok(v.try_extract_tensor::<f32>().map_err(|e| TractError::msg(e.to_string()))?.1.to_vec())).collect()
+                    let out = s.run(ort::inputs![x]).map_err(|e| e.to_string())?;
+                    out.iter().map(|(_, v)| Ok(v.try_extract_tensor::<f32>().map_err(|e| e.to_string())?.1.to_vec())).collect()
                 })
+            }
+            #[cfg(not(any(feature = "tract", feature = "ort")))]
+            Plan::None(never) => {
+                let _ = (input, side);
+                match *never {}
             }
         }
     }
@@ -221,7 +242,7 @@ impl Models {
     /// Runs the palm model on a `[192, 192, 3]` input in [0, 1]: `[2016 x 18]` regressors and
     /// `[2016]` score logits.
     pub fn palm(&self, input: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
-        let out = Self::run(&self.palm, input, 192).map_err(|e| HandsError::Inference(format!("palm model: {e:#}")))?;
+        let out = Self::run(&self.palm, input, 192).map_err(|e| HandsError::Inference(format!("palm model: {e}")))?;
         let mut reg = None;
         let mut scores = None;
         for o in out {
@@ -237,13 +258,13 @@ impl Models {
         }
     }
 
-    fn run_landmark_raw(&self, input: &[f32]) -> TractResult<Vec<Vec<f32>>> {
+    fn run_landmark_raw(&self, input: &[f32]) -> std::result::Result<Vec<Vec<f32>>, String> {
         Self::run(&self.landmark, input, 224)
     }
 
     /// Runs the landmark model on a `[224, 224, 3]` crop in [0, 1].
     pub fn landmark(&self, input: &[f32]) -> Result<LandmarkOutput> {
-        let out = self.run_landmark_raw(input).map_err(|e| HandsError::Inference(format!("landmark model: {e:#}")))?;
+        let out = self.run_landmark_raw(input).map_err(|e| HandsError::Inference(format!("landmark model: {e}")))?;
         let [l, p, h, w] = self.lm_outputs;
         Ok(LandmarkOutput { landmarks: out[l].clone(), presence: out[p][0], handedness: out[h][0], world: out[w].clone() })
     }

@@ -38,7 +38,8 @@ pub fn assign(candidates: Vec<Hand>, body: Option<&BodyWrists>, max_dist: f32) -
         out.sort_by_key(|h| h.side);
         return out;
     };
-    let wrists: Vec<(HandSide, [f32; 2])> = [(HandSide::Left, body.left), (HandSide::Right, body.right)].into_iter().filter_map(|(s, w)| w.map(|w| (s, w))).collect();
+    let wrists: Vec<(HandSide, [f32; 2])> =
+        [(HandSide::Left, body.left), (HandSide::Right, body.right)].into_iter().filter_map(|(s, w)| w.map(|w| (s, w))).collect();
     let mut pairs: Vec<(f32, usize, usize)> = Vec::new();
     for (i, h) in candidates.iter().enumerate() {
         for (k, (_, w)) in wrists.iter().enumerate() {
@@ -112,7 +113,12 @@ mod tests {
     fn hands_go_to_the_nearest_free_wrist_within_the_threshold() {
         let body = BodyWrists { left: Some([100.0, 100.0]), right: Some([300.0, 100.0]), ..Default::default() };
         // The model's sides are ignored where a body is given: position decides.
-        let c = vec![hand(HandSide::Left, [295.0, 100.0], 0.9), hand(HandSide::Left, [110.0, 100.0], 0.8), hand(HandSide::Right, [305.0, 100.0], 0.99), hand(HandSide::Right, [500.0, 500.0], 1.0)];
+        let c = vec![
+            hand(HandSide::Left, [295.0, 100.0], 0.9),
+            hand(HandSide::Left, [110.0, 100.0], 0.8),
+            hand(HandSide::Right, [305.0, 100.0], 0.99),
+            hand(HandSide::Right, [500.0, 500.0], 1.0),
+        ];
         let out = assign(c, Some(&body), 50.0);
         assert_eq!(out.len(), 2);
         assert_eq!((out[0].side, out[0].landmarks[0][0]), (HandSide::Left, 110.0));

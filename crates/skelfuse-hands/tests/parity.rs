@@ -26,11 +26,7 @@ fn setup() -> Option<(Pipeline, std::path::PathBuf)> {
 }
 
 fn setup_with(runtime: Runtime) -> Option<(Pipeline, std::path::PathBuf)> {
-    let dir = default_dir();
-    if !dir.join("palm_detection_full.onnx").exists() || !dir.join("photos/bus.png").exists() || !dir.join("photos/bus.jpg").exists() {
-        skelfuse_core::testing::skip(&format!("no hand models or photos in {} (run scripts/hand-models.sh)", dir.display()));
-        return None;
-    }
+    let dir = skelfuse_core::testing::files_in(default_dir(), &["palm_detection_full.onnx", "photos/bus.png", "photos/bus.jpg"], "run scripts/hand-models.sh")?;
     let models = Models::load_with(&dir, Variant::Full, runtime).unwrap();
     Some((Pipeline::new(models, Options::default()), dir.join("photos")))
 }
@@ -111,7 +107,9 @@ fn looking_ahead_changes_no_hand() {
 /// The window of `frame` (a golden_video.json entry) from its photo.
 fn window(images: &mut std::collections::BTreeMap<String, image::RgbImage>, photos: &std::path::Path, frame: &Value) -> image::RgbImage {
     let photo = frame["photo"].as_str().unwrap();
-    let img = images.entry(photo.to_string()).or_insert_with(|| image::ImageReader::open(photos.join(photo)).unwrap().with_guessed_format().unwrap().decode().unwrap().to_rgb8());
+    let img = images
+        .entry(photo.to_string())
+        .or_insert_with(|| image::ImageReader::open(photos.join(photo)).unwrap().with_guessed_format().unwrap().decode().unwrap().to_rgb8());
     let (x, y, size) = (frame["x"].as_u64().unwrap() as u32, frame["y"].as_u64().unwrap() as u32, frame["size"].as_u64().unwrap() as u32);
     image::imageops::crop_imm(img, x, y, size, size).to_image()
 }
@@ -217,6 +215,6 @@ fn compare(pipeline: &Pipeline, photos: &std::path::Path, golden: &str) {
 
 #[test]
 fn missing_models_say_how_to_get_them() {
-    let err = Models::load(std::path::Path::new("/nonexistent/skelfuse-models"), Variant::Lite).err().unwrap().to_string();
+    let err = Models::load_with(std::path::Path::new("/nonexistent/skelfuse-models"), Variant::Lite, Runtime::Tract).err().unwrap().to_string();
     assert!(err.contains("scripts/hand-models.sh") && err.contains("palm_detection_lite.onnx"), "{err}");
 }

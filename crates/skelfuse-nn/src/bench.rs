@@ -30,7 +30,19 @@ pub struct StepTiming {
 
 /// Times `steps` training steps of `arch` on random `[batch, channels, height, width]` input.
 #[allow(clippy::too_many_arguments)]
-pub fn train_steps(arch: Arch, device: Device, batch: i64, channels: i64, height: i64, width: i64, images: usize, steps: usize, adam: AdamImpl, precision: Precision, memory_format: MemoryFormat) -> Result<StepTiming> {
+pub fn train_steps(
+    arch: Arch,
+    device: Device,
+    batch: i64,
+    channels: i64,
+    height: i64,
+    width: i64,
+    images: usize,
+    steps: usize,
+    adam: AdamImpl,
+    precision: Precision,
+    memory_format: MemoryFormat,
+) -> Result<StepTiming> {
     tch::manual_seed(0);
     let mut model = Model::new(arch, channels, 10, images, device)?;
     model.set_compute(precision, memory_format)?;
@@ -185,7 +197,14 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// `encode`: clips/s of encoding the training split into tensors, one clip at a time on one
 /// thread (the dataset is loaded before timing). Median of `repeats` passes after a warm-up.
-pub fn encode_throughput(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<skelfuse_data::Selection>, repeats: usize) -> Result<PipelineTiming> {
+pub fn encode_throughput(
+    dir: &std::path::Path,
+    fusion: skelfuse_core::encode::Fusion,
+    size: usize,
+    range: skelfuse_core::encode::ValueRange,
+    select: Option<skelfuse_data::Selection>,
+    repeats: usize,
+) -> Result<PipelineTiming> {
     let ds = skelfuse_data::Dataset::open(dir)?;
     let enc = crate::encoder::encoder_for(&ds, fusion, size, range, select)?;
     let idx: Vec<usize> = (0..ds.len()).filter(|&i| ds.manifest.clips[i].split == "train").collect();
@@ -201,7 +220,18 @@ pub fn encode_throughput(dir: &std::path::Path, fusion: skelfuse_core::encode::F
         }
     }
     let med = median(times);
-    Ok(PipelineTiming { task: "encode".into(), fusion, size, select: enc.selection, threads: 1, clips: idx.len(), repeats, seconds_median: med, clips_per_s: idx.len() as f64 / med, later_epoch_s: None })
+    Ok(PipelineTiming {
+        task: "encode".into(),
+        fusion,
+        size,
+        select: enc.selection,
+        threads: 1,
+        clips: idx.len(),
+        repeats,
+        seconds_median: med,
+        clips_per_s: idx.len() as f64 / med,
+        later_epoch_s: None,
+    })
 }
 
 /// `input`: one training epoch's input pipeline with the model step left out, as `train` runs
@@ -209,7 +239,16 @@ pub fn encode_throughput(dir: &std::path::Path, fusion: skelfuse_core::encode::F
 /// from the streaming loader (encoded ahead on `threads` threads). Median of `repeats` passes;
 /// also a later epoch's input (reshuffle, the loader encodes again: the dataset stays open).
 #[allow(clippy::too_many_arguments)]
-pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion, size: usize, range: skelfuse_core::encode::ValueRange, select: Option<skelfuse_data::Selection>, batch: usize, threads: usize, repeats: usize) -> Result<PipelineTiming> {
+pub fn input_epoch(
+    dir: &std::path::Path,
+    fusion: skelfuse_core::encode::Fusion,
+    size: usize,
+    range: skelfuse_core::encode::ValueRange,
+    select: Option<skelfuse_data::Selection>,
+    batch: usize,
+    threads: usize,
+    repeats: usize,
+) -> Result<PipelineTiming> {
     use crate::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
@@ -225,10 +264,12 @@ pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion,
         let enc = crate::encoder::encoder_for(&ds, fusion, size, range, select)?;
         let mut order = split_clips(&ds, "train");
         order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(r as u64));
-        let pass = |order: &[usize]| for_each_batch(&ds, &enc, &batches_of(order, batch), loader, &mut |_, b| {
-            std::hint::black_box(b);
-            Ok(true)
-        });
+        let pass = |order: &[usize]| {
+            for_each_batch(&ds, &enc, &batches_of(order, batch), loader, &mut |_, b| {
+                std::hint::black_box(b);
+                Ok(true)
+            })
+        };
         pass(&order)?;
         times.push(t0.elapsed().as_secs_f64());
         order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(r as u64 + 1000));
@@ -239,5 +280,16 @@ pub fn input_epoch(dir: &std::path::Path, fusion: skelfuse_core::encode::Fusion,
         sel = Some(enc.selection);
     }
     let med = median(times);
-    Ok(PipelineTiming { task: "input".into(), fusion, size, select: sel.expect("at least one pass"), threads, clips, repeats: repeats.max(1), seconds_median: med, clips_per_s: clips as f64 / med, later_epoch_s: Some(median(later)) })
+    Ok(PipelineTiming {
+        task: "input".into(),
+        fusion,
+        size,
+        select: sel.expect("at least one pass"),
+        threads,
+        clips,
+        repeats: repeats.max(1),
+        seconds_median: med,
+        clips_per_s: clips as f64 / med,
+        later_epoch_s: Some(median(later)),
+    })
 }

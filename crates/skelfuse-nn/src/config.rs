@@ -5,10 +5,10 @@
 use crate::adam::AdamImpl;
 use crate::compute::{MemoryFormat, Precision};
 use crate::error::{NnError, Result};
+pub use crate::init::InitRule;
 use crate::model::Arch;
 use crate::schedule::OneCycle;
 use serde::{Deserialize, Serialize};
-pub use crate::init::InitRule;
 use skelfuse_core::encode::{Fusion, ValueRange};
 use skelfuse_data::Selection;
 use std::fmt;

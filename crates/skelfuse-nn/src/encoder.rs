@@ -5,8 +5,8 @@ use crate::config::TrainConfig;
 use crate::error::Result;
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::{encode, EncodeConfig, Fusion, ValueRange};
-use skelfuse_data::encoding::{image_channels, split_clips, ClipEncoder};
 use skelfuse_core::normalize::NormStats;
+use skelfuse_data::encoding::{image_channels, split_clips, ClipEncoder};
 use skelfuse_data::{Dataset, Selection, ViewInfo, ViewKey};
 use std::collections::BTreeMap;
 use tch::Tensor;
@@ -128,12 +128,6 @@ pub fn encoder_state(cfg: &TrainConfig, ds: &Dataset) -> Result<EncoderState> {
 pub fn encoder_for(ds: &Dataset, fusion: Fusion, size: usize, range: ValueRange, select: Option<Selection>) -> Result<EncoderState> {
     let ClipEncoder { selection, encode, stats } = ClipEncoder::new(ds, fusion, size, range, select)?;
     let channels = image_channels(&selection, fusion) as i64;
-    let views = ds
-        .manifest
-        .views
-        .iter()
-        .filter(|(k, _)| selection.reads(k))
-        .map(|(k, v)| (*k, *v))
-        .collect();
+    let views = ds.manifest.views.iter().filter(|(k, _)| selection.reads(k)).map(|(k, v)| (*k, *v)).collect();
     Ok(EncoderState { selection, encode, stats, classes: ds.manifest.classes.clone(), channels, views })
 }

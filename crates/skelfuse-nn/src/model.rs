@@ -114,7 +114,8 @@ impl Model {
                 if images != 1 {
                     return Err(NnError::Config(format!("{} takes one image; the multi-image fusions need swinv2_t", arch.name())));
                 }
-                let cfg = if arch == Arch::Resnet18 { ResNetConfig::resnet18(in_channels, num_classes) } else { ResNetConfig::resnet50(in_channels, num_classes) };
+                let cfg =
+                    if arch == Arch::Resnet18 { ResNetConfig::resnet18(in_channels, num_classes) } else { ResNetConfig::resnet50(in_channels, num_classes) };
                 let net = ResNet::new(&vs.root(), cfg);
                 if init == InitRule::Pytorch {
                     init::apply(&vs, Scheme::Torchvision)?;

@@ -193,7 +193,11 @@ impl Streamer {
             right_hand: right,
         };
         let clip = assemble(clip, self.enc.selection).map_err(|e| e.to_string())?;
-        Ok(Window { first_timestamp: self.ring.front().map(|f| f.timestamp).unwrap_or(0.0), last_timestamp: self.ring.back().map(|f| f.timestamp).unwrap_or(0.0), clip })
+        Ok(Window {
+            first_timestamp: self.ring.front().map(|f| f.timestamp).unwrap_or(0.0),
+            last_timestamp: self.ring.back().map(|f| f.timestamp).unwrap_or(0.0),
+            clip,
+        })
     }
 
     pub fn encoder(&self) -> &EncoderState {

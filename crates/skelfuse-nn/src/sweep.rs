@@ -131,7 +131,17 @@ pub fn collect(runs: &Path) -> Result<Vec<RunSummary>> {
         let input = rd.read_encoder()?.selection;
         let history = rd.read_history()?;
         let (model, fusion) = (cfg.model.arch, cfg.encoding.fusion);
-        out.push(RunSummary { setup: format!("{model} {fusion} {input}"), dir, model, fusion, input, max_lr: cfg.optim.schedule.max_lr, seed: cfg.seed, results, history });
+        out.push(RunSummary {
+            setup: format!("{model} {fusion} {input}"),
+            dir,
+            model,
+            fusion,
+            input,
+            max_lr: cfg.optim.schedule.max_lr,
+            seed: cfg.seed,
+            results,
+            history,
+        });
     }
     Ok(out)
 }
@@ -139,13 +149,10 @@ pub fn collect(runs: &Path) -> Result<Vec<RunSummary>> {
 /// The run of `runs` with the best test mAcc (ties: best top-1); `None` when none has test
 /// metrics.
 pub fn best_run<'a>(runs: &[&'a RunSummary]) -> Option<&'a RunSummary> {
-    runs.iter()
-        .copied()
-        .filter(|r| r.results.test.is_some())
-        .max_by(|a, b| {
-            let (ta, tb) = (a.results.test.as_ref().unwrap(), b.results.test.as_ref().unwrap());
-            ta.macc.total_cmp(&tb.macc).then(ta.top1.total_cmp(&tb.top1))
-        })
+    runs.iter().copied().filter(|r| r.results.test.is_some()).max_by(|a, b| {
+        let (ta, tb) = (a.results.test.as_ref().unwrap(), b.results.test.as_ref().unwrap());
+        ta.macc.total_cmp(&tb.macc).then(ta.top1.total_cmp(&tb.top1))
+    })
 }
 
 /// Runs grouped by setup, in setup order.
@@ -200,7 +207,15 @@ impl SetupRow {
     /// The row's cells under [`TABLE_HEADERS`], mAcc in percent with top-1 in parentheses.
     pub fn cells(&self) -> [String; 7] {
         let pct = |v: Option<f64>| v.map(|x| format!("{:.1}", 100.0 * x)).unwrap_or_else(|| "-".into());
-        [self.setup.clone(), format!("{} ({})", pct(self.best_macc), pct(self.best_top1)), pct(self.median_macc), pct(self.min_macc), pct(self.max_macc), self.runs.to_string(), self.diverged.to_string()]
+        [
+            self.setup.clone(),
+            format!("{} ({})", pct(self.best_macc), pct(self.best_top1)),
+            pct(self.median_macc),
+            pct(self.min_macc),
+            pct(self.max_macc),
+            self.runs.to_string(),
+            self.diverged.to_string(),
+        ]
     }
 }
 

@@ -74,7 +74,8 @@ mod tests {
     #[test]
     fn padding_gives_whole_windows_or_small_maps_at_every_stage() {
         let c = SwinConfig::tiny(3, 2, 1);
-        let cases = [(1, 32), (32, 32), (33, 64), (64, 64), (65, 128), (106, 128), (129, 256), (232, 256), (256, 256), (257, 512), (424, 512), (512, 512), (600, 768)];
+        let cases =
+            [(1, 32), (32, 32), (33, 64), (64, 64), (65, 128), (106, 128), (129, 256), (232, 256), (256, 256), (257, 512), (424, 512), (512, 512), (600, 768)];
         for (len, want) in cases {
             assert_eq!(c.padded_len(len), want, "{len}");
         }
@@ -86,10 +87,12 @@ mod tests {
                 assert!(cells % 8 == 0 || cells <= 8, "{len} -> {l}: stage {s} has {cells}");
             }
             // Smallest such length.
-            let smaller_ok = (len..l).filter(|m| m % 32 == 0).any(|m| (0..4).all(|s| {
-                let cells = m / 4 / (1 << s);
-                cells % 8 == 0 || cells <= 8
-            }));
+            let smaller_ok = (len..l).filter(|m| m % 32 == 0).any(|m| {
+                (0..4).all(|s| {
+                    let cells = m / 4 / (1 << s);
+                    cells % 8 == 0 || cells <= 8
+                })
+            });
             assert!(!smaller_ok, "{len} -> {l} is not the smallest");
         }
     }

@@ -147,7 +147,8 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
                 stopped_at = Some(m);
             }
         }
-        let batches: Vec<Vec<usize>> = (0..this_epoch).map(|step| order[step * bs..((step + 1) * bs).min(n)].iter().map(|&o| train_clips[o]).collect()).collect();
+        let batches: Vec<Vec<usize>> =
+            (0..this_epoch).map(|step| order[step * bs..((step + 1) * bs).min(n)].iter().map(|&o| train_clips[o]).collect()).collect();
         let mut loss_sum = 0.0;
         let mut lr = 0.0;
         let mut done = 0;

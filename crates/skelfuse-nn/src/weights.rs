@@ -70,7 +70,13 @@ pub fn adapt_in_channels(src: &Tensor, want: &[i64]) -> Option<Tensor> {
 
 /// Copies `weights` into `vs` by name, with the rules of the module docs and `adapter` for
 /// model-specific reshaping (e.g. a split patch embedding).
-pub fn load_into(vs: &VarStore, path: &Path, weights: BTreeMap<String, Tensor>, first_conv: &dyn Fn(&str) -> bool, adapter: Option<Adapter<'_>>) -> Result<LoadReport> {
+pub fn load_into(
+    vs: &VarStore,
+    path: &Path,
+    weights: BTreeMap<String, Tensor>,
+    first_conv: &dyn Fn(&str) -> bool,
+    adapter: Option<Adapter<'_>>,
+) -> Result<LoadReport> {
     let vars = vs.variables();
     let mut report = LoadReport::default();
     let mut missing: Vec<String> = Vec::new();

@@ -20,15 +20,8 @@ use tch::{Device, Kind, Tensor};
 fn references() -> Option<&'static Path> {
     static DIR: OnceLock<Option<PathBuf>> = OnceLock::new();
     DIR.get_or_init(|| {
-        let Some(py) = std::env::var_os("SKELFUSE_PYTHON") else {
-            skelfuse_core::testing::skip("init: SKELFUSE_PYTHON (a Python with torch, torchvision, timm) is not set; scripts/dev sets it");
-            return None;
-        };
-        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("init");
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/make_init_stats.py");
-        let out = std::process::Command::new(py).arg(&script).arg(&dir).output().expect("python runs");
-        assert!(out.status.success(), "make_init_stats.py failed:\n{}", String::from_utf8_lossy(&out.stderr));
-        Some(dir)
+        skelfuse_core::testing::run_reference_script(&script, &Path::new(env!("CARGO_TARGET_TMPDIR")).join("init"))
     })
     .as_deref()
 }
@@ -81,7 +74,10 @@ fn reference(model: &str) -> Option<(BTreeMap<String, Stats>, Vec<i64>)> {
     let seeds: Vec<i64> = serde_json::from_value(v["seeds"].clone()).unwrap();
     let m = v["models"][model].as_object().unwrap();
     let f = |e: &Value, k: &str| e[k].as_f64().unwrap();
-    let s = m.iter().map(|(k, e)| (k.clone(), Stats { n: f(e, "n"), mean: f(e, "mean"), std: f(e, "std"), kurtosis: f(e, "kurtosis"), outside: f(e, "outside") })).collect();
+    let s = m
+        .iter()
+        .map(|(k, e)| (k.clone(), Stats { n: f(e, "n"), mean: f(e, "mean"), std: f(e, "std"), kurtosis: f(e, "kurtosis"), outside: f(e, "outside") }))
+        .collect();
     Some((s, seeds))
 }
 

@@ -11,15 +11,8 @@ use tch::{Device, Tensor};
 fn references() -> Option<&'static Path> {
     static DIR: OnceLock<Option<PathBuf>> = OnceLock::new();
     DIR.get_or_init(|| {
-        let Some(py) = std::env::var_os("SKELFUSE_PYTHON") else {
-            skelfuse_core::testing::skip("parity: SKELFUSE_PYTHON (a Python with torch, torchvision, safetensors) is not set; scripts/dev sets it");
-            return None;
-        };
-        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("parity");
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/make_reference.py");
-        let out = std::process::Command::new(py).arg(&script).arg(&dir).output().expect("python runs");
-        assert!(out.status.success(), "make_reference.py failed:\n{}", String::from_utf8_lossy(&out.stderr));
-        Some(dir)
+        skelfuse_core::testing::run_reference_script(&script, &Path::new(env!("CARGO_TARGET_TMPDIR")).join("parity"))
     })
     .as_deref()
 }

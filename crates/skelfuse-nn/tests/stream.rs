@@ -6,9 +6,9 @@ use proptest::prelude::*;
 use skelfuse_core::synth::SynthConfig;
 use skelfuse_data::synth::synthetic_dataset;
 use skelfuse_data::Dataset;
-use skelfuse_nn::stream::{frame_line, Streamer};
 use skelfuse_nn::config::TrainConfig;
 use skelfuse_nn::encoder::encoder_state;
+use skelfuse_nn::stream::{frame_line, Streamer};
 use std::sync::OnceLock;
 
 fn dataset() -> &'static Dataset {

@@ -100,7 +100,16 @@ impl NativeDataset {
     /// Clips `clips` encoded into one float32 array [N, C, H, W] per image, on `threads`
     /// threads (0: one per core) with the GIL released.
     #[pyo3(signature = (clips, fusion, size, select, range, threads))]
-    fn encode_clips<'py>(&self, py: Python<'py>, clips: Vec<usize>, fusion: &str, size: usize, select: Option<&str>, range: &str, threads: usize) -> PyResult<Vec<Bound<'py, PyArray4<f32>>>> {
+    fn encode_clips<'py>(
+        &self,
+        py: Python<'py>,
+        clips: Vec<usize>,
+        fusion: &str,
+        size: usize,
+        select: Option<&str>,
+        range: &str,
+        threads: usize,
+    ) -> PyResult<Vec<Bound<'py, PyArray4<f32>>>> {
         for &i in &clips {
             self.check(i)?;
         }
@@ -243,7 +252,16 @@ impl NativeHands {
         let runtime: RuntimeChoice = runtime.parse().map_err(PyValueError::new_err)?;
         let dir = models.unwrap_or_else(default_dir);
         let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
-        let est = Estimator::load(&dir, variant, runtime, threads, Options { mirrored, ..Options::default() }, crop.unwrap_or(DEFAULT_CROP), max_dist.unwrap_or(DEFAULT_MAX_DIST)).map_err(hands_err)?;
+        let est = Estimator::load(
+            &dir,
+            variant,
+            runtime,
+            threads,
+            Options { mirrored, ..Options::default() },
+            crop.unwrap_or(DEFAULT_CROP),
+            max_dist.unwrap_or(DEFAULT_MAX_DIST),
+        )
+        .map_err(hands_err)?;
         Ok(Self { est })
     }
 
@@ -304,7 +322,9 @@ impl NativeHands {
                 });
                 let out = tracked(est, frames, wrists.as_deref(), fill)?;
                 match &wrists {
-                    Some(w) if w.len() != out.len() => Err(HandsError::Input { path: path.clone(), msg: format!("{} frames but {} body wrists", out.len(), w.len()) }),
+                    Some(w) if w.len() != out.len() => {
+                        Err(HandsError::Input { path: path.clone(), msg: format!("{} frames but {} body wrists", out.len(), w.len()) })
+                    }
                     _ if out.is_empty() => Err(HandsError::Image { path: path.clone(), msg: "no frames in the video".into() }),
                     _ => Ok(out),
                 }
@@ -315,7 +335,12 @@ impl NativeHands {
 }
 
 /// The tracked hands of `frames` (each with its name), frame t with `wrists[t]` where given.
-fn tracked(est: &Estimator, frames: impl Iterator<Item = Result<(image::RgbImage, String), HandsError>>, wrists: Option<&[Option<BodyWrists>]>, fill: bool) -> Result<Vec<FrameHands>, HandsError> {
+fn tracked(
+    est: &Estimator,
+    frames: impl Iterator<Item = Result<(image::RgbImage, String), HandsError>>,
+    wrists: Option<&[Option<BodyWrists>]>,
+    fill: bool,
+) -> Result<Vec<FrameHands>, HandsError> {
     let mut out = Vec::new();
     let wrists_at = |t: usize| wrists.and_then(|w| w.get(t)).and_then(Option::as_ref);
     est.track(frames, wrists_at, |t, img, name, hands| {

@@ -80,7 +80,7 @@ fn hint(err: &anyhow::Error) -> Option<&'static str> {
                 DataError::BadFiles(_) => return Some("pass --skip-bad to import the rest"),
                 DataError::SelectionWithoutHands(_) => return Some("pass a --select with hands (+hands2d or +hands3d), or a fusion without hands"),
                 DataError::SelectionUnavailable { .. } => return Some("pass one of the dataset's selections with --select"),
-                DataError::Format { msg, .. } if msg.contains("no built-in layout") => return Some("name the layout with --layout"),
+                DataError::UnnamedLayout { .. } => return Some("name the layout with --layout NAME or --layout FILE.toml"),
                 _ => {}
             }
         }
@@ -98,6 +98,7 @@ fn hint(err: &anyhow::Error) -> Option<&'static str> {
             match e {
                 HandsError::NoOrtLibrary => return Some("--runtime ort loads ONNX Runtime at run time: set ORT_DYLIB_PATH, or use --runtime tract"),
                 HandsError::OrtNotBuilt => return Some("this build leaves out ONNX Runtime (built with --no-default-features): rebuild with the default features or `--features ort` for --runtime ort, or use --runtime tract"),
+                HandsError::TractNotBuilt => return Some("this build leaves out tract (an optional feature): rebuild with `--features tract` for --runtime tract, or use --runtime ort"),
                 HandsError::MissingModels { .. } => return Some("--models DIR names another folder of the converted models"),
                 _ => {}
             }

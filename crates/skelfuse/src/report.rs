@@ -115,7 +115,18 @@ fn run_name(r: &RunSummary) -> String {
 
 /// File-name form of a setup: `resnet50 stacked-s8 body3d+hands2d` -> `resnet50_stacked-s8_body3d-hands2d`.
 pub fn slug(setup: &str) -> String {
-    setup.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '.' { c } else if c == ' ' { '_' } else { '-' }).collect()
+    setup
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '.' {
+                c
+            } else if c == ' ' {
+                '_'
+            } else {
+                '-'
+            }
+        })
+        .collect()
 }
 
 /// Quartiles by linear interpolation between order statistics (NumPy's default `percentile`).
@@ -261,7 +272,15 @@ fn curves_svg(setup: &str, runs: &[&RunSummary]) -> Result<String> {
             r.history.iter().map(|h| (h.epoch as i32, f(h))).filter(|(_, v)| v.is_finite() && *v <= cap).collect()
         };
         draw_lines(&panels[0], "training loss", epochs, 0.0..lmax, runs, &|r| series(r, &|h| h.train_loss, lmax), SeriesLabelPosition::UpperRight)?;
-        draw_lines(&panels[1], "validation mAcc (%)", epochs, 0.0..100.0, runs, &|r| series(r, &|h| 100.0 * h.val_macc, 100.0), SeriesLabelPosition::LowerRight)?;
+        draw_lines(
+            &panels[1],
+            "validation mAcc (%)",
+            epochs,
+            0.0..100.0,
+            runs,
+            &|r| series(r, &|h| 100.0 * h.val_macc, 100.0),
+            SeriesLabelPosition::LowerRight,
+        )?;
         root.present().map_err(pe)?;
     }
     Ok(svg)
@@ -276,12 +295,8 @@ fn draw_lines(
     points: &dyn Fn(&RunSummary) -> Vec<(i32, f64)>,
     legend: SeriesLabelPosition,
 ) -> Result<()> {
-    let mut chart = ChartBuilder::on(area)
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(56)
-        .build_cartesian_2d(1i32..(epochs as i32).max(2), y)
-        .map_err(pe)?;
+    let mut chart =
+        ChartBuilder::on(area).margin(10).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(1i32..(epochs as i32).max(2), y).map_err(pe)?;
     chart.configure_mesh().x_desc("epoch").y_desc(y_desc).label_style((FONT, 12)).x_labels(epochs.clamp(2, 12)).draw().map_err(pe)?;
     for (k, r) in runs.iter().enumerate() {
         let c = PALETTE[k % PALETTE.len()];
@@ -294,7 +309,14 @@ fn draw_lines(
             .label(format!("lr {} seed {}{diverged}", r.max_lr, r.seed))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
     }
-    chart.configure_series_labels().position(legend).background_style(WHITE.mix(0.85)).border_style(BLACK.mix(0.4)).label_font((FONT, 11)).draw().map_err(pe)?;
+    chart
+        .configure_series_labels()
+        .position(legend)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .label_font((FONT, 11))
+        .draw()
+        .map_err(pe)?;
     Ok(())
 }
 
@@ -302,7 +324,13 @@ fn confusion_svg(title: &str, m: &[Vec<u64>], classes: &[String]) -> Result<Stri
     let n = m.len();
     let name = |i: usize| classes.get(i).cloned().unwrap_or_else(|| i.to_string());
     let longest = (0..n).map(|i| name(i).chars().count()).max().unwrap_or(4) as u32;
-    let cell = if n <= 12 { 44 } else if n <= 30 { 26 } else { 14 };
+    let cell = if n <= 12 {
+        44
+    } else if n <= 30 {
+        26
+    } else {
+        14
+    };
     let label = 16 + 7 * longest.min(28);
     let side = cell * n as u32;
     let (w, h) = (side + label + 60, side + label + 70);
@@ -328,8 +356,12 @@ fn confusion_svg(title: &str, m: &[Vec<u64>], classes: &[String]) -> Result<Stri
                 if n <= 30 && count > 0 {
                     let text_color = if share > 0.5 { WHITE } else { BLACK };
                     let (px, py) = chart.backend_coord(&(j as f64 + 0.5, i as f64 + 0.5));
-                    root.draw(&Text::new(count.to_string(), (px, py), TextStyle::from((FONT, if n <= 12 { 13 } else { 10 }).into_font()).color(&text_color).pos(Pos::new(HPos::Center, VPos::Center))))
-                        .map_err(pe)?;
+                    root.draw(&Text::new(
+                        count.to_string(),
+                        (px, py),
+                        TextStyle::from((FONT, if n <= 12 { 13 } else { 10 }).into_font()).color(&text_color).pos(Pos::new(HPos::Center, VPos::Center)),
+                    ))
+                    .map_err(pe)?;
                 }
             }
         }
@@ -388,8 +420,12 @@ fn index_html(runs: &[RunSummary], source: &str, rows: &[SetupRow], sections: &[
          td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}td:first-child,th:first-child{text-align:left}\
          img{max-width:100%;border:1px solid #ddd;margin:4px 0}h2{margin-top:1.6em}</style></head>\n<body>\n",
     );
-    h += &format!("<h1>skelfuse report</h1>\n<p>{} runs from <code>{}</code>; test metrics of each run's best validation epoch.</p>\n", runs.len(), esc(source));
-    h += &format!("<h2>Best results per setup</h2>\n<table id=\"results\"><tr>{}</tr>\n", TABLE_HEADERS.iter().map(|c| format!("<th>{c}</th>")).collect::<String>());
+    h +=
+        &format!("<h1>skelfuse report</h1>\n<p>{} runs from <code>{}</code>; test metrics of each run's best validation epoch.</p>\n", runs.len(), esc(source));
+    h += &format!(
+        "<h2>Best results per setup</h2>\n<table id=\"results\"><tr>{}</tr>\n",
+        TABLE_HEADERS.iter().map(|c| format!("<th>{c}</th>")).collect::<String>()
+    );
     for r in rows {
         h += &format!("<tr>{}</tr>\n", r.cells().iter().map(|c| format!("<td>{}</td>", esc(c))).collect::<String>());
     }
@@ -432,7 +468,8 @@ mod tests {
 
     #[test]
     fn svg_renders_to_png() {
-        let svg = "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"20\" height=\"10\"><rect x=\"0\" y=\"0\" width=\"10\" height=\"10\" fill=\"#ff0000\"/></svg>";
+        let svg =
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"20\" height=\"10\"><rect x=\"0\" y=\"0\" width=\"10\" height=\"10\" fill=\"#ff0000\"/></svg>";
         let png = svg_to_png(svg).unwrap();
         let img = image::load_from_memory(&png).unwrap().to_rgba8();
         assert_eq!(img.dimensions(), (20, 10));

@@ -52,12 +52,7 @@ fn shapes(args: &[&str]) -> Vec<(u64, u64, u64)> {
     let mut full = vec!["encode", "--data", d(), "--clip", "#0", "--json"];
     full.extend_from_slice(args);
     let v: Value = serde_json::from_str(&ok(&full)).unwrap();
-    v["images"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|i| (i["channels"].as_u64().unwrap(), i["height"].as_u64().unwrap(), i["width"].as_u64().unwrap()))
-        .collect()
+    v["images"].as_array().unwrap().iter().map(|i| (i["channels"].as_u64().unwrap(), i["height"].as_u64().unwrap(), i["width"].as_u64().unwrap())).collect()
 }
 
 #[test]
@@ -84,7 +79,23 @@ fn encode_writes_one_png_per_image() {
         assert_eq!((img.width(), img.height()), (64, 64));
     }
     let single = out.join("stacked.png");
-    ok(&["encode", "--data", d(), "--clip", "#3", "--fusion", "stacked", "--scale", "2", "--size", "32", "--select", "body2d+hands2d", "--png", single.to_str().unwrap()]);
+    ok(&[
+        "encode",
+        "--data",
+        d(),
+        "--clip",
+        "#3",
+        "--fusion",
+        "stacked",
+        "--scale",
+        "2",
+        "--size",
+        "32",
+        "--select",
+        "body2d+hands2d",
+        "--png",
+        single.to_str().unwrap(),
+    ]);
     let img = image::open(&single).unwrap().to_rgb8();
     assert_eq!((img.width(), img.height()), (32, 32 + 84));
     assert!(img.pixels().all(|p| p[2] == 0), "a 2-channel image has a zero blue channel");
@@ -97,8 +108,20 @@ fn encode_saves_the_float_tensors_the_pngs_round() {
     let _ = std::fs::remove_dir_all(&out);
     let saved = out.join("clip.safetensors");
     let v: Value = serde_json::from_str(&ok(&[
-        "encode", "--data", d(), "--clip", "#5", "--fusion", "multi3", "--size", "48", "--json",
-        "--png", out.join("clip.png").to_str().unwrap(), "--save", saved.to_str().unwrap(),
+        "encode",
+        "--data",
+        d(),
+        "--clip",
+        "#5",
+        "--fusion",
+        "multi3",
+        "--size",
+        "48",
+        "--json",
+        "--png",
+        out.join("clip.png").to_str().unwrap(),
+        "--save",
+        saved.to_str().unwrap(),
     ]))
     .unwrap();
     assert_eq!(v["saved"], saved.to_str().unwrap());
@@ -187,7 +210,9 @@ fn import_msr_action3d_then_inspect_and_encode() {
     assert_eq!((v["clips"].as_u64(), v["classes"].as_array().unwrap().len(), v["persons"].as_array().unwrap().len()), (Some(566), 20, 10));
     let v: Value = serde_json::from_str(&ok(&["encode", "--data", out.to_str().unwrap(), "--clip", "a01_s01_e01", "--fusion", "body", "--json"])).unwrap();
     assert_eq!(v["images"][0]["channels"], 3);
-    assert!(fails(&["import", "--format", "msr-action3d", "--input", input.to_str().unwrap(), "--out", out.to_str().unwrap(), "--skip-bad"]).contains("--force"));
+    assert!(
+        fails(&["import", "--format", "msr-action3d", "--input", input.to_str().unwrap(), "--out", out.to_str().unwrap(), "--skip-bad"]).contains("--force")
+    );
 }
 
 #[test]
@@ -201,12 +226,7 @@ fn import_needs_its_format_options() {
 /// The converted hand models and the decoded test photos (scripts/hand-models.sh), or `None`
 /// with a message (a failure under CI).
 fn hand_models() -> Option<PathBuf> {
-    let dir = std::env::var_os("SKELFUSE_HAND_MODELS").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(std::env::var("HOME").unwrap()).join(".cache/skelfuse/hand-models"));
-    if dir.join("hand_landmark_full.onnx").exists() && dir.join("photos/zidane.png").exists() {
-        return Some(dir);
-    }
-    skelfuse_core::testing::skip(&format!("no hand models in {} (run scripts/hand-models.sh)", dir.display()));
-    None
+    skelfuse_core::testing::files_in(skelfuse_hands::runtime::default_dir(), &["hand_landmark_full.onnx", "photos/zidane.png"], "run scripts/hand-models.sh")
 }
 
 #[test]
@@ -244,7 +264,20 @@ fn hands_around_body_wrists_are_kept_filled_and_attach_to_clips() {
     let rec = d.join("hands");
     std::fs::create_dir_all(&rec).unwrap();
     let out = rec.join("p1.jsonl");
-    let msg = ok(&["hands", "--frames", frames.to_str().unwrap(), "--body", body_file.to_str().unwrap(), "--out", out.to_str().unwrap(), "--max-dist", "60", "--crop", "400", "--quiet"]);
+    let msg = ok(&[
+        "hands",
+        "--frames",
+        frames.to_str().unwrap(),
+        "--body",
+        body_file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--max-dist",
+        "60",
+        "--crop",
+        "400",
+        "--quiet",
+    ]);
     assert!(msg.contains("12 frames, 10 hands found, 2 filled"), "{msg}");
     let lines: Vec<Value> = std::fs::read_to_string(&out).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     for (t, l) in lines.iter().enumerate() {
@@ -261,7 +294,21 @@ fn hands_around_body_wrists_are_kept_filled_and_attach_to_clips() {
     // Tracked (video mode) instead: the same hands, lost at the gap and found again (how close
     // tracking stays to MediaPipe's is the hands crate's parity test).
     let tracked = d.join("tracked.jsonl");
-    let msg = ok(&["hands", "--frames", frames.to_str().unwrap(), "--body", body_file.to_str().unwrap(), "--out", tracked.to_str().unwrap(), "--max-dist", "60", "--crop", "400", "--tracking", "--quiet"]);
+    let msg = ok(&[
+        "hands",
+        "--frames",
+        frames.to_str().unwrap(),
+        "--body",
+        body_file.to_str().unwrap(),
+        "--out",
+        tracked.to_str().unwrap(),
+        "--max-dist",
+        "60",
+        "--crop",
+        "400",
+        "--tracking",
+        "--quiet",
+    ]);
     assert!(msg.contains("12 frames, 10 hands found, 2 filled"), "{msg}");
     let tl: Vec<Value> = std::fs::read_to_string(&tracked).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     for (t, l) in tl.iter().enumerate() {
@@ -273,12 +320,26 @@ fn hands_around_body_wrists_are_kept_filled_and_attach_to_clips() {
     let az = d.join("azure");
     std::fs::create_dir_all(&az).unwrap();
     let recording: Vec<Value> = (0..12)
-        .map(|t| json!({"frame_id": t, "bodies": [{"body_id": 1, "joint_positions": (0..32).map(|j| [j as f64 * 10.0, t as f64, 2000.0]).collect::<Vec<_>>()}]}))
+        .map(
+            |t| json!({"frame_id": t, "bodies": [{"body_id": 1, "joint_positions": (0..32).map(|j| [j as f64 * 10.0, t as f64, 2000.0]).collect::<Vec<_>>()}]}),
+        )
         .collect();
     std::fs::write(az.join("p1.json"), json!({"frames": recording}).to_string()).unwrap();
     std::fs::write(d.join("clips.csv"), "p1,0,6,screw,A\np1,6,6,hold,B\np1,2,6,screw,C\n").unwrap();
     let data = d.join("data");
-    ok(&["import", "--format", "azure-kinect-json", "--input", az.to_str().unwrap(), "--clip-list", d.join("clips.csv").to_str().unwrap(), "--hands", rec.to_str().unwrap(), "--out", data.to_str().unwrap()]);
+    ok(&[
+        "import",
+        "--format",
+        "azure-kinect-json",
+        "--input",
+        az.to_str().unwrap(),
+        "--clip-list",
+        d.join("clips.csv").to_str().unwrap(),
+        "--hands",
+        rec.to_str().unwrap(),
+        "--out",
+        data.to_str().unwrap(),
+    ]);
     let inspect = ok(&["inspect", data.to_str().unwrap()]);
     assert!(inspect.contains("left_hand_2d") && inspect.contains("left_hand_3d"), "{inspect}");
 
@@ -286,9 +347,28 @@ fn hands_around_body_wrists_are_kept_filled_and_attach_to_clips() {
     let has_ffmpeg = std::process::Command::new("ffmpeg").arg("-version").output().is_ok_and(|o| o.status.success());
     if has_ffmpeg {
         let video = d.join("frames.mp4");
-        let st = std::process::Command::new("ffmpeg").args(["-loglevel", "error", "-y", "-framerate", "10", "-i"]).arg(frames.join("frame_%03d.png")).args(["-c:v", "libx264", "-pix_fmt", "yuv420p"]).arg(&video).status().unwrap();
+        let st = std::process::Command::new("ffmpeg")
+            .args(["-loglevel", "error", "-y", "-framerate", "10", "-i"])
+            .arg(frames.join("frame_%03d.png"))
+            .args(["-c:v", "libx264", "-pix_fmt", "yuv420p"])
+            .arg(&video)
+            .status()
+            .unwrap();
         assert!(st.success());
-        let msg = ok(&["hands", "--frames", video.to_str().unwrap(), "--body", body_file.to_str().unwrap(), "--out", d.join("video.jsonl").to_str().unwrap(), "--max-dist", "60", "--crop", "400", "--quiet"]);
+        let msg = ok(&[
+            "hands",
+            "--frames",
+            video.to_str().unwrap(),
+            "--body",
+            body_file.to_str().unwrap(),
+            "--out",
+            d.join("video.jsonl").to_str().unwrap(),
+            "--max-dist",
+            "60",
+            "--crop",
+            "400",
+            "--quiet",
+        ]);
         assert!(msg.contains("12 frames, 10 hands found, 2 filled"), "{msg}");
     } else {
         skelfuse_core::testing::skip("the video case: no ffmpeg (apt-get install ffmpeg)");
@@ -346,7 +426,8 @@ fn hands_over_many_recordings_resume_skip_bad_ones_and_fan_out_to_slurm() {
     std::fs::write(d.join("list.txt"), "# recordings\nvideos/a\nvideos/b\n").unwrap();
     let out2 = d.join("out2");
     let list = d.join("list.txt");
-    let mut child = common::bin().args(["hands", "--videos", list.to_str().unwrap(), "--out", out2.to_str().unwrap(), "--threads", "1", "--quiet"]).spawn().unwrap();
+    let mut child =
+        common::bin().args(["hands", "--videos", list.to_str().unwrap(), "--out", out2.to_str().unwrap(), "--threads", "1", "--quiet"]).spawn().unwrap();
     let t0 = std::time::Instant::now();
     while !out2.join("a.jsonl").exists() && t0.elapsed().as_secs() < 120 {
         std::thread::sleep(std::time::Duration::from_millis(20));
@@ -407,7 +488,16 @@ fn hands_over_many_recordings_resume_skip_bad_ones_and_fan_out_to_slurm() {
     ok(&["hands", "--videos", list.to_str().unwrap(), "--out", out3.to_str().unwrap(), "--only", "1", "--quiet"]);
     assert!(!out3.join("a.jsonl").exists() && out3.join("b.jsonl").exists());
     let script = d.join("hands.sbatch");
-    let msg = ok(&["hands", "--videos", list.to_str().unwrap(), "--out", out3.to_str().unwrap(), "--emit-slurm", script.to_str().unwrap(), "--sbatch=--time=01:00:00"]);
+    let msg = ok(&[
+        "hands",
+        "--videos",
+        list.to_str().unwrap(),
+        "--out",
+        out3.to_str().unwrap(),
+        "--emit-slurm",
+        script.to_str().unwrap(),
+        "--sbatch=--time=01:00:00",
+    ]);
     assert!(msg.contains("2 array tasks"), "{msg}");
     let text = std::fs::read_to_string(&script).unwrap();
     assert!(text.contains("--array=0-1") && text.contains("--only \"$SLURM_ARRAY_TASK_ID\"") && text.contains("#SBATCH --time=01:00:00"), "{text}");
@@ -504,7 +594,8 @@ fn a_closed_stdout_ends_skelfuse_quietly() {
 fn a_closed_stderr_or_a_closed_descriptor_does_not_panic() {
     use std::os::unix::process::ExitStatusExt;
     // An error message written into a pipe nobody reads: ended by SIGPIPE, not a panic (101).
-    let mut child = common::bin().args(["inspect", "/nonexistent/dataset"]).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let mut child =
+        common::bin().args(["inspect", "/nonexistent/dataset"]).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
     drop(child.stderr.take());
     let status = child.wait().unwrap();
     assert_ne!(status.code(), Some(101), "{status:?}");
@@ -542,7 +633,8 @@ fn invalid_parameter_values_are_refused_at_parse_time_with_the_valid_ones() {
     let (code, err) = refused(&["bench-step", "--arch", "resnet18", "--device", "tpu"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("cuda") && err.contains("auto"), "{err}");
-    let (code, err) = refused(&["import", "--format", "openpose", "--input", "/tmp", "--out", "/tmp/never", "--clip-list", "x.csv", "--image-size", "1920by1080"]);
+    let (code, err) =
+        refused(&["import", "--format", "openpose", "--input", "/tmp", "--out", "/tmp/never", "--clip-list", "x.csv", "--image-size", "1920by1080"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("WIDTHxHEIGHT"), "{err}");
     let help = ok(&["encode", "--help"]);
@@ -551,7 +643,8 @@ fn invalid_parameter_values_are_refused_at_parse_time_with_the_valid_ones() {
 
 #[test]
 fn one_fusion_spelling_works_wherever_a_fusion_is_named() {
-    let json = |args: &[&str]| -> Value { serde_json::from_str(&ok(&[&["encode", "--data", d(), "--clip", "#0", "--size", "64", "--json"], args].concat())).unwrap() };
+    let json =
+        |args: &[&str]| -> Value { serde_json::from_str(&ok(&[&["encode", "--data", d(), "--clip", "#0", "--size", "64", "--json"], args].concat())).unwrap() };
     let a = json(&["--fusion", "stacked-s4"]);
     assert_eq!(a["fusion"], "stacked-s4");
     assert_eq!(a["images"][0]["height"], 64 + 42 * 4);
@@ -560,7 +653,9 @@ fn one_fusion_spelling_works_wherever_a_fusion_is_named() {
     // The demo config names it so, and a sweep grid too.
     let cfg = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml")).unwrap();
     assert!(cfg.contains("fusion = \"stacked-s4\"") && !cfg.contains("scale ="), "{cfg}");
-    let t: Value = serde_json::from_str(&ok(&["bench-stream", "--arch", "resnet18", "--size", "32", "--fusion", "stacked-s2", "--window", "8", "--windows", "1"])).unwrap();
+    let t: Value =
+        serde_json::from_str(&ok(&["bench-stream", "--arch", "resnet18", "--size", "32", "--fusion", "stacked-s2", "--window", "8", "--windows", "1"]))
+            .unwrap();
     assert_eq!((t["fusion"].as_str(), t["arch"].as_str()), (Some("stacked-s2"), Some("resnet18")));
 }
 
@@ -626,11 +721,32 @@ fn classes_order_the_labels_of_every_format() {
     let list = dir.join("classes.txt");
     std::fs::write(&list, names.join("\n")).unwrap();
     let second = dir.join("second");
-    ok(&["import", "--format", "msr-action3d", "--input", input.to_str().unwrap(), "--out", second.to_str().unwrap(), "--skip-bad", "--classes", list.to_str().unwrap()]);
+    ok(&[
+        "import",
+        "--format",
+        "msr-action3d",
+        "--input",
+        input.to_str().unwrap(),
+        "--out",
+        second.to_str().unwrap(),
+        "--skip-bad",
+        "--classes",
+        list.to_str().unwrap(),
+    ]);
     let v: Value = serde_json::from_str(&ok(&["inspect", second.to_str().unwrap(), "--json"])).unwrap();
     assert_eq!(v["classes"], json!(names));
     // A label missing from the list is an error naming it.
     std::fs::write(&list, names[1..].join("\n")).unwrap();
-    let err = fails(&["import", "msr-action3d", "--input", input.to_str().unwrap(), "--out", dir.join("third").to_str().unwrap(), "--skip-bad", "--classes", list.to_str().unwrap()]);
+    let err = fails(&[
+        "import",
+        "msr-action3d",
+        "--input",
+        input.to_str().unwrap(),
+        "--out",
+        dir.join("third").to_str().unwrap(),
+        "--skip-bad",
+        "--classes",
+        list.to_str().unwrap(),
+    ]);
     assert!(err.contains(&names[0]) && err.contains("class list"), "{err}");
 }

@@ -47,11 +47,7 @@ fn layout_toml() -> String {
 
 /// A deterministic pseudo-random value in [-1, 1).
 fn noise(k: u64) -> f64 {
-    let mut x = k.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03;
-    x ^= x >> 31;
-    x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x ^= x >> 29;
-    (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    skelfuse_core::testing::noise(0xD1B5_4A32_D192_ED03, k)
 }
 
 const CLASSES: [&str; 3] = ["reach", "screw", "lift"];
@@ -63,16 +59,35 @@ fn pose(p: usize, class: Option<usize>, s: f64, k: u64) -> Vec<[f64; 3]> {
         .iter()
         .enumerate()
         .map(|(j, _)| {
-            let side = if j >= 11 && j <= 17 { 1.0 } else if (4..=10).contains(&j) { -1.0 } else { 0.0 };
-            let up = [0.0, 150.0, 300.0, 450.0, 420.0, 420.0, 150.0, -50.0, -120.0, -180.0, -80.0, 420.0, 420.0, 150.0, -50.0, -120.0, -180.0, -80.0, 600.0, 650.0, 630.0, 650.0, 630.0][j];
-            let x = side * [0.0, 0.0, 0.0, 0.0, 60.0, 180.0, 220.0, 240.0, 250.0, 260.0, 230.0, 60.0, 180.0, 220.0, 240.0, 250.0, 260.0, 230.0, 0.0, 30.0, 70.0, 30.0, 70.0][j];
+            let side = if j >= 11 && j <= 17 {
+                1.0
+            } else if (4..=10).contains(&j) {
+                -1.0
+            } else {
+                0.0
+            };
+            let up = [
+                0.0, 150.0, 300.0, 450.0, 420.0, 420.0, 150.0, -50.0, -120.0, -180.0, -80.0, 420.0, 420.0, 150.0, -50.0, -120.0, -180.0, -80.0, 600.0, 650.0,
+                630.0, 650.0, 630.0,
+            ][j];
+            let x = side
+                * [
+                    0.0, 0.0, 0.0, 0.0, 60.0, 180.0, 220.0, 240.0, 250.0, 260.0, 230.0, 60.0, 180.0, 220.0, 240.0, 250.0, 260.0, 230.0, 0.0, 30.0, 70.0, 30.0,
+                    70.0,
+                ][j];
             [x, -up * height, 2200.0]
         })
         .collect();
     let tau = std::f64::consts::TAU;
     // The action moves the right forearm (13..=17) or both arms.
     for j in 0..JOINTS.len() {
-        let arm = if (13..=17).contains(&j) { 1.0 } else if j == 12 { 0.3 } else { 0.0 };
+        let arm = if (13..=17).contains(&j) {
+            1.0
+        } else if j == 12 {
+            0.3
+        } else {
+            0.0
+        };
         let d = match class {
             Some(0) => [0.0, -150.0 * s, -450.0 * s],
             Some(1) => [80.0 * (tau * 3.0 * s).cos(), 80.0 * (tau * 3.0 * s).sin(), -200.0],
@@ -221,7 +236,10 @@ fn a_bad_layout_file_or_array_stops_the_import_before_anything_is_written() {
     assert!(!out.exists());
     // A layout of the wrong joint count: the array's file and shape are named.
     let err = fails(&["import", "arrays", "--input", i, "--out", o, "--layout", "ntu_25", "--array-axes", "cj,t", "--unit", "mm"]);
-    assert!(err.contains("worker0_take1.npy") && err.contains("69 rows is not a multiple of layout ntu_25's 25 joints") && err.contains("nothing was written"), "{err}");
+    assert!(
+        err.contains("worker0_take1.npy") && err.contains("69 rows is not a multiple of layout ntu_25's 25 joints") && err.contains("nothing was written"),
+        "{err}"
+    );
     assert!(!out.exists());
     let err = fails(&["import", "arrays", "--input", i, "--out", o, "--layout", "ntu_25", "--unit", "px"]);
     assert!(err.contains("--image-size"), "{err}");

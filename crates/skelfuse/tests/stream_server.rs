@@ -28,7 +28,11 @@ fn make_run() -> (PathBuf, PathBuf) {
     ok(&["synth", "--out", data.to_str().unwrap(), "--persons", "4", "--clips-per-class", "2", "--seed", "5"]);
     let cfg = d.join("tiny.toml");
     let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml")).unwrap();
-    let text = text.replace("fusion = \"stacked-s4\"", "fusion = \"body\"").replace("size = 64", "size = 32").replace("epochs = 24", "epochs = 1").replace("device = \"auto\"", "device = \"cpu\"");
+    let text = text
+        .replace("fusion = \"stacked-s4\"", "fusion = \"body\"")
+        .replace("size = 64", "size = 32")
+        .replace("epochs = 24", "epochs = 1")
+        .replace("device = \"auto\"", "device = \"cpu\"");
     std::fs::write(&cfg, text).unwrap();
     let run = d.join("run");
     let _ = std::fs::remove_dir_all(&run);
@@ -85,12 +89,32 @@ fn stuck_slow_hostile_and_unauthorized_clients_leave_the_others_their_prediction
     let (data, run) = setup();
     let (d, r) = (data.to_str().unwrap(), run.to_str().unwrap());
     let clips = ["#1", "#6"];
-    let lines: Vec<Vec<String>> = clips.iter().map(|c| ok(&["replay", "--data", d, "--clip", c, "--run", r, "--fps", "0"]).lines().map(String::from).collect()).collect();
+    let lines: Vec<Vec<String>> =
+        clips.iter().map(|c| ok(&["replay", "--data", d, "--clip", c, "--run", r, "--fps", "0"]).lines().map(String::from).collect()).collect();
     let token_file = scratch().join("token");
     std::fs::write(&token_file, "s3cret-cell-7\n").unwrap();
     let addr = format!("127.0.0.1:{}", free_port());
     let child = bin()
-        .args(["stream", "--run", r, "--window", "12", "--stride", "4", "--no-drop", "--listen", &addr, "--token-file", token_file.to_str().unwrap(), "--max-clients", "6", "--idle-timeout", "3", "--max-line-bytes", "65536"])
+        .args([
+            "stream",
+            "--run",
+            r,
+            "--window",
+            "12",
+            "--stride",
+            "4",
+            "--no-drop",
+            "--listen",
+            &addr,
+            "--token-file",
+            token_file.to_str().unwrap(),
+            "--max-clients",
+            "6",
+            "--idle-timeout",
+            "3",
+            "--max-line-bytes",
+            "65536",
+        ])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -170,7 +194,8 @@ fn stuck_slow_hostile_and_unauthorized_clients_leave_the_others_their_prediction
     for (preds, clip) in [(&pa, clips[0]), (&pb, clips[1])] {
         for (k, p) in preds.iter().enumerate().step_by(3) {
             let start = (k * 4).to_string();
-            let offline: Value = serde_json::from_str(&ok(&["predict", "--run", r, "--data", d, "--clip", clip, "--start", &start, "--frames", "12", "--json"])).unwrap();
+            let offline: Value =
+                serde_json::from_str(&ok(&["predict", "--run", r, "--data", d, "--clip", clip, "--start", &start, "--frames", "12", "--json"])).unwrap();
             assert_eq!(p["top"][0]["class"], offline["top"][0]["class"], "{clip} window {k}");
             let (x, y) = (p["top"][0]["probability"].as_f64().unwrap(), offline["top"][0]["probability"].as_f64().unwrap());
             assert!((x - y).abs() < 1e-6, "{clip} window {k}: {x} vs {y}");
@@ -188,7 +213,14 @@ fn capacity_and_access_are_enforced() {
     let (_, run) = setup();
     let r = run.to_str().unwrap();
     let addr = format!("127.0.0.1:{}", free_port());
-    let _server = Server(bin().args(["stream", "--run", r, "--listen", &addr, "--max-clients", "1"]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap());
+    let _server = Server(
+        bin()
+            .args(["stream", "--run", r, "--listen", &addr, "--max-clients", "1"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
     let _first = connect(&addr);
     std::thread::sleep(Duration::from_millis(300));
     let second = connect(&addr);

@@ -57,7 +57,9 @@ fn a_small_run_learns_and_eval_reproduces_its_test_metrics() {
     assert_eq!(e["macc"], r["test"]["macc"]);
     assert_eq!(e["top1"], r["test"]["top1"]);
     assert_eq!(e["confusion"], r["test"]["confusion"]);
-    let p: Value = serde_json::from_str(&ok(&["predict", "--run", out.to_str().unwrap(), "--data", data.to_str().unwrap(), "--clip", "#0", "--top", "2", "--json"])).unwrap();
+    let p: Value =
+        serde_json::from_str(&ok(&["predict", "--run", out.to_str().unwrap(), "--data", data.to_str().unwrap(), "--clip", "#0", "--top", "2", "--json"]))
+            .unwrap();
     let top = p["top"].as_array().unwrap();
     assert_eq!(top.len(), 2);
     assert!(top[0]["probability"].as_f64().unwrap() >= top[1]["probability"].as_f64().unwrap());
@@ -71,7 +73,8 @@ fn max_steps_stops_early_then_validates_tests_and_records_it() {
     let (data, cfg) = setup();
     let out = scratch().join("run-max-steps");
     let _ = std::fs::remove_dir_all(&out);
-    let msg = ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--max-steps", "3", "--quiet"]);
+    let msg =
+        ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--max-steps", "3", "--quiet"]);
     assert!(msg.contains("stopped after 3 steps"), "{msg}");
     let r = results(&out);
     assert_eq!((r["status"].as_str(), r["max_steps"].as_u64(), r["epochs_done"].as_u64()), (Some("ok"), Some(3), Some(1)));
@@ -88,7 +91,11 @@ fn max_steps_stops_early_then_validates_tests_and_records_it() {
 }
 
 fn epoch_losses(run: &Path) -> Vec<f64> {
-    std::fs::read_to_string(run.join("metrics.jsonl")).unwrap().lines().map(|l| serde_json::from_str::<Value>(l).unwrap()["train_loss"].as_f64().unwrap()).collect()
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap()["train_loss"].as_f64().unwrap())
+        .collect()
 }
 
 #[test]
@@ -99,7 +106,8 @@ fn channels_last_and_bf16_train_as_float32_does() {
         let _ = std::fs::remove_dir_all(&out);
         // One step: its loss is the forward pass of the initial weights on the first batch
         // (later steps diverge chaotically between any two layouts, in PyTorch too).
-        let mut args = vec!["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--max-steps", "1", "--quiet"];
+        let mut args =
+            vec!["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--max-steps", "1", "--quiet"];
         args.extend_from_slice(extra);
         (out.clone(), run(&args))
     };
@@ -155,12 +163,27 @@ fn a_run_killed_with_sigkill_resumes_to_the_same_results() {
     for d in [&whole, &cut] {
         let _ = std::fs::remove_dir_all(d);
     }
-    let args = |out: &Path| vec!["train".to_string(), "--config".into(), cfg.display().to_string(), "--data".into(), data.display().to_string(), "--out".into(), out.display().to_string(), "--quiet".into()];
+    let args = |out: &Path| {
+        vec![
+            "train".to_string(),
+            "--config".into(),
+            cfg.display().to_string(),
+            "--data".into(),
+            data.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+            "--quiet".into(),
+        ]
+    };
     ok(&args(&whole).iter().map(String::as_str).collect::<Vec<_>>());
     let mut child = bin().args(args(&cut)).spawn().unwrap();
     let t0 = Instant::now();
     loop {
-        let done = std::fs::read_to_string(cut.join("state.json")).ok().and_then(|s| serde_json::from_str::<Value>(&s).ok()).and_then(|v| v["epochs_done"].as_u64()).unwrap_or(0);
+        let done = std::fs::read_to_string(cut.join("state.json"))
+            .ok()
+            .and_then(|s| serde_json::from_str::<Value>(&s).ok())
+            .and_then(|v| v["epochs_done"].as_u64())
+            .unwrap_or(0);
         if done >= 1 {
             break;
         }
@@ -198,7 +221,13 @@ fn replay_into_stream_agrees_with_predict_and_survives_bad_lines_and_clients() {
             input.push('\n');
         }
     }
-    let mut child = bin().args(["stream", "--run", r, "--window", "12", "--stride", "4", "--no-drop"]).stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let mut child = bin()
+        .args(["stream", "--run", r, "--window", "12", "--stride", "4", "--no-drop"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     child.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success());
@@ -208,7 +237,8 @@ fn replay_into_stream_agrees_with_predict_and_survives_bad_lines_and_clients() {
     assert_eq!(preds.len(), (lines.len() - 12) / 4 + 1);
     for (k, p) in preds.iter().enumerate().take(3) {
         let start = (k * 4).to_string();
-        let offline: Value = serde_json::from_str(&ok(&["predict", "--run", r, "--data", d, "--clip", "#2", "--start", &start, "--frames", "12", "--json"])).unwrap();
+        let offline: Value =
+            serde_json::from_str(&ok(&["predict", "--run", r, "--data", d, "--clip", "#2", "--start", &start, "--frames", "12", "--json"])).unwrap();
         assert_eq!(p["top"][0]["class"], offline["top"][0]["class"], "window {k}");
         let (a, b) = (p["top"][0]["probability"].as_f64().unwrap(), offline["top"][0]["probability"].as_f64().unwrap());
         assert!((a - b).abs() < 1e-6, "window {k}: {a} vs {b}");
@@ -217,7 +247,12 @@ fn replay_into_stream_agrees_with_predict_and_survives_bad_lines_and_clients() {
     // TCP: a client that leaves early does not stop the server; the next one is served.
     let port = 20000 + (std::process::id() % 20000) as u16;
     let addr = format!("127.0.0.1:{port}");
-    let mut server = bin().args(["stream", "--run", r, "--window", "12", "--stride", "4", "--no-drop", "--listen", &addr]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut server = bin()
+        .args(["stream", "--run", r, "--window", "12", "--stride", "4", "--no-drop", "--listen", &addr])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     let connect = || {
         let t0 = Instant::now();
         loop {
@@ -287,7 +322,13 @@ fn a_sweep_runs_its_grid_records_divergence_resumes_and_reports() {
     }
     // Plots: SVG and PNG of the box plot, and learning curves and confusion of each setup.
     let mut images = Vec::new();
-    for stem in ["boxplot", "curves-resnet18_body_body3d", "curves-resnet18_stacked-s1_body3d-hands3d", "confusion-resnet18_body_body3d", "confusion-resnet18_stacked-s1_body3d-hands3d"] {
+    for stem in [
+        "boxplot",
+        "curves-resnet18_body_body3d",
+        "curves-resnet18_stacked-s1_body3d-hands3d",
+        "confusion-resnet18_body_body3d",
+        "confusion-resnet18_stacked-s1_body3d-hands3d",
+    ] {
         let svg = std::fs::read_to_string(rep.join(format!("{stem}.svg"))).unwrap_or_else(|e| panic!("{stem}.svg: {e}"));
         assert!(svg.starts_with("<svg") && svg.contains("</svg>"), "{stem}.svg");
         let png = image::open(rep.join(format!("{stem}.png"))).unwrap_or_else(|e| panic!("{stem}.png: {e}")).to_rgb8();
@@ -308,7 +349,18 @@ fn a_sweep_runs_its_grid_records_divergence_resumes_and_reports() {
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("has 4 runs"));
     // The Slurm script: one array task per run, then a report job after all of them.
     let script = d.join("sweep.sbatch");
-    ok(&["sweep", "--config", sweep.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--emit-slurm", script.to_str().unwrap(), "--sbatch=--gres=gpu:1"]);
+    ok(&[
+        "sweep",
+        "--config",
+        sweep.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--emit-slurm",
+        script.to_str().unwrap(),
+        "--sbatch=--gres=gpu:1",
+    ]);
     let text = std::fs::read_to_string(&script).unwrap();
     for want in ["#SBATCH --gres=gpu:1", "--array=0-3", "--dependency=afterany:", "--only \"$SLURM_ARRAY_TASK_ID\"", "report --runs"] {
         assert!(text.contains(want), "emitted script lacks {want}:\n{text}");

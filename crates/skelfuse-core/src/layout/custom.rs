@@ -117,10 +117,7 @@ impl LayoutDef {
         for (i, p) in self.parents.iter().enumerate() {
             if p.is_empty() {
                 if let Some(r) = root {
-                    return Err(format!(
-                        "parents[{i}]: {:?} has no parent, nor has {:?}; a layout has one root",
-                        self.joints[i], self.joints[r]
-                    ));
+                    return Err(format!("parents[{i}]: {:?} has no parent, nor has {:?}; a layout has one root", self.joints[i], self.joints[r]));
                 }
                 root = Some(i);
                 parents.push(None);

@@ -243,7 +243,11 @@ pub fn frames_of(path: &Path, a: &Array, axes: Axes, joints: usize, layout: Layo
 pub fn sequence_of(path: &Path, layout: LayoutId, space: CoordSpace, t: usize, c: usize, values: &[f64]) -> Result<Sequence> {
     let dims = space.dims();
     if c != dims && c != dims + 1 {
-        return Err(parse_error(path, "shape", format!("{c} values per joint; the unit gives {dims}D coordinates, so expected {dims} (or {} with a confidence)", dims + 1)));
+        return Err(parse_error(
+            path,
+            "shape",
+            format!("{c} values per joint; the unit gives {dims}D coordinates, so expected {dims} (or {} with a confidence)", dims + 1),
+        ));
     }
     let l = layout.layout();
     let j_n = l.num_joints();
@@ -267,11 +271,7 @@ pub fn sequence_of(path: &Path, layout: LayoutId, space: CoordSpace, t: usize, c
 /// Reads one recording file (`.npy` or a table) into the layout's view.
 pub fn read_recording(path: &Path, opts: &ArraysOptions) -> Result<Sequence> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    let array = if path.extension().is_some_and(|x| x == "npy") {
-        parse_npy(path, &bytes)?
-    } else {
-        parse_table(path, &String::from_utf8_lossy(&bytes))?
-    };
+    let array = if path.extension().is_some_and(|x| x == "npy") { parse_npy(path, &bytes)? } else { parse_table(path, &String::from_utf8_lossy(&bytes))? };
     let (t, c, values) = frames_of(path, &array, opts.axes, opts.layout.num_joints(), opts.layout)?;
     sequence_of(path, opts.layout, opts.unit.space(opts.world), t, c, &values)
 }

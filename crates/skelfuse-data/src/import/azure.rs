@@ -76,7 +76,11 @@ pub fn parse_recording(path: &Path, bytes: &[u8]) -> Result<Sequence> {
         match f.bodies.iter().find(|b| Some(b.body_id) == main) {
             Some(b) => {
                 if b.joint_positions.len() != 32 {
-                    return Err(parse_error(path, format!("frames[{t}].bodies[body_id {}]", b.body_id), format!("{} joints, expected 32", b.joint_positions.len())));
+                    return Err(parse_error(
+                        path,
+                        format!("frames[{t}].bodies[body_id {}]", b.body_id),
+                        format!("{} joints, expected 32", b.joint_positions.len()),
+                    ));
                 }
                 for (j, p) in b.joint_positions.iter().enumerate() {
                     if p.len() != 3 || !p.iter().all(|v| v.is_finite()) {
@@ -115,22 +119,29 @@ pub fn import_into(input: &Path, opts: &AzureOptions, sink: &mut dyn super::Clip
     let files = if input.is_file() { vec![input.to_path_buf()] } else { walk(input, &|p| p.extension().is_some_and(|e| e == "json"))? };
     let by_stem: BTreeMap<String, PathBuf> = files.into_iter().map(|p| (p.file_stem().unwrap_or_default().to_string_lossy().into_owned(), p)).collect();
     let mut errors = Vec::new();
-    stream_clips(&opts.clip_list, &specs, &mut errors, &|s| {
-        let Some(path) = by_stem.get(&s.recording) else {
-            let e = parse_error(&opts.clip_list, format!("line {}", s.line), format!("no {}.json in {}", s.recording, input.display()));
-            return (opts.clip_list.clone(), Err(e));
-        };
-        let r = std::fs::read(path).map_err(|e| DataError::io(path, e)).and_then(|b| parse_recording(path, &b)).and_then(|body| {
-            let mut views = BTreeMap::new();
-            if let Some(cam) = &camera {
-                let p = project(&body, &cam.intrinsics, cam.extrinsics.as_ref()).map_err(|e| parse_error(path, "projection", e))?;
-                views.insert(ViewKey::new(Part::Body, 2), p);
-            }
-            views.insert(ViewKey::new(Part::Body, 3), body);
-            Ok(views)
-        });
-        (path.clone(), r)
-    }, &|s, views| cut_views(&opts.clip_list, s, views), sink)?;
+    stream_clips(
+        &opts.clip_list,
+        &specs,
+        &mut errors,
+        &|s| {
+            let Some(path) = by_stem.get(&s.recording) else {
+                let e = parse_error(&opts.clip_list, format!("line {}", s.line), format!("no {}.json in {}", s.recording, input.display()));
+                return (opts.clip_list.clone(), Err(e));
+            };
+            let r = std::fs::read(path).map_err(|e| DataError::io(path, e)).and_then(|b| parse_recording(path, &b)).and_then(|body| {
+                let mut views = BTreeMap::new();
+                if let Some(cam) = &camera {
+                    let p = project(&body, &cam.intrinsics, cam.extrinsics.as_ref()).map_err(|e| parse_error(path, "projection", e))?;
+                    views.insert(ViewKey::new(Part::Body, 2), p);
+                }
+                views.insert(ViewKey::new(Part::Body, 3), body);
+                Ok(views)
+            });
+            (path.clone(), r)
+        },
+        &|s, views| cut_views(&opts.clip_list, s, views),
+        sink,
+    )?;
     Ok(Parsed {
         name: "azure-kinect".into(),
         description: "Azure Kinect Body Tracking 32-joint 3D bodies (mm) with a clip list".into(),

@@ -140,7 +140,14 @@ pub fn parse_bvh(path: &Path, text: &str) -> Result<Bvh> {
                 if b != "{" {
                     return Err(parse_error(path, format!("line {n2}"), format!("{b:?} after joint {name:?}; expected {{")));
                 }
-                joints.push(BvhJoint { name: name.to_string(), parent: stack.last().copied(), offset: [0.0; 3], channels: Vec::new(), first_channel: channels, end_site: false });
+                joints.push(BvhJoint {
+                    name: name.to_string(),
+                    parent: stack.last().copied(),
+                    offset: [0.0; 3],
+                    channels: Vec::new(),
+                    first_channel: channels,
+                    end_site: false,
+                });
                 stack.push(joints.len() - 1);
             }
             "End" => {
@@ -255,7 +262,15 @@ pub fn parse_bvh(path: &Path, text: &str) -> Result<Bvh> {
     }
     if motion.len() != frames * channels {
         let whole = motion.len() / channels.max(1);
-        return Err(parse_error(path, "MOTION", format!("`Frames: {frames}` x {channels} channels needs {} values, the file has {} ({whole} whole frames; truncated?)", frames * channels, motion.len())));
+        return Err(parse_error(
+            path,
+            "MOTION",
+            format!(
+                "`Frames: {frames}` x {channels} channels needs {} values, the file has {} ({whole} whole frames; truncated?)",
+                frames * channels,
+                motion.len()
+            ),
+        ));
     }
     if frames == 0 {
         return Err(parse_error(path, "MOTION", "no frames"));
@@ -331,7 +346,15 @@ fn view(path: &Path, bvh: &Bvh, pos: &[[f64; 3]], layout: LayoutId, unit: BvhUni
     for name in l.names() {
         let i = index.get(name).ok_or_else(|| {
             let some: Vec<&str> = bvh.joints.iter().take(12).map(|j| j.name.as_str()).collect();
-            parse_error(path, "hierarchy", format!("layout {layout} joint {name:?} is not a BVH joint (the file has {}{})", some.join(", "), if bvh.joints.len() > 12 { ", ..." } else { "" }))
+            parse_error(
+                path,
+                "hierarchy",
+                format!(
+                    "layout {layout} joint {name:?} is not a BVH joint (the file has {}{})",
+                    some.join(", "),
+                    if bvh.joints.len() > 12 { ", ..." } else { "" }
+                ),
+            )
         })?;
         cols.push(*i);
     }
@@ -363,7 +386,7 @@ pub fn read_recording(path: &Path, opts: &BvhOptions) -> Result<(BTreeMap<ViewKe
 /// Imports every `<recording>.bvh` under `input`, streaming each clip to `sink`.
 pub fn import_into(input: &Path, opts: &BvhOptions, sink: &mut dyn ClipSink) -> Result<Parsed> {
     if opts.body.layout().kind != LayoutKind::Body {
-        return Err(DataError::Import(format!("layout {} is a hand layout; --layout names the body's", opts.body)));
+        return Err(DataError::Import(format!("layout {} is a hand layout, but the body view needs a body layout", opts.body)));
     }
     for l in [opts.left_hand, opts.right_hand].into_iter().flatten() {
         if l.layout().kind != LayoutKind::Hand {

@@ -396,7 +396,15 @@ pub fn run(a: &ImportArgs, progress: Option<Box<dyn FnMut(usize)>>) -> Result<Im
     let t0 = std::time::Instant::now();
     let classes = c.classes.clone();
     // Formats whose class list comes from the files take --classes afterwards.
-    let relabel = matches!(f, ImportFormat::MsrAction3d(_) | ImportFormat::MediapipeNpy(_) | ImportFormat::Sfinge3d(_) | ImportFormat::Ntu(_) | ImportFormat::Arrays(_) | ImportFormat::Bvh(_));
+    let relabel = matches!(
+        f,
+        ImportFormat::MsrAction3d(_)
+            | ImportFormat::MediapipeNpy(_)
+            | ImportFormat::Sfinge3d(_)
+            | ImportFormat::Ntu(_)
+            | ImportFormat::Arrays(_)
+            | ImportFormat::Bvh(_)
+    );
     let arrays = match f {
         ImportFormat::Arrays(o) => Some(arrays_options(o)?),
         _ => None,
@@ -419,11 +427,23 @@ pub fn run(a: &ImportArgs, progress: Option<Box<dyn FnMut(usize)>>) -> Result<Im
                 import::azure::import_into(&input, &opts, sink)
             }
             ImportFormat::Openpose(o) => {
-                let opts = import::openpose::OpenPoseOptions { clip_list: o.clip_list.clone(), classes: classes.clone(), image_size: o.image_size, image_sizes: o.image_sizes.clone(), person_rule: o.person_rule };
+                let opts = import::openpose::OpenPoseOptions {
+                    clip_list: o.clip_list.clone(),
+                    classes: classes.clone(),
+                    image_size: o.image_size,
+                    image_sizes: o.image_sizes.clone(),
+                    person_rule: o.person_rule,
+                };
                 import::openpose::import_into(&input, &opts, sink)
             }
             ImportFormat::IkeaAsm(o) => {
-                let opts = import::ikea::IkeaOptions { segments: o.segments.clone(), classes: classes.clone(), camera: o.camera.clone(), method: o.pose_method.clone(), person_rule: o.person_rule };
+                let opts = import::ikea::IkeaOptions {
+                    segments: o.segments.clone(),
+                    classes: classes.clone(),
+                    camera: o.camera.clone(),
+                    method: o.pose_method.clone(),
+                    person_rule: o.person_rule,
+                };
                 import::ikea::import_into(&input, &opts, sink)
             }
             ImportFormat::Ntu(o) => {
@@ -445,7 +465,13 @@ pub fn run(a: &ImportArgs, progress: Option<Box<dyn FnMut(usize)>>) -> Result<Im
                     BvhUnitArg::M => import::bvh::BvhUnit::M,
                     BvhUnitArg::Inch => import::bvh::BvhUnit::Inch,
                 };
-                let opts = import::bvh::BvhOptions { body: o.layout, left_hand: o.left_hand_layout, right_hand: o.right_hand_layout, unit, labelling: o.labelling.labelling() };
+                let opts = import::bvh::BvhOptions {
+                    body: o.layout,
+                    left_hand: o.left_hand_layout,
+                    right_hand: o.right_hand_layout,
+                    unit,
+                    labelling: o.labelling.labelling(),
+                };
                 import::bvh::import_into(&input, &opts, sink)
             }
         }
@@ -469,5 +495,12 @@ fn arrays_options(o: &ArraysArgs) -> Result<import::arrays::ArraysOptions> {
     if !(o.fps > 0.0 && o.fps.is_finite()) {
         return Err(invalid(format!("--fps {} is not a positive frame rate", o.fps)));
     }
-    Ok(import::arrays::ArraysOptions { layout: o.layout, axes: o.array_axes, unit, world: o.space == SpaceArg::World, labelling: o.labelling.labelling(), fps: o.fps })
+    Ok(import::arrays::ArraysOptions {
+        layout: o.layout,
+        axes: o.array_axes,
+        unit,
+        world: o.space == SpaceArg::World,
+        labelling: o.labelling.labelling(),
+        fps: o.fps,
+    })
 }

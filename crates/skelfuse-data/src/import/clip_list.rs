@@ -62,12 +62,7 @@ pub fn parse_clip_list(path: &Path, bytes: &[u8]) -> Result<Vec<ClipSpec>> {
 /// [`parse_clip_list`]; without `person_required`, the person column may be left out
 /// (`recording,start,end,label`) and is then empty.
 pub fn parse_clip_list_with(path: &Path, bytes: &[u8], person_required: bool) -> Result<Vec<ClipSpec>> {
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(bytes);
+    let mut reader = csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).comment(Some(b'#')).from_reader(bytes);
     let mut out = Vec::new();
     for (i, rec) in reader.records().enumerate() {
         let rec = rec.map_err(|e| parse_error(path, format!("record {}", i + 1), e))?;
@@ -98,7 +93,15 @@ pub fn parse_clip_list_with(path: &Path, bytes: &[u8], person_required: bool) ->
         if rec[3].is_empty() || rec[0].is_empty() {
             return Err(parse_error(path, &at, "empty recording or label"));
         }
-        out.push(ClipSpec { line, recording: rec[0].to_string(), start, end, label: rec[3].to_string(), person: rec.get(4).unwrap_or_default().to_string(), hand });
+        out.push(ClipSpec {
+            line,
+            recording: rec[0].to_string(),
+            start,
+            end,
+            label: rec[3].to_string(),
+            person: rec.get(4).unwrap_or_default().to_string(),
+            hand,
+        });
     }
     if out.is_empty() {
         return Err(parse_error(path, "file", "no clips listed"));

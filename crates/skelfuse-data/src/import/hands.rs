@@ -101,7 +101,10 @@ fn from_lines(files: &[(String, std::path::PathBuf, Vec<u8>)]) -> Result<(HandFi
         }
         recordings.insert(rec.clone(), frames);
     }
-    Ok((HandFile { format: "skelfuse-hands".into(), version: 1, layout: LayoutId::MediaPipeHand21, image: ImageSize { width, height }, recordings }, body_frame))
+    Ok((
+        HandFile { format: "skelfuse-hands".into(), version: 1, layout: LayoutId::MediaPipeHand21, image: ImageSize { width, height }, recordings },
+        body_frame,
+    ))
 }
 
 /// Adds the hands of `path` to every clip of `parsed`: a skelfuse-hands JSON file, a

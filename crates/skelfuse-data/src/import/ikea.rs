@@ -24,7 +24,7 @@
 
 use super::openpose::triples;
 use super::tracking::{follow, Candidate, PersonRule};
-use super::{ClipSink, natural_key, parse_error, walk, Parsed, RawClip, Skipped, SplitRule};
+use super::{natural_key, parse_error, walk, ClipSink, Parsed, RawClip, Skipped, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
 use serde::Deserialize;
@@ -158,7 +158,13 @@ pub fn read_scan(dir: &Path, logits: bool) -> Result<ScanFrames> {
         57 => LayoutId::OpenPoseBody19,
         75 => LayoutId::OpenPoseBody25,
         54 => LayoutId::OpenPoseCoco18,
-        n => return Err(parse_error(dir, "pose_keypoints_2d", format!("{n} values: not COCO-17 (51), IKEA ASM's OpenPose 19 joints (57), BODY_25 (75) or COCO-18 (54)"))),
+        n => {
+            return Err(parse_error(
+                dir,
+                "pose_keypoints_2d",
+                format!("{n} values: not COCO-17 (51), IKEA ASM's OpenPose 19 joints (57), BODY_25 (75) or COCO-18 (54)"),
+            ))
+        }
     };
     let (mut c, mut k) = (Vec::new(), Vec::new());
     for (t, (path, people)) in frames.iter().enumerate() {
@@ -174,7 +180,8 @@ pub fn read_scan(dir: &Path, logits: bool) -> Result<ScanFrames> {
 /// Frames `start..=end` of a scan as the body of the person followed through them.
 pub fn clip_body(dir: &Path, scan: &ScanFrames, start: usize, end: usize, rule: PersonRule) -> Result<Sequence> {
     let frames = &scan.frames[start..=end];
-    let cands: Vec<Vec<Candidate>> = frames.iter().map(|(_, people)| people.iter().map(|p| Candidate { triples: &p.triples, bbox: p.bbox }).collect()).collect();
+    let cands: Vec<Vec<Candidate>> =
+        frames.iter().map(|(_, people)| people.iter().map(|p| Candidate { triples: &p.triples, bbox: p.bbox }).collect()).collect();
     let chosen = follow(&cands, rule, (1920, 1080));
     let (mut coords, mut conf) = (Vec::new(), Vec::new());
     for (t, ((path, people), who)) in frames.iter().zip(&chosen).enumerate() {
@@ -204,7 +211,10 @@ pub fn import_into(input: &Path, opts: &IkeaOptions, sink: &mut dyn ClipSink) ->
             "training" => "train",
             "testing" => "test",
             other => {
-                errors.push(Skipped { path: seg_path.clone(), reason: parse_error(&seg_path, format!("database.{scan}.subset"), format!("{other:?} is not training or testing")).to_string() });
+                errors.push(Skipped {
+                    path: seg_path.clone(),
+                    reason: parse_error(&seg_path, format!("database.{scan}.subset"), format!("{other:?} is not training or testing")).to_string(),
+                });
                 continue;
             }
         };

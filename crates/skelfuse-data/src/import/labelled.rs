@@ -52,7 +52,11 @@ pub fn parse_frame_labels(path: &Path, text: &str, frames: usize, recording: &Pa
         return Err(parse_error(path, format!("line {}", i + 1), "empty label"));
     }
     if lines.len() != frames {
-        return Err(parse_error(path, "file", format!("{} labels, but recording {} has {frames} frames (one label per frame)", lines.len(), recording.display())));
+        return Err(parse_error(
+            path,
+            "file",
+            format!("{} labels, but recording {} has {frames} frames (one label per frame)", lines.len(), recording.display()),
+        ));
     }
     Ok(lines.into_iter().map(String::from).collect())
 }
@@ -142,7 +146,11 @@ pub fn import_labelled(
                     let mut v = Vec::new();
                     for s in map.get(rec).map(Vec::as_slice).unwrap_or_default() {
                         if s.end >= frames {
-                            return Err(parse_error(seg, format!("line {}", s.line), format!("frames {}..={} lie outside recording {rec} ({frames} frames)", s.start, s.end)));
+                            return Err(parse_error(
+                                seg,
+                                format!("line {}", s.line),
+                                format!("frames {}..={} lie outside recording {rec} ({frames} frames)", s.start, s.end),
+                            ));
                         }
                         v.push((s.start, s.end, s.label.clone(), (!s.person.is_empty()).then(|| s.person.clone())));
                     }

@@ -11,7 +11,7 @@
 //! Frame files must be numbered 0..N-1. There are no person ids, so the split is a seeded
 //! per-class split; the frame rate is taken as 30 fps (webcam tutorials).
 
-use super::{ClipSink, natural_key, parse_error, Parsed, RawClip, Skipped, SplitRule};
+use super::{natural_key, parse_error, ClipSink, Parsed, RawClip, Skipped, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
 use skelfuse_core::{CoordSpace, LayoutId, Part, Sequence};
@@ -85,11 +85,8 @@ pub fn sequence_views(path: &Path, frames: &[Vec<f64>]) -> Result<BTreeMap<ViewK
 }
 
 fn sorted_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| DataError::io(dir, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_dir())
-        .collect();
+    let mut out: Vec<PathBuf> =
+        std::fs::read_dir(dir).map_err(|e| DataError::io(dir, e))?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_dir()).collect();
     out.sort_by_key(|p| natural_key(&p.file_name().unwrap_or_default().to_string_lossy()));
     Ok(out)
 }
@@ -113,10 +110,7 @@ fn read_sequence(dir: &Path) -> Result<Vec<Vec<f64>>> {
             return Err(parse_error(p, "file name", format!("frame {i} is missing (frames must be numbered 0..N-1)")));
         }
     }
-    files
-        .iter()
-        .map(|(_, p)| std::fs::read(p).map_err(|e| DataError::io(p, e)).and_then(|b| parse_npy(p, &b)))
-        .collect()
+    files.iter().map(|(_, p)| std::fs::read(p).map_err(|e| DataError::io(p, e)).and_then(|b| parse_npy(p, &b))).collect()
 }
 
 /// Imports `input/<label>/<sequence>/<frame>.npy`; classes are the label folders in name order.

@@ -10,26 +10,26 @@
 //! import stops with all errors listed; with `skip_bad` the bad files are skipped and reported.
 
 pub mod arrays;
-#[cfg(feature = "cli")]
-pub mod cli;
 pub mod azure;
 pub mod bvh;
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod clip_list;
 pub mod hands;
 pub mod ikea;
 pub mod labelled;
 pub mod mediapipe_npy;
+pub mod msr;
 pub mod ntu;
 pub mod openpose;
 pub mod pickle;
 pub mod pyskl;
-pub mod msr;
 pub mod sfinge;
 pub mod tracking;
 
 use crate::dataset::{ClipData, ClipInfo, Dataset, Manifest, ViewInfo, ViewKey};
-use crate::store::ShardWriter;
 use crate::error::{DataError, Result};
+use crate::store::ShardWriter;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -244,13 +244,27 @@ fn drop_absent_views(views: &mut BTreeMap<ViewKey, ViewInfo>, present: &BTreeSet
     Ok(absent)
 }
 
-fn finish_clips(name: String, description: String, fps: f32, classes: Vec<String>, mut clips: Vec<RawClip>, split: SplitRule, opts: &ImportOptions) -> Result<(Dataset, String, Vec<ViewKey>)> {
+fn finish_clips(
+    name: String,
+    description: String,
+    fps: f32,
+    classes: Vec<String>,
+    mut clips: Vec<RawClip>,
+    split: SplitRule,
+    opts: &ImportOptions,
+) -> Result<(Dataset, String, Vec<ViewKey>)> {
     // Views must agree across clips.
     let mut views: BTreeMap<ViewKey, ViewInfo> = views_of(&clips[0]);
     for c in &clips {
         let these = views_of(c);
         if these != views {
-            return Err(DataError::Import(format!("{}: its views ({}) differ from the first clip's ({}: {})", c.source, describe_views(&these), clips[0].source, describe_views(&views))));
+            return Err(DataError::Import(format!(
+                "{}: its views ({}) differ from the first clip's ({}: {})",
+                c.source,
+                describe_views(&these),
+                clips[0].source,
+                describe_views(&views)
+            )));
         }
     }
     let present: BTreeSet<ViewKey> = clips.iter().flat_map(present_views).collect();
@@ -364,13 +378,8 @@ fn plan_splits(clips: &[RawClip], classes: &[String], split: SplitRule, opts: &I
         (Some(path), _) => {
             let map = read_split_file(path)?;
             for (i, c) in clips.iter().enumerate() {
-                let s = map
-                    .get(&c.id)
-                    .or_else(|| c.origin.as_ref().and_then(|o| map.get(&o.recording)))
-                    .or_else(|| c.person.as_ref().and_then(|p| map.get(p)));
-                assign[i] = s.cloned().ok_or_else(|| {
-                    parse_error(path, "keys", format!("neither clip {} nor its recording or person is listed", c.id))
-                })?;
+                let s = map.get(&c.id).or_else(|| c.origin.as_ref().and_then(|o| map.get(&o.recording))).or_else(|| c.person.as_ref().and_then(|p| map.get(p)));
+                assign[i] = s.cloned().ok_or_else(|| parse_error(path, "keys", format!("neither clip {} nor its recording or person is listed", c.id)))?;
             }
             note = format!("custom split from {}", path.display());
         }
@@ -403,26 +412,24 @@ fn plan_splits(clips: &[RawClip], classes: &[String], split: SplitRule, opts: &I
                 let n_test = ((n as f32 * 0.15).round() as usize).min(n.saturating_sub(1));
                 let n_val = ((n as f32 * 0.15).round() as usize).min(n.saturating_sub(1 + n_test));
                 for (r, &i) in members.iter().enumerate() {
-                    assign[i] = if r < n_test { "test" } else if r < n_test + n_val { "val" } else { "train" }.to_string();
+                    assign[i] = if r < n_test {
+                        "test"
+                    } else if r < n_test + n_val {
+                        "val"
+                    } else {
+                        "train"
+                    }
+                    .to_string();
                 }
             }
-            note = format!(
-                "too few person ids: seeded per-class split of clips (70/15/15, seed {}), not person-disjoint",
-                opts.seed
-            );
+            note = format!("too few person ids: seeded per-class split of clips (70/15/15, seed {}), not person-disjoint", opts.seed);
         }
     }
     // Carve validation out of the training persons where there is none.
     let mut note = note;
     if !assign.iter().any(|s| s == "val") {
-        let mut train_persons: Vec<String> = clips
-            .iter()
-            .zip(&assign)
-            .filter(|(_, s)| *s == "train")
-            .filter_map(|(c, _)| c.person.clone())
-            .collect::<BTreeSet<_>>()
-            .into_iter()
-            .collect();
+        let mut train_persons: Vec<String> =
+            clips.iter().zip(&assign).filter(|(_, s)| *s == "train").filter_map(|(c, _)| c.person.clone()).collect::<BTreeSet<_>>().into_iter().collect();
         if train_persons.len() >= 2 {
             train_persons.shuffle(&mut rng);
             let n = ((train_persons.len() as f32 * opts.val_fraction).round() as usize).clamp(1, train_persons.len() - 1);
@@ -493,7 +500,18 @@ pub struct ShardSink {
 impl ShardSink {
     /// A sink writing shards of at most `shard_bytes` into `dir` (which must exist).
     pub fn new(dir: &Path, shard_bytes: u64, hands: Option<hands::HandAttacher>) -> Self {
-        Self { dir: dir.to_path_buf(), shard_bytes, hands, writer: None, views: None, clips: Vec::new(), frames: Vec::new(), errors: Vec::new(), present: BTreeSet::new(), progress: None }
+        Self {
+            dir: dir.to_path_buf(),
+            shard_bytes,
+            hands,
+            writer: None,
+            views: None,
+            clips: Vec::new(),
+            frames: Vec::new(),
+            errors: Vec::new(),
+            present: BTreeSet::new(),
+            progress: None,
+        }
     }
 
     /// Calls `f` with the number of clips written after each clip.
@@ -528,14 +546,28 @@ impl ClipSink for ShardSink {
                 self.views = Some((views, clip.source.clone()));
             }
             Some((v, first)) if *v != views => {
-                return Err(DataError::Import(format!("{}: its views ({}) differ from the first clip's ({first}: {})", clip.source, describe_views(&views), describe_views(v))));
+                return Err(DataError::Import(format!(
+                    "{}: its views ({}) differ from the first clip's ({first}: {})",
+                    clip.source,
+                    describe_views(&views),
+                    describe_views(v)
+                )));
             }
             Some(_) => {}
         }
         let frames = clip.views.values().next().map(|v| v.frames()).unwrap_or(0);
         self.present.extend(present_views(&clip));
         let RawClip { id, label, person, source, origin, views } = clip;
-        let info = ClipInfo { id: id.clone(), label: 0, person: String::new(), split: String::new(), frames, source: source.clone(), recording: None, start_frame: None };
+        let info = ClipInfo {
+            id: id.clone(),
+            label: 0,
+            person: String::new(),
+            split: String::new(),
+            frames,
+            source: source.clone(),
+            recording: None,
+            start_frame: None,
+        };
         self.writer.as_mut().expect("made with the first clip").push(&info, &ClipData { views })?;
         self.clips.push(RawClip { id, label, person, source, origin, views: BTreeMap::new() });
         self.frames.push(frames);
@@ -581,31 +613,34 @@ pub fn import_streaming(
             return Err(DataError::BadFiles(errors.into_iter().map(|e| e.reason).collect()));
         }
         let placed = (|| {
-        let (Some(writer), Some((views, _))) = (writer, views) else {
-            return Err(DataError::Import("no clip could be imported".into()));
-        };
-        let mut kept = views.clone();
-        let absent = drop_absent_views(&mut kept, &present)?;
-        let (assign, note) = plan_splits(&clips, &classes, split, opts)?;
-        let (infos, persons) = clip_infos(&clips, &classes, assign, &frames);
-        drop(clips);
-        let mut manifest = new_manifest(name, description, fps, classes, persons, views, infos);
-        manifest.format = crate::dataset::FORMAT.to_string();
-        manifest.version = crate::dataset::VERSION;
-        manifest.shards = writer.finish()?;
-        let mpath = tmp.join(crate::dataset::MANIFEST);
-        let write = |m: &Manifest| skelfuse_core::io::write_atomic(&mpath, serde_json::to_string_pretty(m).expect("manifest serializes").as_bytes()).map_err(|e| DataError::io(&mpath, e));
-        write(&manifest)?;
-        let mut dataset = Dataset::open(&tmp)?;
-        if !absent.is_empty() {
-            // Rewrite the shards without the views no clip fills (rare: one more pass).
-            dataset.manifest.views = kept;
-            dataset.save_sharded(&tmp, true, opts.shard_bytes)?;
-            dataset = Dataset::open(&tmp)?;
-        }
-        dataset.fit_normalization(NormMode::PerChannel, "train")?;
-        write(&dataset.manifest)?;
-        Ok((note, absent))
+            let (Some(writer), Some((views, _))) = (writer, views) else {
+                return Err(DataError::Import("no clip could be imported".into()));
+            };
+            let mut kept = views.clone();
+            let absent = drop_absent_views(&mut kept, &present)?;
+            let (assign, note) = plan_splits(&clips, &classes, split, opts)?;
+            let (infos, persons) = clip_infos(&clips, &classes, assign, &frames);
+            drop(clips);
+            let mut manifest = new_manifest(name, description, fps, classes, persons, views, infos);
+            manifest.format = crate::dataset::FORMAT.to_string();
+            manifest.version = crate::dataset::VERSION;
+            manifest.shards = writer.finish()?;
+            let mpath = tmp.join(crate::dataset::MANIFEST);
+            let write = |m: &Manifest| {
+                skelfuse_core::io::write_atomic(&mpath, serde_json::to_string_pretty(m).expect("manifest serializes").as_bytes())
+                    .map_err(|e| DataError::io(&mpath, e))
+            };
+            write(&manifest)?;
+            let mut dataset = Dataset::open(&tmp)?;
+            if !absent.is_empty() {
+                // Rewrite the shards without the views no clip fills (rare: one more pass).
+                dataset.manifest.views = kept;
+                dataset.save_sharded(&tmp, true, opts.shard_bytes)?;
+                dataset = Dataset::open(&tmp)?;
+            }
+            dataset.fit_normalization(NormMode::PerChannel, "train")?;
+            write(&dataset.manifest)?;
+            Ok((note, absent))
         })();
         match placed {
             Ok((note, absent)) => Ok((errors, note, absent)),

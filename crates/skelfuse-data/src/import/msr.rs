@@ -10,7 +10,7 @@
 //! - Split: the usual cross-subject protocol, subjects 1, 3, 5, 7, 9 train and 2, 4, 6, 8, 10
 //!   test; validation is carved from the training subjects.
 
-use super::{ClipSink, parse_error, walk, Parsed, RawClip, Skipped, SplitRule};
+use super::{parse_error, walk, ClipSink, Parsed, RawClip, Skipped, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::Result;
 use skelfuse_core::{CoordSpace, LayoutId, LengthUnit, Part, Sequence};
@@ -18,9 +18,25 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 pub const ACTIONS: [&str; 20] = [
-    "high arm wave", "horizontal arm wave", "hammer", "hand catch", "forward punch", "high throw",
-    "draw x", "draw tick", "draw circle", "hand clap", "two hand wave", "side boxing", "bend",
-    "forward kick", "side kick", "jogging", "tennis swing", "tennis serve", "golf swing",
+    "high arm wave",
+    "horizontal arm wave",
+    "hammer",
+    "hand catch",
+    "forward punch",
+    "high throw",
+    "draw x",
+    "draw tick",
+    "draw circle",
+    "hand clap",
+    "two hand wave",
+    "side boxing",
+    "bend",
+    "forward kick",
+    "side kick",
+    "jogging",
+    "tennis swing",
+    "tennis serve",
+    "golf swing",
     "pick up and throw",
 ];
 
@@ -74,8 +90,7 @@ pub fn parse_text(path: &Path, text: &str) -> Result<Sequence> {
     }
     let c: Vec<f32> = keep.iter().flat_map(|&t| coords[t * j_n * 3..(t + 1) * j_n * 3].iter().copied()).collect();
     let k: Vec<f32> = keep.iter().flat_map(|&t| conf[t * j_n..(t + 1) * j_n].iter().copied()).collect();
-    Sequence::new(LayoutId::KinectV1_20, CoordSpace::World { unit: LengthUnit::M }, keep.len(), c, k)
-        .map_err(|e| parse_error(path, "data", e))
+    Sequence::new(LayoutId::KinectV1_20, CoordSpace::World { unit: LengthUnit::M }, keep.len(), c, k).map_err(|e| parse_error(path, "data", e))
 }
 
 /// Imports every `aXX_sYY_eZZ_skeleton3D.txt` under `input`.

@@ -14,7 +14,7 @@
 //! - Splits: cross-subject (the published NTU60 + NTU120 training subjects; the rest test) or
 //!   cross-view (cameras 2 and 3 train, camera 1 test).
 
-use super::{ClipSink, parse_error, walk, Parsed, RawClip, Skipped, SplitRule};
+use super::{parse_error, walk, ClipSink, Parsed, RawClip, Skipped, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
 use skelfuse_core::{CoordSpace, LayoutId, LengthUnit, Part, Sequence};
@@ -23,8 +23,8 @@ use std::path::Path;
 
 /// Cross-subject training subjects (NTU RGB+D 60 and 120 papers).
 pub const XSUB_TRAIN: [u32; 53] = [
-    1, 2, 4, 5, 8, 9, 13, 14, 15, 16, 17, 18, 19, 25, 27, 28, 31, 34, 35, 38, 45, 46, 47, 49, 50, 52, 53, 54, 55, 56,
-    57, 58, 59, 70, 74, 78, 80, 81, 82, 83, 84, 85, 86, 89, 91, 92, 93, 94, 95, 97, 98, 100, 103,
+    1, 2, 4, 5, 8, 9, 13, 14, 15, 16, 17, 18, 19, 25, 27, 28, 31, 34, 35, 38, 45, 46, 47, 49, 50, 52, 53, 54, 55, 56, 57, 58, 59, 70, 74, 78, 80, 81, 82, 83,
+    84, 85, 86, 89, 91, 92, 93, 94, 95, 97, 98, 100, 103,
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -39,9 +39,7 @@ pub fn parse_name(name: &str) -> Option<(u32, u32, u32, u32, u32)> {
     if s.len() != 20 || !s.is_ascii() {
         return None;
     }
-    let num = |tag: char, at: usize| -> Option<u32> {
-        (s[at..].starts_with(tag)).then(|| s[at + 1..at + 4].parse().ok()).flatten()
-    };
+    let num = |tag: char, at: usize| -> Option<u32> { (s[at..].starts_with(tag)).then(|| s[at + 1..at + 4].parse().ok()).flatten() };
     Some((num('S', 0)?, num('C', 4)?, num('P', 8)?, num('R', 12)?, num('A', 16)?))
 }
 
@@ -53,7 +51,10 @@ struct Lines<'a> {
 
 impl<'a> Lines<'a> {
     fn values(&mut self, n: usize, what: &str) -> Result<Vec<f32>> {
-        let (i, l) = self.it.next().ok_or_else(|| parse_error(self.path, format!("line {}", self.line + 1), format!("file ends where {what} should be (truncated?)")))?;
+        let (i, l) = self
+            .it
+            .next()
+            .ok_or_else(|| parse_error(self.path, format!("line {}", self.line + 1), format!("file ends where {what} should be (truncated?)")))?;
         self.line = i + 1;
         let v: Vec<f32> = l
             .split_whitespace()
@@ -187,9 +188,7 @@ pub fn import_into(input: &Path, protocol: Protocol, sink: &mut dyn ClipSink) ->
     }
     let split = match protocol {
         Protocol::CrossView => SplitRule::PerClip(per_clip),
-        Protocol::CrossSubject => SplitRule::TestPersons(
-            persons.into_iter().filter(|p: &String| !XSUB_TRAIN.contains(&p[1..].parse().unwrap_or(0))).collect(),
-        ),
+        Protocol::CrossSubject => SplitRule::TestPersons(persons.into_iter().filter(|p: &String| !XSUB_TRAIN.contains(&p[1..].parse().unwrap_or(0))).collect()),
     };
     Ok(Parsed {
         name: "ntu-rgbd".into(),

@@ -141,7 +141,9 @@ pub fn read_recording(dir: &Path) -> Result<Recording> {
     let (mut c, mut k) = (Vec::new(), Vec::new());
     for (t, (path, people)) in frames.iter().enumerate() {
         for (i, p) in people.iter().enumerate() {
-            for (field, v, n) in [("pose_keypoints_2d", &p.pose, layout.num_joints()), ("hand_left_keypoints_2d", &p.left, 21), ("hand_right_keypoints_2d", &p.right, 21)] {
+            for (field, v, n) in
+                [("pose_keypoints_2d", &p.pose, layout.num_joints()), ("hand_left_keypoints_2d", &p.left, 21), ("hand_right_keypoints_2d", &p.right, 21)]
+            {
                 c.clear();
                 k.clear();
                 triples(path, t, &format!("person {i}, {field}"), v, n, &mut c, &mut k)?;
@@ -156,7 +158,11 @@ pub fn read_recording(dir: &Path) -> Result<Recording> {
 pub fn clip_views(list: &Path, s: &ClipSpec, rec: &Recording, rule: PersonRule, size: (u32, u32), normalize: bool) -> Result<BTreeMap<ViewKey, Sequence>> {
     let n = rec.frames.len();
     if s.end >= n {
-        return Err(parse_error(list, format!("line {}", s.line), format!("frames {}..={} lie outside recording {} ({n} frames)", s.start, s.end, s.recording)));
+        return Err(parse_error(
+            list,
+            format!("line {}", s.line),
+            format!("frames {}..={} lie outside recording {} ({n} frames)", s.start, s.end, s.recording),
+        ));
     }
     let frames = &rec.frames[s.start..=s.end];
     let cands: Vec<Vec<Candidate>> = frames.iter().map(|(_, people)| people.iter().map(|p| Candidate { triples: &p.pose, bbox: None }).collect()).collect();
@@ -203,11 +209,18 @@ pub fn import_into(input: &Path, opts: &OpenPoseOptions, sink: &mut dyn super::C
     let sizes = opts.image_sizes.as_deref().map(read_image_sizes).transpose()?;
     let size_of = |rec: &str| sizes.as_ref().and_then(|m| m.get(rec).copied()).unwrap_or(opts.image_size);
     let mut errors = Vec::new();
-    stream_clips(&opts.clip_list, &specs, &mut errors, &|s| {
-        let dir = input.join(&s.recording);
-        let r = if dir.is_dir() { read_recording(&dir) } else { Err(parse_error(&dir, "directory", "recording directory not found")) };
-        (dir, r)
-    }, &|s, rec| clip_views(&opts.clip_list, s, rec, opts.person_rule, size_of(&s.recording), sizes.is_some()), sink)?;
+    stream_clips(
+        &opts.clip_list,
+        &specs,
+        &mut errors,
+        &|s| {
+            let dir = input.join(&s.recording);
+            let r = if dir.is_dir() { read_recording(&dir) } else { Err(parse_error(&dir, "directory", "recording directory not found")) };
+            (dir, r)
+        },
+        &|s, rec| clip_views(&opts.clip_list, s, rec, opts.person_rule, size_of(&s.recording), sizes.is_some()),
+        sink,
+    )?;
     Ok(Parsed {
         name: "openpose".into(),
         description: "OpenPose 2D body (BODY_25 or COCO-18) and hands, per-frame JSON with a clip list".into(),

@@ -583,16 +583,7 @@ fn write(v: &Value, out: &mut Vec<u8>) {
             out.extend([0x89, 0x88, 0x87, b'R']);
             let order = if d.starts_with('>') { ">" } else { "<" };
             write(
-                &Value::Tuple(vec![
-                    Value::Int(3),
-                    Value::str(order),
-                    Value::None,
-                    Value::None,
-                    Value::None,
-                    Value::Int(-1),
-                    Value::Int(-1),
-                    Value::Int(0),
-                ]),
+                &Value::Tuple(vec![Value::Int(3), Value::str(order), Value::None, Value::None, Value::None, Value::Int(-1), Value::Int(-1), Value::Int(0)]),
                 out,
             );
             out.push(b'b');

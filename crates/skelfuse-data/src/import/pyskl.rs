@@ -25,7 +25,7 @@
 //! names `train`, `val`, `test`.
 
 use super::pickle::{self, NdArray, Value};
-use super::{ClipSink, parse_error, Parsed, RawClip, Skipped, SplitRule};
+use super::{parse_error, ClipSink, Parsed, RawClip, Skipped, SplitRule};
 use crate::dataset::{Dataset, Selection, ViewKey};
 use crate::error::{DataError, Result};
 use skelfuse_core::{CoordSpace, LayoutId, LengthUnit, Part, Sequence};
@@ -69,10 +69,7 @@ pub fn import(path: &Path, opts: &PysklOptions) -> Result<Parsed> {
 pub fn import_into(path: &Path, opts: &PysklOptions, sink: &mut dyn ClipSink) -> Result<Parsed> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
     let root = pickle::load(&bytes).map_err(|e| parse_error(path, "pickle", e))?;
-    let anns = root
-        .get("annotations")
-        .and_then(|a| a.items())
-        .ok_or_else(|| parse_error(path, "annotations", "missing, or not a list"))?;
+    let anns = root.get("annotations").and_then(|a| a.items()).ok_or_else(|| parse_error(path, "annotations", "missing, or not a list"))?;
     let split = root.get("split");
     // Frame dir -> split name.
     let mut membership: BTreeMap<String, String> = BTreeMap::new();
@@ -132,7 +129,11 @@ pub fn import_into(path: &Path, opts: &PysklOptions, sink: &mut dyn ClipSink) ->
             Ok(clip) => {
                 match (split.is_some(), membership.get(&clip.id)) {
                     (true, None) => {
-                        errors.push(Skipped { path: path.to_path_buf(), reason: parse_error(path, &at, format!("{} is in no {} split", clip.id, opts.split_prefix.as_deref().unwrap_or("chosen"))).to_string() });
+                        errors.push(Skipped {
+                            path: path.to_path_buf(),
+                            reason: parse_error(path, &at, format!("{} is in no {} split", clip.id, opts.split_prefix.as_deref().unwrap_or("chosen")))
+                                .to_string(),
+                        });
                         continue;
                     }
                     (_, Some(s)) => {
@@ -148,11 +149,7 @@ pub fn import_into(path: &Path, opts: &PysklOptions, sink: &mut dyn ClipSink) ->
     let split_rule = if split.is_some() { SplitRule::PerClip(per_clip) } else { SplitRule::PersonRandom };
     Ok(Parsed {
         name: path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "pyskl".into()),
-        description: format!(
-            "PYSKL/MMAction2 annotations from {}{}",
-            path.display(),
-            if note_val_as_test { " (its val split is the test set)" } else { "" }
-        ),
+        description: format!("PYSKL/MMAction2 annotations from {}{}", path.display(), if note_val_as_test { " (its val split is the test set)" } else { "" }),
         fps: 30.0,
         classes,
         clips: Vec::new(),
@@ -165,7 +162,10 @@ fn annotation(path: &Path, at: &str, a: &Value, opts: &PysklOptions, shape: (u32
     let bad = |field: &str, msg: String| parse_error(path, format!("{at}.{field}"), msg);
     let frame_dir = a.get("frame_dir").and_then(|v| v.as_str().map(String::from)).ok_or_else(|| bad("frame_dir", "missing or not a string".into()))?;
     let label = a.get("label").and_then(|v| v.as_int()).ok_or_else(|| bad("label", "missing or not an integer".into()))?;
-    let label = usize::try_from(label).ok().filter(|&l| l < classes.len()).ok_or_else(|| bad("label", format!("{label} is not a class index (0..{})", classes.len())))?;
+    let label = usize::try_from(label)
+        .ok()
+        .filter(|&l| l < classes.len())
+        .ok_or_else(|| bad("label", format!("{label} is not a class index (0..{})", classes.len())))?;
     let kp = match a.get("keypoint") {
         Some(Value::Array(k)) => k,
         _ => return Err(bad("keypoint", "missing or not an array".into())),
@@ -176,7 +176,11 @@ fn annotation(path: &Path, at: &str, a: &Value, opts: &PysklOptions, shape: (u32
     if m == 0 || t == 0 || !(2..=3).contains(&c) {
         return Err(bad("keypoint", format!("shape {:?}: needs a person, a frame and C of 2 or 3", kp.shape)));
     }
-    let layout = opts.layout.or_else(|| layout_for(v)).ok_or_else(|| bad("keypoint", format!("{v} joints: no built-in layout has this joint count, so the layout must be named (--layout NAME or --layout FILE.toml)")))?;
+    let layout = opts.layout.or_else(|| layout_for(v)).ok_or_else(|| DataError::UnnamedLayout {
+        path: path.to_path_buf(),
+        place: format!("{at}.keypoint"),
+        joints: v,
+    })?;
     if layout.layout().kind != skelfuse_core::LayoutKind::Body {
         return Err(bad("keypoint", format!("layout {layout} is a hand layout; the keypoints are a body's")));
     }
@@ -209,11 +213,7 @@ fn annotation(path: &Path, at: &str, a: &Value, opts: &PysklOptions, shape: (u32
         coords.extend_from_slice(xyz);
         conf.push(score);
     }
-    let space = if c == 2 {
-        CoordSpace::ImagePixels { width: shape.0.max(1), height: shape.1.max(1) }
-    } else {
-        CoordSpace::World { unit: LengthUnit::M }
-    };
+    let space = if c == 2 { CoordSpace::ImagePixels { width: shape.0.max(1), height: shape.1.max(1) } } else { CoordSpace::World { unit: LengthUnit::M } };
     let seq = Sequence::new(layout, space, t, coords, conf).map_err(|e| bad("keypoint", e.to_string()))?;
     Ok(RawClip {
         id: frame_dir.clone(),

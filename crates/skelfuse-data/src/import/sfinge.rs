@@ -6,17 +6,14 @@
 //! The dataset is hands only: the hand is stored as the `body_3d` view, so the `body` fusion
 //! encodes it. It has no person ids, so the split is a seeded per-class split.
 
-use super::{ClipSink, natural_key, parse_error, walk, Parsed, RawClip, Skipped, SplitRule};
+use super::{natural_key, parse_error, walk, ClipSink, Parsed, RawClip, Skipped, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::Result;
 use skelfuse_core::{CoordSpace, LayoutId, LengthUnit, Part, Sequence};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-pub const GESTURES: [&str; 13] = [
-    "one", "two", "three", "four", "OK", "pinch", "grab", "expand", "tap", "swipe left",
-    "swipe right", "swipe V", "swipe O",
-];
+pub const GESTURES: [&str; 13] = ["one", "two", "three", "four", "OK", "pinch", "grab", "expand", "tap", "swipe left", "swipe right", "swipe V", "swipe O"];
 
 const JOINTS: usize = 20;
 const FIELDS: usize = JOINTS * 7;
@@ -49,8 +46,7 @@ pub fn parse_text(path: &Path, text: &str) -> Result<Sequence> {
     if frames == 0 {
         return Err(parse_error(path, "file", "no frames"));
     }
-    Sequence::from_coords(LayoutId::LeapMotion20, CoordSpace::World { unit: LengthUnit::M }, frames, coords)
-        .map_err(|e| parse_error(path, "data", e))
+    Sequence::from_coords(LayoutId::LeapMotion20, CoordSpace::World { unit: LengthUnit::M }, frames, coords).map_err(|e| parse_error(path, "data", e))
 }
 
 /// Imports `input/Dictionary/<class>/<n>.txt` (or `input/<class>/<n>.txt`).

@@ -1,14 +1,130 @@
 //! `skelfuse bench-step`, `bench-pipeline`, `bench-stream`: timings as JSON on stdout.
 
-use crate::cli::{BenchPipelineArgs, BenchStepArgs, BenchStreamArgs, PipelineTask};
+use crate::cli::{adam_impl, arch, device, fusion, memory_format, precision, selection, RangeArg};
 use anyhow::Result;
+use clap::Args;
+use clap::ValueEnum;
+use skelfuse_core::encode::Fusion;
 use skelfuse_core::synth::SynthConfig;
 use skelfuse_data::synth::synthetic_dataset;
+use skelfuse_data::Selection;
+use skelfuse_nn::adam::AdamImpl;
+use skelfuse_nn::compute::MemoryFormat;
+use skelfuse_nn::compute::Precision;
+use skelfuse_nn::config::DeviceChoice;
+use skelfuse_nn::model::Arch;
 use skelfuse_nn::model::Model;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct BenchStepArgs {
+    #[arg(long, value_parser = arch())]
+    pub arch: Arch,
+    /// Input height and width.
+    #[arg(long, default_value_t = 224)]
+    pub size: i64,
+    /// Input height if not square (e.g. a stacked image).
+    #[arg(long)]
+    pub height: Option<i64>,
+    #[arg(long, default_value_t = 8)]
+    pub batch: i64,
+    #[arg(long, default_value_t = 3)]
+    pub channels: i64,
+    /// Images per sample (2 or 3: multi-image Swin).
+    #[arg(long, default_value_t = 1)]
+    pub images: usize,
+    /// Timed steps (after one warm-up step).
+    #[arg(long, default_value_t = 5)]
+    pub steps: usize,
+    #[arg(long, value_parser = device(), default_value = "auto")]
+    pub device: DeviceChoice,
+    /// The Adam step: one fused libtorch call, or tch ops per parameter tensor.
+    #[arg(long, value_parser = adam_impl(), default_value = "fused")]
+    pub adam: AdamImpl,
+    /// Precision of the forward pass (bf16: autocast, where the device has native bfloat16).
+    #[arg(long, value_parser = precision(), default_value = "fp32")]
+    pub precision: Precision,
+    /// Memory format of the input and the convolution weights.
+    #[arg(long, value_parser = memory_format(), default_value = "contiguous")]
+    pub memory_format: MemoryFormat,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PipelineTask {
+    /// Clips/s of encoding the training split, clip by clip on one thread (dataset loaded first).
+    Encode,
+    /// One epoch's input pipeline: open the dataset, encode the training split, shuffle, batch.
+    Input,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchPipelineArgs {
+    #[arg(long, value_enum)]
+    pub task: PipelineTask,
+    /// Dataset directory.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Fusion variant.
+    #[arg(long, value_parser = fusion(), default_value = "body")]
+    pub fusion: Fusion,
+    /// Model input size.
+    #[arg(long, default_value_t = 224)]
+    pub size: usize,
+    #[arg(long, value_enum, default_value_t = RangeArg::Byte)]
+    pub range: RangeArg,
+    /// Views to encode (default: the dataset's default for the fusion).
+    #[arg(long, value_parser = selection())]
+    pub select: Option<Selection>,
+    /// Batch size (input task).
+    #[arg(long, default_value_t = 32)]
+    pub batch: usize,
+    /// Encoding threads of the input task (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Timed passes (median reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchStreamArgs {
+    #[arg(long, value_parser = arch())]
+    pub arch: Arch,
+    /// Model input size.
+    #[arg(long, default_value_t = 224)]
+    pub size: usize,
+    /// Fusion variant.
+    #[arg(long, value_parser = fusion(), default_value = "body")]
+    pub fusion: Fusion,
+    /// Frames per window.
+    #[arg(long, default_value_t = 48)]
+    pub window: usize,
+    /// Timed windows (after one warm-up).
+    #[arg(long, default_value_t = 30)]
+    pub windows: usize,
+    /// Value range (byte for ResNet, unit for Swin).
+    #[arg(long, value_enum, default_value_t = RangeArg::Byte)]
+    pub range: RangeArg,
+    /// Write OUT.weights.safetensors (the model, torchvision/timm names) and OUT.input.safetensors.
+    #[arg(long)]
+    pub save: Option<PathBuf>,
+}
 
 pub fn step(a: BenchStepArgs) -> Result<()> {
     let device = a.device.resolve()?;
-    let t = skelfuse_nn::bench::train_steps(a.arch, device, a.batch, a.channels, a.height.unwrap_or(a.size), a.size, a.images, a.steps.max(1), a.adam, a.precision, a.memory_format)?;
+    let t = skelfuse_nn::bench::train_steps(
+        a.arch,
+        device,
+        a.batch,
+        a.channels,
+        a.height.unwrap_or(a.size),
+        a.size,
+        a.images,
+        a.steps.max(1),
+        a.adam,
+        a.precision,
+        a.memory_format,
+    )?;
     println!("{}", serde_json::to_string(&t)?);
     Ok(())
 }

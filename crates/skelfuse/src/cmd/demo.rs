@@ -3,17 +3,52 @@
 //! test results side by side; `OUT/summary.json` holds them for a program to check.
 
 use super::encode::write_pngs;
+use super::synth::SynthParams;
 use super::train::{print_results, run_training};
-use crate::cli::DemoArgs;
+use crate::cli::RangeArg;
 use anyhow::{bail, Context, Result};
+use clap::Args;
 use skelfuse_core::encode::{encode, EncodeConfig, Fusion};
 use skelfuse_core::synth::FINGER_ONLY_CLASSES;
 use skelfuse_data::summary::summarize;
 use skelfuse_data::Dataset;
 use skelfuse_nn::config::TrainConfig;
 use skelfuse_nn::run_dir::Results;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Output directory: the dataset goes to OUT/dataset (replaced), previews to OUT/previews.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub params: SynthParams,
+    /// Model input size N of the encoding preview.
+    #[arg(long, default_value_t = 224)]
+    pub size: usize,
+    #[arg(long, value_enum, default_value_t = RangeArg::Byte)]
+    pub range: RangeArg,
+    /// Training config of the two demo runs (body and stacked fusion); default: the built-in
+    /// copy of configs/demo.toml (about 4 minutes on 2 cores), or of configs/synthetic-small.toml
+    /// with --full.
+    #[arg(long, conflicts_with = "full")]
+    pub config: Option<PathBuf>,
+    /// The longer demo: configs/synthetic-small.toml (stacked-s4 at 64 x 64, 24 epochs; about
+    /// 12 minutes on 2 cores).
+    #[arg(long)]
+    pub full: bool,
+    /// Epochs of each demo run (default: the config's).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Seed of the models' initialization and of the training order (default: the config's
+    /// `seed`); the dataset's is --seed.
+    #[arg(long, value_name = "N")]
+    pub model_seed: Option<u64>,
+    /// Skip training (only generate and encode).
+    #[arg(long)]
+    pub no_train: bool,
+}
 
 pub fn run(a: DemoArgs) -> Result<()> {
     let t_all = Instant::now();
@@ -73,7 +108,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
 fn training(a: &DemoArgs, data_dir: &Path, ds: &Dataset) -> Result<()> {
     let base = match &a.config {
         Some(path) => TrainConfig::from_toml(path)?,
-        None => super::builtin_config(),
+        None if a.full => super::builtin_config(),
+        None => super::demo_config(),
     };
     let stacked = match base.encoding.fusion {
         f @ Fusion::Stacked { .. } => f,
@@ -87,6 +123,9 @@ fn training(a: &DemoArgs, data_dir: &Path, ds: &Dataset) -> Result<()> {
         cfg.data.select = None;
         if let Some(e) = a.epochs {
             cfg.optim.epochs = e;
+        }
+        if let Some(seed) = a.model_seed {
+            cfg.seed = seed;
         }
         cfg.name = format!("{}_{fusion}", cfg.model.arch);
         let out = a.out.join("runs").join(&cfg.name);

@@ -1,8 +1,25 @@
 //! `skelfuse eval`: a run's best model on a split.
 
-use crate::cli::EvalArgs;
 use anyhow::Result;
+use clap::Args;
 use skelfuse_nn::run_dir::RunDir;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Run directory.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Split to evaluate.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Dataset directory (default: the run's data.dir).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Print the metrics as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
 
 pub fn run(a: EvalArgs) -> Result<()> {
     let cfg = RunDir::new(&a.run).read_config()?;
@@ -10,7 +27,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let ds = super::open(&data)?;
     let m = skelfuse_nn::train::evaluate_run_split(&a.run, &ds, &a.split, None)?;
     if a.json {
-        println!("{}", serde_json::json!({"split": a.split, "top1": m.top1, "macc": m.macc, "per_class": m.per_class, "confusion": m.confusion, "samples": m.samples}));
+        println!(
+            "{}",
+            serde_json::json!({"split": a.split, "top1": m.top1, "macc": m.macc, "per_class": m.per_class, "confusion": m.confusion, "samples": m.samples})
+        );
     } else {
         println!("{} on {} ({} clips): mAcc {:.4}  top-1 {:.4}", a.run.display(), a.split, m.samples, m.macc, m.top1);
         for (c, r) in ds.manifest.classes.iter().zip(&m.per_class) {

@@ -1,10 +1,11 @@
 //! `skelfuse hands`: hand skeletons for frames, written as JSON lines: one recording (`--frames`),
 //! or a set of recordings into a folder, resumable and fanned out over Slurm (`--videos`).
 
-use crate::cli::{HandModelArg, HandRuntimeArg, HandsArgs};
 use anyhow::{bail, Context, Result};
-use serde::Deserialize;
+use clap::Args;
+use clap::ValueEnum;
 use image::RgbImage;
+use serde::Deserialize;
 use skelfuse_hands::estimator::{place_in_body, RuntimeChoice};
 use skelfuse_hands::frame::VideoFrames;
 use skelfuse_hands::pipeline::Options;
@@ -12,6 +13,130 @@ use skelfuse_hands::runtime::{default_dir, Variant};
 use skelfuse_hands::select::{fill_missing, BodyWrists, FrameHands, Hand};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum HandModelArg {
+    Full,
+    Lite,
+}
+
+impl HandModelArg {
+    pub fn name(self) -> &'static str {
+        match self {
+            HandModelArg::Full => "full",
+            HandModelArg::Lite => "lite",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum HandRuntimeArg {
+    /// ONNX Runtime where this build has it and ORT_DYLIB_PATH names a loadable library, else
+    /// tract (where this build has it).
+    Auto,
+    Tract,
+    Ort,
+}
+
+impl HandRuntimeArg {
+    pub fn name(self) -> &'static str {
+        match self {
+            HandRuntimeArg::Auto => "auto",
+            HandRuntimeArg::Tract => "tract",
+            HandRuntimeArg::Ort => "ort",
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct HandsArgs {
+    /// Frames of one recording: a folder of images (PNG/JPEG, in name order) or a video file
+    /// (decoded with ffmpeg, which must be installed, and streamed: no frame stored on disk).
+    #[arg(long, required_unless_present = "videos", conflicts_with = "videos")]
+    pub frames: Option<PathBuf>,
+    /// Many recordings: a folder of videos and/or frame folders, or a text file listing them
+    /// (one path per line, relative to the file's folder). Each gets OUT/<name>.jsonl, written
+    /// whole when the recording is done; recordings whose output exists are skipped, so a
+    /// killed run continues where it stopped.
+    #[arg(long, value_name = "DIR|LIST")]
+    pub videos: Option<PathBuf>,
+    /// Body skeletons, one JSON object per line and frame:
+    /// {"left": [x, y], "right": [x, y], "left_3d": [x, y, z], "right_3d": [x, y, z], "unit": "mm"}
+    /// (wrists in pixels of the frame; optional 3D wrists, unit "m" or "mm", to move the world
+    /// landmarks into the body's frame; null for a missing joint). Or DATASET_DIR#CLIP_ID: the
+    /// wrists of a dataset clip's body_2d (and body_3d) view. With --videos: a folder of
+    /// <name>.jsonl body files, or a dataset directory (the wrists of its clips, by recording
+    /// and frame; frames no clip covers are not searched). Without it, every whole frame is
+    /// searched and the model's handedness gives the side.
+    #[arg(long)]
+    pub body: Option<String>,
+    /// Output: a JSON-lines file (one object per frame) with --frames, a folder with --videos.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Frames processed at the same time (0: one per core); the output is in frame order.
+    /// With tracking, frame files are decoded ahead on these threads (a video by ffmpeg) and
+    /// estimated in order.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Track hands from frame to frame as MediaPipe's video mode does: each hand is looked for
+    /// where its landmarks were in the previous frame, and palms are detected only while fewer
+    /// than two hands are tracked. Default: on for video files, off for folders of images
+    /// (pass it for a folder of consecutive frames).
+    #[arg(long, conflicts_with = "no_tracking")]
+    pub tracking: bool,
+    /// Detect palms in every frame on its own (MediaPipe's static image mode), also for videos.
+    #[arg(long)]
+    pub no_tracking: bool,
+    /// With --videos: process only recording INDEX (0-based, in list order); what one task of
+    /// the Slurm job array does.
+    #[arg(long, value_name = "INDEX", requires = "videos", conflicts_with = "emit_slurm")]
+    pub only: Option<usize>,
+    /// With --videos: write a Slurm job-array script to FILE (one task per recording, with this
+    /// command's options) instead of estimating. Submit it with `bash FILE`.
+    #[arg(long, value_name = "FILE", requires = "videos")]
+    pub emit_slurm: Option<PathBuf>,
+    /// Extra `#SBATCH` option for the emitted script, e.g. `--sbatch=--time=04:00:00`
+    /// (repeatable).
+    #[arg(long, value_name = "OPTION", allow_hyphen_values = true, requires = "emit_slurm")]
+    pub sbatch: Vec<String>,
+    /// With --videos: a recording with a corrupt frame or video (or a missing body file) is
+    /// reported with its name and frame and skipped; the others go on.
+    #[arg(long, requires = "videos")]
+    pub skip_bad: bool,
+    /// With --videos: recordings estimated at the same time (0: one per core where recordings
+    /// are tracked, whose frames go one after another, else 1, since static frames are already
+    /// in flight --threads at a time). With at least one per core, each recording runs its
+    /// models one after the other (below that, a recording's independent model runs go side by
+    /// side). Each recording's output is the same at any value.
+    #[arg(long, value_name = "N", default_value_t = 0, requires = "videos")]
+    pub recordings: usize,
+    /// Side in pixels of the square patch searched around each body wrist.
+    #[arg(long, default_value_t = skelfuse_hands::estimator::DEFAULT_CROP)]
+    pub crop: u32,
+    /// Farthest a hand's wrist may be from the body's wrist, in pixels, to be kept.
+    #[arg(long, default_value_t = skelfuse_hands::estimator::DEFAULT_MAX_DIST)]
+    pub max_dist: f32,
+    #[arg(long, value_enum, default_value_t = HandModelArg::Full)]
+    pub model: HandModelArg,
+    /// Folder of the converted models (default: $SKELFUSE_HAND_MODELS, else ~/.cache/skelfuse/hand-models).
+    #[arg(long)]
+    pub models: Option<PathBuf>,
+    /// Inference library: ort (ONNX Runtime, about 2x faster; needs ORT_DYLIB_PATH naming
+    /// libonnxruntime.so, e.g. from the PyPI onnxruntime wheel's onnxruntime/capi/, and a build
+    /// with the default feature `ort`) or tract (pure Rust, nothing to install; a build with the
+    /// optional feature `tract`); auto takes ort where it loads, else tract where built.
+    #[arg(long, value_enum, default_value_t = HandRuntimeArg::Auto)]
+    pub runtime: HandRuntimeArg,
+    /// The frames are mirrored (selfie camera): keep MediaPipe's handedness labels.
+    #[arg(long)]
+    pub mirrored: bool,
+    /// Do not fill a missing hand from the most recent earlier frame.
+    #[arg(long)]
+    pub no_fill: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
 
 /// One line of a body JSON-lines file.
 #[derive(Debug, Deserialize)]
@@ -43,7 +168,8 @@ fn read_body_lines(path: &Path) -> Result<Vec<BodyWrists>> {
             Some("mm") => 1e-3,
             Some(u) => bail!("{}: line {}: unit {u:?} is not m or mm", path.display(), k + 1),
         };
-        let finite = b.left.iter().flatten().chain(b.right.iter().flatten()).chain(b.left_3d.iter().flatten()).chain(b.right_3d.iter().flatten()).all(|v| v.is_finite());
+        let finite =
+            b.left.iter().flatten().chain(b.right.iter().flatten()).chain(b.left_3d.iter().flatten()).chain(b.right_3d.iter().flatten()).all(|v| v.is_finite());
         if !finite {
             bail!("{}: line {}: a wrist coordinate is not finite", path.display(), k + 1);
         }
@@ -377,13 +503,23 @@ fn estimator(a: &HandsArgs) -> Result<(Estimator, Variant)> {
         HandRuntimeArg::Tract => RuntimeChoice::Tract,
         HandRuntimeArg::Ort => RuntimeChoice::Ort,
     };
-    let est = skelfuse_hands::estimator::Estimator::load(&dir, variant, runtime, threads, Options { mirrored: a.mirrored, ..Options::default() }, a.crop, a.max_dist)?;
+    let est = skelfuse_hands::estimator::Estimator::load(
+        &dir,
+        variant,
+        runtime,
+        threads,
+        Options { mirrored: a.mirrored, ..Options::default() },
+        a.crop,
+        a.max_dist,
+    )?;
     Ok((Estimator { est, fill: !a.no_fill, threads }, variant))
 }
 
 fn bar(quiet: bool, len: u64) -> indicatif::ProgressBar {
     let bar = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(len) };
-    bar.set_style(indicatif::ProgressStyle::with_template("hands [{bar:30}] {pos}/{len} frames  {per_sec}  ETA {eta}  {msg}").expect("template").progress_chars("=> "));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("hands [{bar:30}] {pos}/{len} frames  {per_sec}  ETA {eta}  {msg}").expect("template").progress_chars("=> "),
+    );
     bar
 }
 
@@ -412,7 +548,14 @@ pub fn run(a: HandsArgs) -> Result<()> {
     super::write_atomic(&a.out, lines(&frames)?.as_bytes())?;
     let (found, filled) = counts(&frames);
     let secs = t0.elapsed().as_secs_f64();
-    println!("{}: {} frames, {found} hands found, {filled} filled from earlier frames; {:.1} frames/s ({} models, {})", a.out.display(), frames.len(), frames.len() as f64 / secs, variant.name(), est.est.runtime);
+    println!(
+        "{}: {} frames, {found} hands found, {filled} filled from earlier frames; {:.1} frames/s ({} models, {})",
+        a.out.display(),
+        frames.len(),
+        frames.len() as f64 / secs,
+        variant.name(),
+        est.est.runtime
+    );
     Ok(())
 }
 
@@ -425,7 +568,8 @@ const VIDEO_EXTENSIONS: &[&str] = &["mp4", "avi", "mkv", "mov", "webm", "m4v", "
 fn recordings(videos: &Path) -> Result<Vec<(String, PathBuf)>> {
     let mut paths = Vec::new();
     if videos.is_dir() {
-        let mut entries: Vec<PathBuf> = std::fs::read_dir(videos).with_context(|| format!("reading {}", videos.display()))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        let mut entries: Vec<PathBuf> =
+            std::fs::read_dir(videos).with_context(|| format!("reading {}", videos.display()))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
         entries.sort();
         for p in entries {
             let is_video = p.extension().is_some_and(|x| VIDEO_EXTENSIONS.contains(&x.to_string_lossy().to_lowercase().as_str()));
@@ -544,7 +688,9 @@ fn run_many(a: &HandsArgs) -> Result<()> {
         return Ok(());
     }
     let chosen: Vec<&(String, PathBuf)> = match a.only {
-        Some(i) => vec![all.get(i).with_context(|| format!("--only {i}: {} lists {} recordings (0..{})", videos.display(), all.len(), all.len().saturating_sub(1)))?],
+        Some(i) => {
+            vec![all.get(i).with_context(|| format!("--only {i}: {} lists {} recordings (0..{})", videos.display(), all.len(), all.len().saturating_sub(1)))?]
+        }
         None => all.iter().collect(),
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
@@ -659,7 +805,9 @@ fn slurm_script(a: &HandsArgs, videos: &Path, n: usize) -> Result<String> {
     if let Some(m) = &a.models {
         opts += &format!(" --models {}", qp(m)?);
     }
-    for (flag, on) in [(" --mirrored", a.mirrored), (" --no-fill", a.no_fill), (" --skip-bad", a.skip_bad), (" --tracking", a.tracking), (" --no-tracking", a.no_tracking)] {
+    for (flag, on) in
+        [(" --mirrored", a.mirrored), (" --no-fill", a.no_fill), (" --skip-bad", a.skip_bad), (" --tracking", a.tracking), (" --no-tracking", a.no_tracking)]
+    {
         if on {
             opts += flag;
         }

@@ -1,8 +1,8 @@
 //! `skelfuse import`: recordings in one of the field's formats into a dataset directory
 //! (arguments and import in `skelfuse_data::import::cli`, shared with the Python package).
 
-use crate::cli::ImportArgs;
 use anyhow::Result;
+use skelfuse_data::import::cli::ImportArgs;
 use skelfuse_data::summary::summarize;
 
 pub fn run(a: ImportArgs) -> Result<()> {

@@ -1,8 +1,18 @@
 //! `skelfuse inspect`: what a dataset holds.
 
-use crate::cli::InspectArgs;
 use anyhow::Result;
+use clap::Args;
 use skelfuse_data::summary::summarize;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// Dataset directory.
+    pub dir: PathBuf,
+    /// Print one JSON object (clips, classes, persons, splits, layouts, ...).
+    #[arg(long)]
+    pub json: bool,
+}
 
 pub fn run(a: InspectArgs) -> Result<()> {
     let ds = super::open(&a.dir)?;

@@ -1,8 +1,16 @@
 //! `skelfuse layouts`: the built-in joint layouts, and any layout as a layout TOML file.
 
-use crate::cli::LayoutsArgs;
+use crate::cli::layout_arg;
 use anyhow::Result;
+use clap::Args;
 use skelfuse_core::{LayoutId, LayoutKind};
+
+#[derive(Debug, Args)]
+pub struct LayoutsArgs {
+    /// Print this layout (a built-in name, or a layout TOML file to check) as a layout TOML file.
+    #[arg(long, value_parser = layout_arg)]
+    pub show: Option<skelfuse_core::LayoutId>,
+}
 
 pub fn run(a: LayoutsArgs) -> Result<()> {
     if let Some(id) = a.show {

@@ -33,7 +33,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     skelfuse_core::io::write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
-/// The demo's training config, `configs/synthetic-small.toml`, built in.
+/// The demo's training config, `configs/demo.toml`, built in.
+pub fn demo_config() -> skelfuse_nn::config::TrainConfig {
+    skelfuse_nn::config::TrainConfig::from_toml_str(include_str!("../../../../configs/demo.toml")).expect("the built-in config parses")
+}
+
+/// `configs/synthetic-small.toml` (the longer `demo --full`, and the benchmarks'), built in.
 pub fn builtin_config() -> skelfuse_nn::config::TrainConfig {
     skelfuse_nn::config::TrainConfig::from_toml_str(include_str!("../../../../configs/synthetic-small.toml")).expect("the built-in config parses")
 }

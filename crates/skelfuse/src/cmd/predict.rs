@@ -1,8 +1,34 @@
 //! `skelfuse predict`: a run's best model on one clip (or a window of it).
 
-use crate::cli::PredictArgs;
 use anyhow::{bail, Result};
+use clap::Args;
 use skelfuse_nn::model::Model;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// Run directory.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Dataset directory holding the clip.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Clip id, or #N.
+    #[arg(long)]
+    pub clip: String,
+    /// How many classes to list.
+    #[arg(long, default_value_t = 3)]
+    pub top: usize,
+    /// Predict on frames START.. of the clip only (a window, as `stream` sees it).
+    #[arg(long)]
+    pub start: Option<usize>,
+    /// Number of frames of that window (default: to the end of the clip).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
 
 /// The `top` most probable classes (at least one) for one sample's images `[C, H, W]`.
 pub fn ranked(model: &Model, classes: &[String], images: Vec<tch::Tensor>, top: usize) -> Result<Vec<(String, f32)>> {

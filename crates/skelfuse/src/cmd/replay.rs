@@ -1,9 +1,31 @@
 //! `skelfuse replay`: a stored clip as a JSON-lines frame stream (what `stream` reads).
 
-use crate::cli::ReplayArgs;
+use crate::cli::selection;
 use anyhow::Result;
+use clap::Args;
+use skelfuse_data::Selection;
 use std::io::Write;
+use std::path::PathBuf;
 use std::time::Instant;
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// Dataset directory.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Clip id or #N.
+    #[arg(long)]
+    pub clip: String,
+    /// Frames per second to pace the output at (0: as fast as possible; default: the dataset's).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Views to write (default: the views of --run, else the dataset's first selection).
+    #[arg(long, value_parser = selection())]
+    pub select: Option<Selection>,
+    /// Take the views from this run's selection.
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+}
 
 pub fn run(a: ReplayArgs) -> Result<()> {
     let ds = super::open(&a.data)?;

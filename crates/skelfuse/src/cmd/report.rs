@@ -1,8 +1,21 @@
 //! `skelfuse report`: the Table-1-style table, plots and index.html of one or more run folders.
 
-use crate::cli::ReportArgs;
 use anyhow::{bail, Result};
+use clap::Args;
 use skelfuse_nn::sweep::{collect, table, table_markdown};
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// Directory holding run directories (a sweep's OUT/runs); repeat it to report several
+    /// sweeps together (e.g. a body-only sweep beside a fusion sweep of the same data).
+    #[arg(long, required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Output directory: table.md, table.json, box plots, learning curves, confusion heatmaps
+    /// (PNG and SVG) and index.html that shows them.
+    #[arg(long)]
+    pub out: PathBuf,
+}
 
 pub fn run(a: ReportArgs) -> Result<()> {
     let mut runs = Vec::new();

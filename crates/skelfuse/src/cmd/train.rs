@@ -1,12 +1,65 @@
 //! `skelfuse train`: one run from a config, or `--resume` of a killed one.
 
-use crate::cli::TrainArgs;
+use crate::cli::{device, memory_format, named, precision};
 use anyhow::Result;
+use clap::Args;
+use skelfuse_nn::compute::MemoryFormat;
+use skelfuse_nn::compute::Precision;
+use skelfuse_nn::config::DeviceChoice;
 use skelfuse_nn::config::TrainConfig;
+use skelfuse_nn::init::InitRule;
 use skelfuse_nn::run_dir::{Results, RunDir, RunStatus};
 use skelfuse_nn::train::{self as training, Progress};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Experiment config (TOML), e.g. configs/synthetic-small.toml. Not needed with --resume.
+    #[arg(long, required_unless_present = "resume")]
+    pub config: Option<PathBuf>,
+    /// Run directory to write (default: runs/<config name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Dataset directory (overrides data.dir).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Epochs (overrides optim.epochs).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Maximum learning rate of the one-cycle schedule (overrides optim.schedule.max_lr).
+    #[arg(long)]
+    pub max_lr: Option<f64>,
+    /// Stop after N optimizer steps, then validate, test and write the results (overrides
+    /// optim.max_steps; the schedule keeps its full length). For smoke runs and benchmarks.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_steps: Option<u64>,
+    /// Seed (overrides seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Device (overrides device): cuda needs a libtorch that sees a GPU, auto takes it where
+    /// present.
+    #[arg(long, value_parser = device())]
+    pub device: Option<DeviceChoice>,
+    /// Precision of the forward pass (overrides precision): bf16 autocasts it to bfloat16 and
+    /// needs a device with native bfloat16 (a GPU of compute capability 8.0+, or a CPU with
+    /// AVX512-BF16 / AMX-BF16).
+    #[arg(long, value_parser = precision())]
+    pub precision: Option<Precision>,
+    /// Memory format of images and convolution weights (overrides memory_format).
+    #[arg(long, value_parser = memory_format())]
+    pub memory_format: Option<MemoryFormat>,
+    /// How fresh weights are drawn (overrides model.init): pytorch (torchvision's / timm's
+    /// rules, the default) or tch (tch's layer defaults).
+    #[arg(long, value_parser = named::<InitRule>(InitRule::NAMES))]
+    pub init: Option<InitRule>,
+    /// Continue the run in this directory from its last finished epoch.
+    #[arg(long, conflicts_with_all = ["config", "out", "data", "epochs", "max_lr", "max_steps", "seed", "precision", "memory_format", "init"])]
+    pub resume: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
 
 /// Exit status of a diverged training run (what `sweep` reads from its `train` processes).
 pub const EXIT_DIVERGED: u8 = 3;
@@ -15,9 +68,7 @@ pub const EXIT_DIVERGED: u8 = 3;
 pub fn run_training(cfg: &TrainConfig, out: &Path, resume: bool, quiet: bool) -> Result<Results> {
     let bar = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(0) };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} steps  {msg}  ETA {eta}")
-            .expect("valid template")
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} steps  {msg}  ETA {eta}").expect("valid template").progress_chars("=> "),
     );
     let mut last_val = String::from("-");
     let mut steps_per_epoch = 1;

@@ -4,6 +4,13 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+pub use skelfuse_core::testing::scratch;
+
+/// `../shared/data` beside the checkout, or None (with a message) where it is absent.
+pub fn shared_data() -> Option<PathBuf> {
+    skelfuse_core::testing::shared_data("")
+}
+
 pub fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_skelfuse"))
 }
@@ -26,24 +33,6 @@ pub fn fails(args: &[&str]) -> String {
     String::from_utf8(out.stderr).unwrap()
 }
 
-/// A scratch directory of this test binary's process.
-pub fn scratch(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("skelfuse-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// `../shared/data` beside the checkout, or None (with a message) where it is absent.
-pub fn shared_data() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        skelfuse_core::testing::skip(&format!("{} is absent (the real recordings are not here)", p.display()));
-        None
-    }
-}
-
 /// Debian's `chromium` (or `$SKELFUSE_CHROMIUM`); None, after [`skelfuse_core::testing::skip`]
 /// with a message naming `what`, where it is not installed (under CI its absence fails).
 #[allow(dead_code)]
@@ -62,7 +51,16 @@ pub fn chromium(what: &str) -> Option<PathBuf> {
 #[allow(dead_code)]
 pub fn browse(chromium: &Path, profile: &Path, url: &str, budget_ms: u32, extra: &[&str]) -> String {
     let o = Command::new(chromium)
-        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"])
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+        ])
         .arg(format!("--virtual-time-budget={budget_ms}"))
         .arg(format!("--user-data-dir={}", profile.display()))
         .args(extra)
@@ -85,7 +83,11 @@ pub fn check_in_browser(page: &Path, images: usize) {
     let browse = |extra: &[&str]| browse(&chromium, &profile, &url, 10000, extra);
     let dom = browse(&["--dump-dom"]);
     let body = dom.split("<body").nth(1).and_then(|b| b.split('>').next()).unwrap_or_default().to_string();
-    assert!(body.contains(&format!("data-images-loaded=\"{images}\"")) && body.contains("data-images-broken=\"0\""), "{}: images not all shown: <body{body}>", page.display());
+    assert!(
+        body.contains(&format!("data-images-loaded=\"{images}\"")) && body.contains("data-images-broken=\"0\""),
+        "{}: images not all shown: <body{body}>",
+        page.display()
+    );
     let shot = page.with_file_name("index-screenshot.png");
     browse(&["--window-size=1300,2000", &format!("--screenshot={}", shot.display())]);
     assert!(shot.exists(), "no screenshot written");

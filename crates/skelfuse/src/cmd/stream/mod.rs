@@ -4,10 +4,57 @@ mod live;
 mod server;
 
 use super::predict::ranked;
-use crate::cli::StreamArgs;
 use anyhow::{Context, Result};
+use clap::Args;
 use server::{Mailbox, ReaderSettings};
 use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct StreamArgs {
+    /// Run directory (its best model, selection and normalization are used).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Frames per window.
+    #[arg(long, default_value_t = 48)]
+    pub window: usize,
+    /// Predict every K frames.
+    #[arg(long, default_value_t = 8)]
+    pub stride: usize,
+    /// Listen on a TCP address (e.g. 127.0.0.1:7878) instead of reading stdin; several clients
+    /// at once, each with its own window; predictions go to stdout and back to the client. An
+    /// address other machines can reach needs --token-file.
+    #[arg(long)]
+    pub listen: Option<String>,
+    /// Clients served at once over TCP; one more is refused with a line saying so.
+    #[arg(long, default_value_t = 4)]
+    pub max_clients: usize,
+    /// Seconds a TCP client may send nothing before it is disconnected.
+    #[arg(long, default_value_t = 60.0)]
+    pub idle_timeout: f64,
+    /// Longest frame line accepted, in bytes; a longer one is reported and skipped without
+    /// being held in memory (stdin and TCP).
+    #[arg(long, default_value_t = 1 << 20)]
+    pub max_line_bytes: usize,
+    /// A file holding the token that a TCP client's first line must carry (the token itself or
+    /// {"token": "..."}); required for a non-loopback --listen.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
+    /// Also serve a live view on this loopback address (e.g. 127.0.0.1:8080): a page with the
+    /// current skeletons, the top classes and latency, updated from every stream received.
+    #[arg(long)]
+    pub http: Option<String>,
+    /// With --http and stdin input: seconds to keep the live view up after the input ends.
+    #[arg(long, requires = "http")]
+    pub http_linger: Option<f64>,
+    /// Classes per prediction.
+    #[arg(long, default_value_t = 3)]
+    pub top: usize,
+    /// Predict every window even when frames arrive faster than the model runs (reading waits);
+    /// by default a window not yet predicted is replaced by the newer one (dropped, counted).
+    #[arg(long)]
+    pub no_drop: bool,
+}
 
 pub fn run(a: StreamArgs) -> Result<()> {
     let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, tch::Device::Cpu)?;
@@ -43,7 +90,8 @@ pub fn run(a: StreamArgs) -> Result<()> {
     };
     let live = live::Live::default();
     if let Some(addr) = &a.http {
-        server::check_access(addr, None).map_err(|_| anyhow::anyhow!("--http {addr} is reachable from other machines; the live view has no access control, serve it on 127.0.0.1"))?;
+        server::check_access(addr, None)
+            .map_err(|_| anyhow::anyhow!("--http {addr} is reachable from other machines; the live view has no access control, serve it on 127.0.0.1"))?;
         let bound = live::spawn(addr, &enc, live.clone())?;
         eprintln!("live view on http://{bound}/");
     }

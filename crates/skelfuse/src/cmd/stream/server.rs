@@ -79,7 +79,13 @@ impl Mailbox {
         let mut s = self.lock();
         loop {
             let cursor = s.cursor;
-            let next = s.slots.iter().filter(|(_, x)| x.job.is_some()).map(|(k, _)| *k).find(|&k| k > cursor).or_else(|| s.slots.iter().find(|(_, x)| x.job.is_some()).map(|(k, _)| *k));
+            let next = s
+                .slots
+                .iter()
+                .filter(|(_, x)| x.job.is_some())
+                .map(|(k, _)| *k)
+                .find(|&k| k > cursor)
+                .or_else(|| s.slots.iter().find(|(_, x)| x.job.is_some()).map(|(k, _)| *k));
             if let Some(k) = next {
                 s.cursor = k;
                 let slot = s.slots.get_mut(&k).expect("found above");
@@ -206,7 +212,9 @@ fn serve(s: &ReaderSettings, mailbox: &Mailbox, id: u64, input: &mut dyn BufRead
             Ok(Line::Eof) => break,
             Ok(Line::TooLong(len)) => {
                 n += 1;
-                report(serde_json::json!({"error": format!("line of {len} bytes is longer than --max-line-bytes {}; skipped", s.max_line_bytes), "line": n, "source": who}));
+                report(
+                    serde_json::json!({"error": format!("line of {len} bytes is longer than --max-line-bytes {}; skipped", s.max_line_bytes), "line": n, "source": who}),
+                );
                 continue;
             }
             Ok(Line::Text) => n += 1,
@@ -274,7 +282,9 @@ fn keepalive(conn: &TcpStream) {
 pub fn check_access(listen: &str, token: Option<&str>) -> Result<()> {
     let addrs: Vec<SocketAddr> = listen.to_socket_addrs().with_context(|| format!("--listen {listen}: not an address"))?.collect();
     if token.is_none() && addrs.iter().any(|a| !a.ip().is_loopback()) {
-        bail!("--listen {listen} is reachable from other machines: give --token-file FILE (clients send the token as their first line), or listen on 127.0.0.1");
+        bail!(
+            "--listen {listen} is reachable from other machines: give --token-file FILE (clients send the token as their first line), or listen on 127.0.0.1"
+        );
     }
     Ok(())
 }
@@ -325,7 +335,11 @@ pub fn spawn_reader(settings: ReaderSettings, mailbox: Mailbox) -> std::thread::
                             let who = conn.peer_addr().map(|p| p.to_string()).unwrap_or_default();
                             report(serde_json::json!({"error": format!("{who}: refused, {} clients connected (--max-clients)", settings.max_clients)}));
                             let _ = conn.set_write_timeout(Some(Duration::from_secs(1)));
-                            let _ = writeln!(conn, "{}", serde_json::json!({"error": format!("server full: {} clients connected (--max-clients {})", settings.max_clients, settings.max_clients)}));
+                            let _ = writeln!(
+                                conn,
+                                "{}",
+                                serde_json::json!({"error": format!("server full: {} clients connected (--max-clients {})", settings.max_clients, settings.max_clients)})
+                            );
                             continue;
                         }
                         active.fetch_add(1, Ordering::SeqCst);

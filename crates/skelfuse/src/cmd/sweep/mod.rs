@@ -2,12 +2,40 @@
 //! machine, one run (`--only`), or a Slurm job-array script (`--emit-slurm`).
 
 use super::train::EXIT_DIVERGED;
-use crate::cli::SweepArgs;
 use anyhow::{bail, Context, Result};
+use clap::Args;
 use skelfuse_nn::run_dir::RunDir;
 use skelfuse_nn::sweep::{SweepConfig, SweepRun};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Sweep config (TOML), e.g. configs/sweep-synthetic-small.toml.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Dataset directory (overrides the sweep's and the base config's).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Output directory: OUT/configs/<run>.toml and OUT/runs/<run>/ (default: sweeps/<name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Runs trained at the same time (separate processes).
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Train only run number INDEX (0-based, in the order the sweep lists them); what one
+    /// task of a Slurm job array does. A diverged run exits 0 (it is recorded as diverged).
+    #[arg(long, value_name = "INDEX", conflicts_with = "emit_slurm")]
+    pub only: Option<usize>,
+    /// Write a Slurm job-array script to FILE instead of training: one array task per run and a
+    /// report job after them all. Submit it with `bash FILE` from a login node.
+    #[arg(long, value_name = "FILE")]
+    pub emit_slurm: Option<PathBuf>,
+    /// Extra `#SBATCH` option for the emitted script, e.g. `--sbatch=--gres=gpu:1`,
+    /// `--sbatch=--partition=gpu`, `--sbatch=--time=04:00:00` (repeatable).
+    #[arg(long, value_name = "OPTION", allow_hyphen_values = true, requires = "emit_slurm")]
+    pub sbatch: Vec<String>,
+}
 
 /// The command that trains (or resumes) one sweep run; `None` when it has finished.
 fn run_command(exe: &Path, r: &SweepRun, cfg_dir: &Path, run_dir: &Path) -> Result<Option<Command>> {
@@ -44,7 +72,8 @@ pub fn run(a: SweepArgs) -> Result<()> {
         return Ok(());
     }
     if let Some(i) = a.only {
-        let r = runs.get(i).ok_or_else(|| anyhow::anyhow!("--only {i}: the sweep {} has {} runs (0..{})", sweep.name, runs.len(), runs.len().saturating_sub(1)))?;
+        let r =
+            runs.get(i).ok_or_else(|| anyhow::anyhow!("--only {i}: the sweep {} has {} runs (0..{})", sweep.name, runs.len(), runs.len().saturating_sub(1)))?;
         let Some(mut cmd) = run_command(&exe, r, &cfg_dir, &run_dir)? else {
             println!("{}: already finished", r.id);
             return Ok(());
@@ -68,7 +97,14 @@ pub fn run(a: SweepArgs) -> Result<()> {
     let done = runs.len() - todo.len();
     eprintln!("sweep {}: {} runs, {done} already finished, {} to train with {} job(s) into {}", sweep.name, runs.len(), todo.len(), a.jobs, run_dir.display());
     let failed = run_pool(todo, a.jobs)?;
-    println!("sweep {}: {} runs in {}; report: skelfuse report --runs {} --out {}", sweep.name, runs.len(), run_dir.display(), run_dir.display(), out.join("report").display());
+    println!(
+        "sweep {}: {} runs in {}; report: skelfuse report --runs {} --out {}",
+        sweep.name,
+        runs.len(),
+        run_dir.display(),
+        run_dir.display(),
+        out.join("report").display()
+    );
     if !failed.is_empty() {
         bail!("{} run(s) failed: {} (rerun the sweep to retry them)", failed.len(), failed.join(", "));
     }
