@@ -233,7 +233,7 @@ impl ShardWriter {
         }
         let mut header = serde_json::to_vec(&serde_json::Value::Object(header)).expect("header serializes");
         // safetensors pads the header with spaces so the data starts 8-byte aligned.
-        while header.len() % 8 != 0 {
+        while !header.len().is_multiple_of(8) {
             header.push(b' ');
         }
         let name = self.shard_name(self.done.len());

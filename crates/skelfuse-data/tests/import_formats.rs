@@ -180,7 +180,7 @@ fn azure_recordings_with_wrong_joint_counts_are_named() {
     let err = azure::parse_recording(p, bad.to_string().as_bytes()).unwrap_err().to_string();
     assert!(err.contains("rec.json") && err.contains("frames[0]") && err.contains("31 joints"), "{err}");
     let trunc = azure_recording(3, 0.0).to_string();
-    let err = azure::parse_recording(p, trunc[..trunc.len() / 2].as_bytes()).unwrap_err().to_string();
+    let err = azure::parse_recording(p, &trunc.as_bytes()[..trunc.len() / 2]).unwrap_err().to_string();
     assert!(err.contains("rec.json") && err.contains("line"), "{err}");
 }
 
@@ -188,7 +188,7 @@ fn openpose_frame(t: usize, body25: bool) -> serde_json::Value {
     let n = if body25 { 25 } else { 18 };
     let pose: Vec<f32> = (0..n).flat_map(|j| [100.0 + j as f32, 200.0 + t as f32, 0.8]).collect();
     let weak: Vec<f32> = (0..n).flat_map(|_| [5.0, 5.0, 0.1]).collect();
-    let hand: Vec<f32> = (0..21).flat_map(|j| [300.0 + j as f32, 400.0, if t % 3 == 0 { 0.0 } else { 0.9 }]).collect();
+    let hand: Vec<f32> = (0..21).flat_map(|j| [300.0 + j as f32, 400.0, if t.is_multiple_of(3) { 0.0 } else { 0.9 }]).collect();
     json!({"version": 1.3, "people": [
         {"pose_keypoints_2d": weak, "hand_left_keypoints_2d": [], "hand_right_keypoints_2d": []},
         {"pose_keypoints_2d": pose, "hand_left_keypoints_2d": hand, "hand_right_keypoints_2d": hand},

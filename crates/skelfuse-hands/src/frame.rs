@@ -105,7 +105,7 @@ impl VideoFrames {
         if status.success() {
             return Ok(());
         }
-        let said = errors.lines().filter(|l| !l.trim().is_empty()).last().unwrap_or("no message");
+        let said = errors.lines().rfind(|l| !l.trim().is_empty()).unwrap_or("no message");
         Err(format!("ffmpeg could not decode it ({status}): {said}"))
     }
 
@@ -144,7 +144,7 @@ impl Iterator for VideoFrames {
                 // A frame cut short: ffmpeg's own message says why where it failed.
                 self.stop();
                 let said = self.errors.take().map(|h| h.join().unwrap_or_default()).unwrap_or_default();
-                let said = said.lines().filter(|l| !l.trim().is_empty()).last().map(|l| format!(" (ffmpeg: {l})")).unwrap_or_default();
+                let said = said.lines().rfind(|l| !l.trim().is_empty()).map(|l| format!(" (ffmpeg: {l})")).unwrap_or_default();
                 Some(Err(format!("a decoded frame cut short: {e}{said}")))
             }
         }

@@ -202,7 +202,8 @@ impl TrainConfig {
             return Err(NnError::Config(format!("epochs {} and batch_size {} must be at least 1 and 2", o.epochs, o.batch_size)));
         }
         let s = &o.schedule;
-        if !(s.max_lr.is_finite() && s.max_lr > 0.0) || !(0.0..1.0).contains(&s.pct_start) {
+        let lr_ok = s.max_lr.is_finite() && s.max_lr > 0.0;
+        if !lr_ok || !(0.0..1.0).contains(&s.pct_start) {
             return Err(NnError::Config(format!("max_lr {} must be positive and pct_start {} in [0, 1)", s.max_lr, s.pct_start)));
         }
         if self.encoding.size < 32 {

@@ -81,7 +81,7 @@ impl EncoderState {
 
     /// The selection, encoding and statistics as the DL-free encoder of `skelfuse-data`.
     pub fn clip_encoder(&self) -> ClipEncoder {
-        ClipEncoder { selection: self.selection, encode: self.encode.clone(), stats: self.stats.clone() }
+        ClipEncoder { selection: self.selection, encode: self.encode, stats: self.stats.clone() }
     }
 
     /// [`Self::encode_split_with`] on every core.
@@ -112,6 +112,8 @@ pub(crate) fn empty_images(shapes: &[(usize, usize, usize)], n: usize, pin: bool
 /// # Safety
 /// `tensors` and `sizes` must come from one [`empty_images`] call with this `n`, and nothing
 /// else may read or write the tensors while the slices live.
+// The slices point into libtorch's storage, which `&Tensor` does not guard (see # Safety).
+#[allow(clippy::mut_from_ref)]
 pub(crate) unsafe fn image_buffers<'a>(tensors: &'a [Tensor], sizes: &[usize], n: usize) -> Vec<&'a mut [f32]> {
     tensors.iter().zip(sizes).map(|(t, &size)| unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, size * n) }).collect()
 }

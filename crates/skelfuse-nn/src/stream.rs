@@ -98,6 +98,8 @@ impl Streamer {
         self.enc.views.iter().find(|(k, _)| k.part == part).map(|(k, v)| (*k, *v))
     }
 
+    /// One part's coordinates and confidences, flattened (None where the run has no view of it).
+    #[allow(clippy::type_complexity)]
     fn part(&self, part: Part, coords: Option<&Vec<Vec<f32>>>, conf: Option<&Vec<f32>>) -> Result<Option<(Vec<f32>, Vec<f32>)>, String> {
         let Some((key, info)) = self.view(part) else { return Ok(None) };
         let (j, d) = (info.layout.num_joints(), key.dims);

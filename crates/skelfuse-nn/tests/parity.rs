@@ -29,7 +29,7 @@ fn check_with(case: &str, arch: Arch, ext: &str) {
 /// within `tol`; returns the skelfuse logits (None where the references are absent).
 fn check_compute(case: &str, arch: Arch, ext: &str, precision: Precision, format: MemoryFormat, key: &str, tol: f64) -> Option<Tensor> {
     // Same reference numbers whatever file format the weights come in.
-    let Some(dir) = references() else { return None };
+    let dir = references()?;
     let weights = dir.join(format!("{case}.weights.{ext}"));
     let io: std::collections::BTreeMap<String, Tensor> = Tensor::read_safetensors(dir.join(format!("{case}.io.safetensors"))).unwrap().into_iter().collect();
     let want = &io[key];

@@ -100,6 +100,7 @@ impl NativeDataset {
     /// Clips `clips` encoded into one float32 array [N, C, H, W] per image, on `threads`
     /// threads (0: one per core) with the GIL released.
     #[pyo3(signature = (clips, fusion, size, select, range, threads))]
+    #[allow(clippy::too_many_arguments)] // the Python method's keyword arguments
     fn encode_clips<'py>(
         &self,
         py: Python<'py>,

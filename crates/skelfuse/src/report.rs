@@ -399,8 +399,7 @@ fn fonts() -> &'static (Arc<resvg::usvg::fontdb::Database>, bool) {
 
 /// Renders an SVG document to PNG bytes at its own size.
 pub fn svg_to_png(svg: &str) -> Result<Vec<u8>> {
-    let mut opt = resvg::usvg::Options::default();
-    opt.fontdb = fonts().0.clone();
+    let opt = resvg::usvg::Options { fontdb: fonts().0.clone(), ..Default::default() };
     let tree = resvg::usvg::Tree::from_str(svg, &opt).map_err(|e| anyhow!("parsing a generated SVG: {e}"))?;
     let size = tree.size().to_int_size();
     let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).ok_or_else(|| anyhow!("empty plot"))?;
@@ -413,7 +412,10 @@ fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-fn index_html(runs: &[RunSummary], source: &str, rows: &[SetupRow], sections: &[(String, String, Option<(String, String)>)]) -> String {
+/// A section of the index page: its title, its HTML, and an optional (PNG, SVG) figure pair.
+type Section = (String, String, Option<(String, String)>);
+
+fn index_html(runs: &[RunSummary], source: &str, rows: &[SetupRow], sections: &[Section]) -> String {
     let mut h = String::from(
         "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>skelfuse report</title>\n<style>\
          body{font-family:sans-serif;margin:2em;max-width:1400px}table{border-collapse:collapse}\

@@ -59,7 +59,7 @@ fn pose(p: usize, class: Option<usize>, s: f64, k: u64) -> Vec<[f64; 3]> {
         .iter()
         .enumerate()
         .map(|(j, _)| {
-            let side = if j >= 11 && j <= 17 {
+            let side = if (11..=17).contains(&j) {
                 1.0
             } else if (4..=10).contains(&j) {
                 -1.0

@@ -217,7 +217,7 @@ fn replay_into_stream_agrees_with_predict_and_survives_bad_lines_and_clients() {
         input.push('\n');
         if k == 3 {
             input.push_str("{not json\n{\"timestamp\": 99.0, \"body\": [[1.0, 2.0, 3.0]]}\n");
-            input.push_str(&lines[0].to_string());
+            input.push_str(lines[0]);
             input.push('\n');
         }
     }

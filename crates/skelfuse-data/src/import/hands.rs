@@ -189,7 +189,9 @@ impl HandAttacher {
                         return Err(parse_error(path, &at, format!("expected {j_n} landmarks for {layout}")));
                     }
                     let finite = h.image.iter().flatten().chain(h.world.iter().flatten().flatten()).all(|v| v.is_finite());
-                    if !finite || !(h.score > 0.0 && h.score <= 1.0) {
+                    // Written so that a NaN score fails too.
+                    let score_ok = h.score > 0.0 && h.score <= 1.0;
+                    if !finite || !score_ok {
                         return Err(parse_error(path, &at, "landmarks must be finite and score in (0, 1]"));
                     }
                     has_world |= h.world.is_some();

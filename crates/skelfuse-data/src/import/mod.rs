@@ -396,8 +396,8 @@ fn plan_splits(clips: &[RawClip], classes: &[String], split: SplitRule, opts: &I
             }
             note = "the dataset's own train/test split".into();
         }
-        (None, SplitRule::PersonRandom) if persons_of(&clips).len() >= 3 => {
-            let persons: Vec<String> = persons_of(&clips).into_iter().collect();
+        (None, SplitRule::PersonRandom) if persons_of(clips).len() >= 3 => {
+            let persons: Vec<String> = persons_of(clips).into_iter().collect();
             let map = crate::split::person_split(&persons, opts.seed, crate::split::SplitFractions::default());
             for (i, c) in clips.iter().enumerate() {
                 assign[i] = map[c.person.as_deref().unwrap_or("")].clone();

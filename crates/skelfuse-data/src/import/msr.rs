@@ -79,7 +79,7 @@ pub fn parse_text(path: &Path, text: &str) -> Result<Sequence> {
     if rows == 0 {
         return Err(parse_error(path, "file", "empty"));
     }
-    if rows % j_n != 0 {
+    if !rows.is_multiple_of(j_n) {
         return Err(parse_error(path, format!("line {rows}"), format!("{rows} rows is not a multiple of {j_n} joints (truncated?)")));
     }
     // Drop frames in which no joint is present.

@@ -602,7 +602,9 @@ fn recordings(videos: &Path) -> Result<Vec<(String, PathBuf)>> {
     Ok(out)
 }
 
-/// Where the body wrists of each recording come from.
+/// Where the body wrists of each recording come from (one value per command, so the size of
+/// the dataset variant does not matter).
+#[allow(clippy::large_enum_variant)]
 enum Bodies {
     None,
     /// `<recording>.jsonl` body lines in a folder.
