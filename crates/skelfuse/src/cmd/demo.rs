@@ -120,7 +120,9 @@ fn training(a: &DemoArgs, data_dir: &Path, ds: &Dataset) -> Result<()> {
         let mut cfg = base.clone();
         cfg.data.dir = data_dir.to_path_buf();
         cfg.encoding.fusion = fusion;
-        cfg.data.select = None;
+        // The config's views (the dataset's default where it names none); the body run reads
+        // the same body view without the hands.
+        cfg.data.select = base.data.select.map(|sel| if fusion.uses_hands() { sel } else { sel.body_only() });
         if let Some(e) = a.epochs {
             cfg.optim.epochs = e;
         }
