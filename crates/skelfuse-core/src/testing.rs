@@ -48,7 +48,7 @@ pub fn files_in(dir: PathBuf, files: &[&str], hint: &str) -> Option<PathBuf> {
 /// every call with the same tag in one test process gives the same folder, with what earlier
 /// tests wrote there.
 pub fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("skelfuse-{tag}-{}", std::process::id()));
+    let d = scratch_path(tag);
     std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("creating {}: {e}", d.display()));
     d
 }
@@ -63,9 +63,14 @@ pub fn fresh_scratch(tag: &str) -> PathBuf {
 /// The path of [`scratch`] with nothing there (removed where it was): for an output folder that
 /// the code under test must create, or, where it fails, leave absent.
 pub fn absent_scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("skelfuse-{tag}-{}", std::process::id()));
+    let d = scratch_path(tag);
     let _ = std::fs::remove_dir_all(&d);
     d
+}
+
+/// Where [`scratch`] puts the folder of `tag`: one per tag and test process.
+fn scratch_path(tag: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("skelfuse-{tag}-{}", std::process::id()))
 }
 
 /// A deterministic pseudo-random value in [-1, 1), the `k`-th of the stream `salt`
