@@ -1,15 +1,18 @@
 #!/usr/bin/env bash
-# Fetches MediaPipe's hand models from a registry package, checks them and converts them to ONNX
-# for `skelfuse hands`:
+# Fetches MediaPipe's hand and pose models from a registry package, checks them and converts them
+# to ONNX for `skelfuse hands`, `skelfuse pose` and `skelfuse holistic`:
 #   scripts/hand-models.sh            (once; a few minutes, most of it installing TensorFlow)
 #
 # - Source: the PyPI wheel mediapipe==0.10.21 (Apache-2.0; later wheels carry no models), files
 #   mediapipe/modules/palm_detection/palm_detection_{full,lite}.tflite and
-#   mediapipe/modules/hand_landmark/hand_landmark_{full,lite}.tflite, checked against the
-#   sha256 sums below.
+#   mediapipe/modules/hand_landmark/hand_landmark_{full,lite}.tflite (hands),
+#   mediapipe/modules/pose_detection/pose_detection.tflite,
+#   mediapipe/modules/pose_landmark/pose_landmark_full.tflite (pose, model_complexity 1) and
+#   mediapipe/modules/holistic_landmark/hand_recrop.tflite (Holistic's hand regions), checked
+#   against the sha256 sums below.
 # - Conversion: tf2onnx 1.17.0 (`--tflite`, opset 17) in a throw-away venv with tensorflow-cpu,
-#   removed afterwards. tf2onnx's output is not byte-reproducible; the tests check numbers.
-# - Destination: $SKELFUSE_HAND_MODELS (default ~/.cache/skelfuse/hand-models): the four .onnx
+#   removed afterwards; pose_detection's sparse weights made dense first (densify-tflite.py). tf2onnx's output is not byte-reproducible; the tests check numbers.
+# - Destination: $SKELFUSE_HAND_MODELS (default ~/.cache/skelfuse/hand-models): the seven .onnx
 #   files, the .tflite originals, and SOURCE.txt saying where they came from.
 # - Test photos: photos/bus.jpg and photos/zidane.jpg from the PyPI wheel ultralytics==8.4.190
 #   (ultralytics/assets/; licence not stated, so they stay in the cache), checked by sha256,
@@ -24,8 +27,17 @@ declare -A SHA256=(
   [palm_detection_lite]=e9a4aaddf90dda56a87235303cf00e4c2d3fb28725f68fd88772997dac905c18
   [hand_landmark_full]=11c272b891e1a99ab034208e23937a8008388cf11ed2a9d776ed3d01d0ba00e3
   [hand_landmark_lite]=048edd3645c9bf7397d19a9f6e3a42957d6e414c9bea6598030a2e9b624156e6
+  [pose_detection]=9ba9dd3d42efaaba86b4ff0122b06f29c4122e756b329d89dca1e297fd8f866c
+  [pose_landmark_full]=e9a5c5cb17f736fafd4c2ec1da3b3d331d6edbe8a0d32395855aeb2cdfd64b9f
+  [hand_recrop]=67d996ce96f9d36fe17d2693022c6da93168026ab2f028f9e2365398d8ac7d5d
 )
-MODELS="palm_detection_full palm_detection_lite hand_landmark_full hand_landmark_lite"
+MODELS="palm_detection_full palm_detection_lite hand_landmark_full hand_landmark_lite pose_detection pose_landmark_full hand_recrop"
+# Each model's folder in the wheel's mediapipe/modules/.
+declare -A MODULE=(
+  [palm_detection_full]=palm_detection [palm_detection_lite]=palm_detection
+  [hand_landmark_full]=hand_landmark [hand_landmark_lite]=hand_landmark
+  [pose_detection]=pose_detection [pose_landmark_full]=pose_landmark [hand_recrop]=holistic_landmark
+)
 declare -A PHOTO_SHA256=(
   [bus]=c02019c4979c191eb739ddd944445ef408dad5679acab6fd520ef9d434bfbc63
   [zidane]=16d73869e3267a7d4ed00de8e860833bd1657c1b252e94c0c348277adc7b6edb
@@ -63,7 +75,7 @@ done
 mkdir -p "$DEST"
 photos
 if [ "$done_already" = 1 ]; then
-  echo "hand models ready in $DEST"
+  echo "MediaPipe hand and pose models ready in $DEST"
   exit 0
 fi
 
@@ -75,7 +87,7 @@ echo "fetching mediapipe==0.10.21 from PyPI" >&2
   --platform manylinux_2_28_x86_64 mediapipe==0.10.21 -d "$WORK"
 WHEEL=$(ls "$WORK"/mediapipe-0.10.21-*.whl)
 for m in $MODELS; do
-  dir=${m%_*}
+  dir=${MODULE[$m]}
   extract "$WHEEL" "mediapipe/modules/$dir/$m.tflite" "$WORK/$m.tflite"
   got=$(sha256sum "$WORK/$m.tflite" | cut -d' ' -f1)
   if [ "$got" != "${SHA256[$m]}" ]; then
@@ -87,8 +99,14 @@ done
 echo "converting to ONNX with tf2onnx 1.17.0 (throw-away venv with tensorflow-cpu)" >&2
 "$PY" -m venv "$WORK/venv"
 "$WORK/venv/bin/pip" install -q --no-cache-dir tensorflow-cpu tf2onnx==1.17.0
+# pose_detection.tflite stores its weights sparse (DENSIFY operators), which tf2onnx cannot
+# read: scripts/densify-tflite.py stores them dense first (TFLite's outputs checked unchanged).
+"$WORK/venv/bin/python" "$(dirname "$0")/densify-tflite.py" "$WORK/pose_detection.tflite" "$WORK/pose_detection.dense.tflite" >"$WORK/densify.log" 2>&1 \
+  || { tail -20 "$WORK/densify.log" >&2; echo "hand-models: densifying pose_detection failed" >&2; exit 1; }
 for m in $MODELS; do
-  "$WORK/venv/bin/python" -m tf2onnx.convert --tflite "$WORK/$m.tflite" --output "$WORK/$m.onnx" --opset 17 >"$WORK/$m.log" 2>&1 \
+  src="$WORK/$m.tflite"
+  [ "$m" != pose_detection ] || src="$WORK/pose_detection.dense.tflite"
+  "$WORK/venv/bin/python" -m tf2onnx.convert --tflite "$src" --output "$WORK/$m.onnx" --opset 17 >"$WORK/$m.log" 2>&1 \
     || { tail -20 "$WORK/$m.log" >&2; echo "hand-models: converting $m failed" >&2; exit 1; }
 done
 # Each file copied beside its place, then renamed into it; a failed copy ends the script
@@ -100,8 +118,8 @@ for m in $MODELS; do
   done
 done
 cat > "$DEST/SOURCE.txt" <<EOF
-MediaPipe hand models (Apache-2.0) from the PyPI wheel mediapipe==0.10.21
-($(basename "$WHEEL")), mediapipe/modules/{palm_detection,hand_landmark}/*.tflite,
+MediaPipe hand and pose models (Apache-2.0) from the PyPI wheel mediapipe==0.10.21
+($(basename "$WHEEL")), mediapipe/modules/{palm_detection,hand_landmark,pose_detection,pose_landmark,holistic_landmark}/*.tflite,
 converted with tf2onnx 1.17.0 --opset 17 on $(date -u +%Y-%m-%d) by skelfuse's scripts/hand-models.sh.
 EOF
-echo "hand models ready in $DEST"
+echo "MediaPipe hand and pose models ready in $DEST"

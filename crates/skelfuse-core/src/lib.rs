@@ -15,6 +15,7 @@ pub mod hands_file;
 pub mod io;
 pub mod layout;
 pub mod normalize;
+pub mod pose_file;
 pub mod resize;
 pub mod sequence;
 pub mod synth;

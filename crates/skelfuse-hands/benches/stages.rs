@@ -53,7 +53,7 @@ fn bench_stages(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new("palm model", name), |b| b.iter(|| black_box(models.palm(&input).unwrap())));
         g.bench_function(BenchmarkId::new("landmark model", name), |b| b.iter(|| black_box(models.landmark(&hand_input).unwrap())));
         if name == "tract" {
-            g.bench_function("palm decode and nms", |b| b.iter(|| black_box(weighted_nms(decode(&raw, &logits, &anchors, 192.0, o.min_palm_score), 0.3))));
+            g.bench_function("palm decode and nms", |b| b.iter(|| black_box(weighted_nms(decode::<7>(&raw, &logits, &anchors, 192.0, o.min_palm_score), 0.3))));
             g.bench_function("landmark crop", |b| b.iter(|| black_box(crop(&img, &rects[0].0, 224, Border::Replicate))));
         }
         let mut pipeline = Pipeline::new(models, o);

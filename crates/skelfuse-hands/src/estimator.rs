@@ -41,6 +41,31 @@ impl std::str::FromStr for RuntimeChoice {
     }
 }
 
+/// Loads models with `load(runtime, sessions)` on the runtime `choice` names, with the inference
+/// library's name ("ort" or "tract"). `Auto` takes ONNX Runtime where the build has it and
+/// ORT_DYLIB_PATH is set (or the build has no tract), falling back to tract (with a note on
+/// stderr) where ONNX Runtime cannot run them and the build has tract; missing model files are
+/// an error on either.
+pub fn load_on<T>(choice: RuntimeChoice, sessions: usize, load: impl Fn(Runtime, usize) -> Result<T>) -> Result<(T, &'static str)> {
+    let want_ort = match choice {
+        RuntimeChoice::Tract => false,
+        RuntimeChoice::Ort => true,
+        // A build without tract has ONNX Runtime alone to offer (its error says what is missing).
+        RuntimeChoice::Auto => cfg!(feature = "ort") && (std::env::var_os("ORT_DYLIB_PATH").is_some() || !cfg!(feature = "tract")),
+    };
+    if !want_ort {
+        return Ok((load(Runtime::Tract, 1)?, "tract"));
+    }
+    match load(Runtime::Ort, sessions.max(1)) {
+        Ok(m) => Ok((m, "ort")),
+        Err(e) if choice == RuntimeChoice::Ort || !cfg!(feature = "tract") || matches!(e, HandsError::MissingModels { .. }) => Err(e),
+        Err(e) => {
+            eprintln!("ONNX Runtime cannot run the models ({e}); using tract");
+            Ok((load(Runtime::Tract, 1)?, "tract"))
+        }
+    }
+}
+
 /// The hand pipeline and the rules that turn its hands into a frame's hands.
 pub struct Estimator {
     pub pipeline: Pipeline,
@@ -56,25 +81,7 @@ impl Estimator {
     /// Loads the `variant` models from `dir` on `runtime`, with `sessions` ONNX Runtime
     /// sessions (one per thread that runs models at once).
     pub fn load(dir: &Path, variant: Variant, runtime: RuntimeChoice, sessions: usize, options: Options, crop: u32, max_dist: f32) -> Result<Self> {
-        let load = |runtime: Runtime, sessions: usize| Models::load_pooled(dir, variant, runtime, sessions);
-        let want_ort = match runtime {
-            RuntimeChoice::Tract => false,
-            RuntimeChoice::Ort => true,
-            // A build without tract has ONNX Runtime alone to offer (its error says what is missing).
-            RuntimeChoice::Auto => cfg!(feature = "ort") && (std::env::var_os("ORT_DYLIB_PATH").is_some() || !cfg!(feature = "tract")),
-        };
-        let (models, name) = if want_ort {
-            match load(Runtime::Ort, sessions.max(1)) {
-                Ok(m) => (m, "ort"),
-                Err(e) if runtime == RuntimeChoice::Ort || !cfg!(feature = "tract") || matches!(e, HandsError::MissingModels { .. }) => return Err(e),
-                Err(e) => {
-                    eprintln!("ONNX Runtime cannot run the hand models ({e}); using tract");
-                    (load(Runtime::Tract, 1)?, "tract")
-                }
-            }
-        } else {
-            (load(Runtime::Tract, 1)?, "tract")
-        };
+        let (models, name) = load_on(runtime, sessions, |runtime, sessions| Models::load_pooled(dir, variant, runtime, sessions))?;
         Ok(Self { pipeline: Pipeline::new(models, options), crop, max_dist, runtime: name })
     }
 

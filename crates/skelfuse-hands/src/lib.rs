@@ -8,16 +8,23 @@
 //! - [`runtime`]: the models;
 //! - [`pipeline`]: palms and landmarks of one image region, and tracking (video mode);
 //! - [`frame`]: reading frames (JPEG through libjpeg-turbo's decoder, as OpenCV);
-//! - [`select`]: wrist matching, at most one hand per wrist, filling, the body's frame.
+//! - [`select`]: wrist matching, at most one hand per wrist, filling, the body's frame;
+//! - [`recordings`]: a recording's frames, decoded ahead or several at a time, and sets of
+//!   recordings, shared by every estimation command and the Python package;
+//! - [`pose`]: MediaPipe Pose (detection, landmarks, world landmarks, tracking) and
+//!   [`smoothing`], its temporal filters.
 
 pub mod error;
 pub mod estimator;
 pub mod frame;
 pub mod palm;
 pub mod pipeline;
+pub mod pose;
+pub mod recordings;
 pub mod roi;
 pub mod runtime;
 pub mod select;
+pub mod smoothing;
 pub mod warp;
 
 pub use error::{HandsError, Result};

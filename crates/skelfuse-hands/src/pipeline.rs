@@ -108,7 +108,7 @@ fn palm_input(img: &RgbImage) -> (Vec<f32>, usize, usize) {
 /// [`palm_rects`] of a `w` x `h` image from its letterboxed 192 x 192 input.
 fn palms_of_input(models: &Models, anchors: &[Anchor], input: &[f32], w: usize, h: usize, o: &Options) -> Result<Vec<(Rect, f32)>> {
     let (raw, logits) = models.palm(input)?;
-    let palms = weighted_nms(decode(&raw, &logits, anchors, 192.0, o.min_palm_score), 0.3);
+    let palms = weighted_nms(decode::<7>(&raw, &logits, anchors, 192.0, o.min_palm_score), 0.3);
     let lb = Letterbox::new(w, h);
     let (fw, fh) = (w as f32, h as f32);
     Ok(palms

@@ -41,7 +41,7 @@ pub enum Runtime {
 }
 
 /// One loaded network.
-enum Plan {
+pub(crate) enum Plan {
     #[cfg(feature = "tract")]
     Tract(std::sync::Arc<TypedRunnableModel>),
     /// One session, or a pool of single-threaded ones for calls from several threads.
@@ -56,7 +56,7 @@ enum Plan {
 /// ONNX Runtime sessions shared by threads: a call takes whichever session is free, and waits
 /// for the first one given back when all are busy.
 #[cfg(feature = "ort")]
-struct SessionPool {
+pub(crate) struct SessionPool {
     sessions: Vec<std::sync::Mutex<ort::session::Session>>,
     free: std::sync::Mutex<Vec<usize>>,
     given_back: std::sync::Condvar,
@@ -149,7 +149,9 @@ pub struct Models {
     pub variant: Variant,
 }
 
-fn load(path: &Path, shape: [usize; 4], runtime: Runtime, sessions: usize) -> Result<Plan> {
+/// Loads the ONNX model at `path` for `[1, side, side, 3]` inputs on `runtime` (`sessions`
+/// ONNX Runtime sessions, see [`Models::load_pooled`]).
+pub(crate) fn load(path: &Path, shape: [usize; 4], runtime: Runtime, sessions: usize) -> Result<Plan> {
     if !path.exists() {
         return Err(HandsError::MissingModels { path: path.to_path_buf() });
     }
@@ -212,7 +214,7 @@ impl Models {
 
     /// The outputs of one run of `plan` on a `[1, side, side, 3]` input, flattened; an error is
     /// the runtime's message.
-    fn run(plan: &Plan, input: &[f32], side: usize) -> std::result::Result<Vec<Vec<f32>>, String> {
+    pub(crate) fn run(plan: &Plan, input: &[f32], side: usize) -> std::result::Result<Vec<Vec<f32>>, String> {
         match plan {
             #[cfg(feature = "tract")]
             Plan::Tract(plan) => {

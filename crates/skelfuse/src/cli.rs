@@ -75,6 +75,9 @@ pub enum Command {
     /// Estimate hand skeletons in frames with MediaPipe's palm and hand landmark models
     /// (scripts/hand-models.sh fetches them), around the body's wrists where a body is given.
     Hands(cmd::hands::HandsArgs),
+    /// Body landmarks from images or videos with MediaPipe Pose (33 landmarks in pixels, 33
+    /// world landmarks in metres), as JSON lines; a set of recordings with --videos.
+    Pose(cmd::pose::PoseArgs),
     /// Export a dataset to another toolkit's format (PYSKL / MMAction2 pickle).
     Export(cmd::export::ExportArgs),
     /// List the built-in joint layouts, or print one (or a layout file) as a layout TOML file

@@ -59,6 +59,9 @@ pub enum ImportFormat {
     /// BVH motion capture (`<recording>.bvh`): joint positions by forward kinematics, the body
     /// and each hand's finger joints mapped to views by layouts; labels as for `arrays`.
     Bvh(BvhArgs),
+    /// `skelfuse pose` / `skelfuse holistic` output (`<recording>.jsonl`): views body_2d,
+    /// body_3d and, from holistic, the hands in 2D and 3D; labels as for `arrays`.
+    Pose(PoseFileArgs),
 }
 
 impl ImportFormat {
@@ -73,6 +76,7 @@ impl ImportFormat {
             ImportFormat::Pyskl(a) => &a.common,
             ImportFormat::Arrays(a) => &a.common,
             ImportFormat::Bvh(a) => &a.common,
+            ImportFormat::Pose(a) => &a.common,
         }
     }
 
@@ -89,6 +93,7 @@ impl ImportFormat {
             ImportFormat::Pyskl(_) => "pyskl",
             ImportFormat::Arrays(_) => "arrays",
             ImportFormat::Bvh(_) => "bvh",
+            ImportFormat::Pose(_) => "pose",
         }
     }
 }
@@ -297,7 +302,18 @@ pub struct BvhArgs {
     pub labelling: LabellingArgs,
 }
 
-/// Labels of recordings labelled frame by frame (`arrays`, `bvh`).
+#[derive(Debug, Args)]
+pub struct PoseFileArgs {
+    #[command(flatten)]
+    pub common: ImportCommon,
+    #[command(flatten)]
+    pub labelling: LabellingArgs,
+    /// Frame rate of the recordings.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f32,
+}
+
+/// Labels of recordings labelled frame by frame (`arrays`, `bvh`, `pose`).
 #[derive(Debug, Args)]
 pub struct LabellingArgs {
     /// Folder of the per-frame label files `<recording>.txt`, one label per line per frame
@@ -404,6 +420,7 @@ pub fn run(a: &ImportArgs, progress: Option<Box<dyn FnMut(usize)>>) -> Result<Im
             | ImportFormat::Ntu(_)
             | ImportFormat::Arrays(_)
             | ImportFormat::Bvh(_)
+            | ImportFormat::Pose(_)
     );
     let arrays = match f {
         ImportFormat::Arrays(o) => Some(arrays_options(o)?),
@@ -473,6 +490,13 @@ pub fn run(a: &ImportArgs, progress: Option<Box<dyn FnMut(usize)>>) -> Result<Im
                     labelling: o.labelling.labelling(),
                 };
                 import::bvh::import_into(&input, &opts, sink)
+            }
+            ImportFormat::Pose(o) => {
+                if !(o.fps > 0.0 && o.fps.is_finite()) {
+                    return Err(invalid(format!("--fps {} is not a positive frame rate", o.fps)));
+                }
+                let opts = import::pose::PoseFileOptions { labelling: o.labelling.labelling(), fps: o.fps };
+                import::pose::import_into(&input, &opts, sink)
             }
         }
     };

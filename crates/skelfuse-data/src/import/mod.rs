@@ -23,6 +23,7 @@ pub mod msr;
 pub mod ntu;
 pub mod openpose;
 pub mod pickle;
+pub mod pose;
 pub mod pyskl;
 pub mod sfinge;
 pub mod tracking;

@@ -7,8 +7,8 @@ use clap::ValueEnum;
 use image::RgbImage;
 use serde::Deserialize;
 use skelfuse_hands::estimator::{place_in_body, RuntimeChoice};
-use skelfuse_hands::frame::VideoFrames;
 use skelfuse_hands::pipeline::Options;
+use skelfuse_hands::recordings::{decoded, frame_count, frame_error, map_frames, Source};
 use skelfuse_hands::runtime::{default_dir, Variant};
 use skelfuse_hands::select::{fill_missing, BodyWrists, FrameHands, Hand};
 use std::path::{Path, PathBuf};
@@ -213,60 +213,6 @@ fn wrists_of_clip(ds: &skelfuse_data::Dataset, i: usize, spec: &str) -> Result<V
     Ok((0..v2.frames()).map(|t| BodyWrists { left: joint2(t, lw), right: joint2(t, rw), left_3d: joint3(t, lw), right_3d: joint3(t, rw) }).collect())
 }
 
-/// A recording's frames: image files in frame order, or a video file streamed from ffmpeg
-/// ([`VideoFrames`]: no frame stored on disk).
-enum Source {
-    Files(Vec<PathBuf>),
-    Video(PathBuf),
-}
-
-impl Source {
-    /// A folder's PNG/JPEG files in name order, or a video file.
-    fn of(input: &Path) -> Result<Self> {
-        if input.is_dir() {
-            let mut files: Vec<PathBuf> = std::fs::read_dir(input)
-                .with_context(|| format!("reading {}", input.display()))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|x| ["png", "jpg", "jpeg"].contains(&x.to_string_lossy().to_lowercase().as_str())))
-                .collect();
-            files.sort();
-            if files.is_empty() {
-                bail!("{}: no PNG or JPEG frames", input.display());
-            }
-            return Ok(Source::Files(files));
-        }
-        if !input.exists() {
-            bail!("{}: no such folder or video", input.display());
-        }
-        Ok(Source::Video(input.to_path_buf()))
-    }
-
-    /// The number of frames, where known before decoding (frame files).
-    fn known_len(&self) -> Option<usize> {
-        match self {
-            Source::Files(f) => Some(f.len()),
-            Source::Video(_) => None,
-        }
-    }
-
-    /// Frame `t`'s name in the output: its file name; in a video `frame_NNNNNN.png`, its
-    /// 1-based number as ffmpeg numbers the images it extracts.
-    fn frame_name(&self, t: usize) -> String {
-        match self {
-            Source::Files(f) => f[t].file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-            Source::Video(_) => VideoFrames::frame_name(t),
-        }
-    }
-
-    /// Where frame `t` is read from (errors name it): its file, or the video.
-    fn place(&self, t: usize) -> &Path {
-        match self {
-            Source::Files(f) => &f[t],
-            Source::Video(v) => v,
-        }
-    }
-}
-
 /// A recording's body wrists, frame by frame.
 struct Body {
     wrists: Vec<BodyWrists>,
@@ -303,7 +249,7 @@ impl Body {
 
 /// Frame `t`'s body wrists, where there is a body.
 fn wrists_at<'b>(body: Option<&'b Body>, recording: &str, t: usize, place: &Path) -> Result<Option<&'b BodyWrists>> {
-    body.map(|b| b.at(t).map_err(|e| frame_error(recording, t, place, e))).transpose()
+    Ok(body.map(|b| b.at(t).map_err(|e| frame_error(recording, t, place, e))).transpose()?)
 }
 
 /// What every frame of a run is estimated with.
@@ -311,11 +257,6 @@ struct Estimator {
     est: skelfuse_hands::estimator::Estimator,
     fill: bool,
     threads: usize,
-}
-
-/// A frame that could not be processed: the recording, the frame number (1-based) and file.
-fn frame_error(recording: &str, t: usize, file: &Path, e: impl std::fmt::Display) -> anyhow::Error {
-    anyhow::anyhow!("{recording}: frame {} ({}): {e}", t + 1, file.display())
 }
 
 /// How a recording is read: every frame on its own, or tracked (video mode).
@@ -326,12 +267,6 @@ enum Mode {
 }
 
 impl Estimator {
-    /// Frame `t`'s pixels (JPEG through libjpeg-turbo's decoder, as MediaPipe's users read it).
-    fn decode(recording: &str, t: usize, file: &Path) -> Result<RgbImage> {
-        let bytes = std::fs::read(file).map_err(|e| frame_error(recording, t, file, e))?;
-        skelfuse_hands::frame::decode_rgb(&bytes).map_err(|e| frame_error(recording, t, file, e))
-    }
-
     /// Frame `t`'s record: the hands, in the body's frame where 3D wrists are given.
     fn record(recording: &str, t: usize, source: &Source, img: &RgbImage, hands: Vec<Hand>, wrists: Option<&BodyWrists>) -> Result<FrameHands> {
         let (world_frame, hands) = place_in_body(hands, wrists).map_err(|e| frame_error(recording, t, source.place(t), e))?;
@@ -361,89 +296,19 @@ impl Estimator {
     }
 
     fn parallel(&self, recording: &str, source: &Source, body: Option<&Body>, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
-        use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-        use std::sync::Mutex;
-        // Frames handed out in frame order, one at a time, to the threads that estimate them.
-        let next = AtomicUsize::new(0);
-        let video = match source {
-            Source::Video(path) => Some(Mutex::new(VideoFrames::open(path).with_context(|| recording.to_string())?.enumerate())),
-            Source::Files(_) => None,
-        };
-        let take = || -> Option<(usize, Result<RgbImage>)> {
-            match (source, &video) {
-                (Source::Files(files), _) => {
-                    let t = next.fetch_add(1, Ordering::Relaxed);
-                    (t < files.len()).then(|| (t, Self::decode(recording, t, &files[t])))
-                }
-                (Source::Video(path), Some(v)) => {
-                    let (t, r) = v.lock().expect("no frame reader panicked").next()?;
-                    Some((t, r.map_err(|e| frame_error(recording, t, path, e))))
-                }
-                (Source::Video(_), None) => unreachable!("a video is opened above"),
-            }
-        };
-        let done: Mutex<std::collections::BTreeMap<usize, Result<FrameHands>>> = Mutex::new(Default::default());
-        let failed = AtomicBool::new(false);
-        let threads = self.threads.clamp(1, source.known_len().unwrap_or(usize::MAX).max(1));
-        std::thread::scope(|scope| {
-            for _ in 0..threads {
-                scope.spawn(|| {
-                    while !failed.load(Ordering::Relaxed) {
-                        let Some((t, img)) = take() else { break };
-                        let r = img.and_then(|img| {
-                            let wrists = wrists_at(body, recording, t, source.place(t))?;
-                            let hands = self.est.hands(&img, None, wrists, None)?;
-                            Self::record(recording, t, source, &img, hands, wrists)
-                        });
-                        failed.fetch_or(r.is_err(), Ordering::Relaxed);
-                        done.lock().expect("no estimating thread panicked").insert(t, r);
-                        bar.inc(1);
-                    }
-                });
-            }
-        });
-        // The frames taken are the first ones, each with its result: the first error in frame
-        // order, else all of them.
-        done.into_inner().expect("no estimating thread panicked").into_values().collect()
+        map_frames(recording, source, self.threads, |t, img| -> Result<FrameHands> {
+            let wrists = wrists_at(body, recording, t, source.place(t))?;
+            let hands = self.est.hands(&img, None, wrists, None)?;
+            let r = Self::record(recording, t, source, &img, hands, wrists);
+            bar.inc(1);
+            r
+        })
     }
 
     fn tracked(&self, recording: &str, source: &Source, body: Option<&Body>, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
-        use std::sync::mpsc::sync_channel;
         std::thread::scope(|scope| -> Result<Vec<FrameHands>> {
-            let decoded: Box<dyn Iterator<Item = Result<RgbImage>> + '_> = match source {
-                Source::Files(files) => {
-                    let n = files.len();
-                    let decoders = self.threads.saturating_sub(1).clamp(1, n.max(1));
-                    // Decoder k decodes frames k, k + decoders, ...; each hands them over in
-                    // order through its own bounded channel.
-                    let mut rx = Vec::with_capacity(decoders);
-                    for k in 0..decoders {
-                        let (tx, r) = sync_channel::<Result<RgbImage>>(2);
-                        rx.push(r);
-                        scope.spawn(move || {
-                            for t in (k..n).step_by(decoders) {
-                                if tx.send(Self::decode(recording, t, &files[t])).is_err() {
-                                    break;
-                                }
-                            }
-                        });
-                    }
-                    Box::new((0..n).map(move |t| rx[t % decoders].recv().map_err(|_| anyhow::anyhow!("{recording}: a decoding thread ended early"))?))
-                }
-                Source::Video(path) => {
-                    // ffmpeg decodes ahead; a thread keeps up to two frames read from it.
-                    let frames = VideoFrames::open(path).with_context(|| recording.to_string())?;
-                    let (tx, rx) = sync_channel(2);
-                    scope.spawn(move || {
-                        for f in frames {
-                            if tx.send(f).is_err() {
-                                break;
-                            }
-                        }
-                    });
-                    Box::new(rx.into_iter().enumerate().map(move |(t, r)| r.map_err(|e| frame_error(recording, t, path, e))))
-                }
-            };
+            // Frame files decoded ahead on `threads - 1` threads (at least one), a video by ffmpeg.
+            let decoded = decoded(scope, recording, source, self.threads.saturating_sub(1))?;
             // A frame past the body's skeletons is a bad frame.
             let frames_in = decoded.enumerate().map(|(t, img)| -> Result<(RgbImage, ())> {
                 let img = img?;
@@ -515,14 +380,6 @@ fn estimator(a: &HandsArgs) -> Result<(Estimator, Variant)> {
     Ok((Estimator { est, fill: !a.no_fill, threads }, variant))
 }
 
-fn bar(quiet: bool, len: u64) -> indicatif::ProgressBar {
-    let bar = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(len) };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("hands [{bar:30}] {pos}/{len} frames  {per_sec}  ETA {eta}  {msg}").expect("template").progress_chars("=> "),
-    );
-    bar
-}
-
 pub fn run(a: HandsArgs) -> Result<()> {
     if a.videos.is_some() {
         return run_many(&a);
@@ -540,7 +397,7 @@ pub fn run(a: HandsArgs) -> Result<()> {
         b.check(&name, n)?;
     }
     let total = source.known_len().map(|n| n as u64).or_else(|| frame_count(frames_in));
-    let bar = bar(a.quiet, total.unwrap_or(0));
+    let bar = super::recordings::bar("hands", a.quiet, total.unwrap_or(0));
     let t0 = Instant::now();
     let frames = est.recording(&name, &source, body.as_ref(), mode(&a, frames_in), &bar);
     bar.finish_and_clear();
@@ -557,49 +414,6 @@ pub fn run(a: HandsArgs) -> Result<()> {
         est.est.runtime
     );
     Ok(())
-}
-
-/// Video file extensions `--videos DIR` takes (besides folders of frames).
-const VIDEO_EXTENSIONS: &[&str] = &["mp4", "avi", "mkv", "mov", "webm", "m4v", "mpg", "mpeg"];
-
-/// The recordings of `--videos`: (name, path) in order. A folder lists its videos and frame
-/// folders by name; a list file has one path per line (relative to the list's folder; `#`
-/// comments). Names (file stems) must be unique: each names its output file.
-fn recordings(videos: &Path) -> Result<Vec<(String, PathBuf)>> {
-    let mut paths = Vec::new();
-    if videos.is_dir() {
-        let mut entries: Vec<PathBuf> =
-            std::fs::read_dir(videos).with_context(|| format!("reading {}", videos.display()))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
-        entries.sort();
-        for p in entries {
-            let is_video = p.extension().is_some_and(|x| VIDEO_EXTENSIONS.contains(&x.to_string_lossy().to_lowercase().as_str()));
-            if p.is_dir() || is_video {
-                paths.push(p);
-            }
-        }
-        if paths.is_empty() {
-            bail!("{}: no videos ({}) or folders of frames", videos.display(), VIDEO_EXTENSIONS.join(", "));
-        }
-    } else {
-        let text = std::fs::read_to_string(videos).with_context(|| format!("reading the recording list {}", videos.display()))?;
-        let base = videos.parent().unwrap_or(Path::new("."));
-        for line in text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')) {
-            paths.push(base.join(line));
-        }
-        if paths.is_empty() {
-            bail!("{}: the recording list is empty", videos.display());
-        }
-    }
-    let mut seen: std::collections::BTreeMap<String, PathBuf> = std::collections::BTreeMap::new();
-    let mut out = Vec::with_capacity(paths.len());
-    for p in paths {
-        let name = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        if let Some(first) = seen.insert(name.clone(), p.clone()) {
-            bail!("recordings {} and {} share the name {name:?} (their output would be {name}.jsonl)", first.display(), p.display());
-        }
-        out.push((name, p));
-    }
-    Ok(out)
 }
 
 /// Where the body wrists of each recording come from (one value per command, so the size of
@@ -666,146 +480,56 @@ impl Bodies {
     }
 }
 
-/// Frames of a recording without decoding a video: its frame files, or ffprobe's frame count.
-fn frame_count(path: &Path) -> Option<u64> {
-    if path.is_dir() {
-        return Source::of(path).ok().and_then(|s| s.known_len()).map(|n| n as u64);
-    }
-    let out = std::process::Command::new("ffprobe")
-        .args(["-v", "error", "-select_streams", "v:0", "-count_packets", "-show_entries", "stream=nb_read_packets", "-of", "csv=p=0"])
-        .arg(path)
-        .output()
-        .ok()?;
-    String::from_utf8_lossy(&out.stdout).trim().parse().ok()
-}
-
 /// `hands --videos`: one JSON-lines file per recording in `--out`, skipping finished ones.
 fn run_many(a: &HandsArgs) -> Result<()> {
     let videos = a.videos.as_ref().expect("checked by the caller");
-    let all = recordings(videos)?;
-    if let Some(file) = &a.emit_slurm {
-        let script = slurm_script(a, videos, all.len())?;
-        super::write_atomic(file, script.as_bytes())?;
-        println!("wrote {} ({} array tasks, one per recording); submit with: bash {}", file.display(), all.len(), file.display());
-        return Ok(());
-    }
-    let chosen: Vec<&(String, PathBuf)> = match a.only {
-        Some(i) => {
-            vec![all.get(i).with_context(|| format!("--only {i}: {} lists {} recordings (0..{})", videos.display(), all.len(), all.len().saturating_sub(1)))?]
-        }
-        None => all.iter().collect(),
+    let set = super::recordings::Set {
+        command: "hands",
+        videos,
+        out: &a.out,
+        only: a.only,
+        emit_slurm: a.emit_slurm.as_deref(),
+        sbatch: &a.sbatch,
+        slurm_options: slurm_options(a)?,
+        skip_bad: a.skip_bad,
+        quiet: a.quiet,
     };
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let output = |name: &str| a.out.join(format!("{name}.jsonl"));
-    let todo: Vec<&(String, PathBuf)> = chosen.iter().copied().filter(|(name, _)| !output(name).exists()).collect();
-    let done = chosen.len() - todo.len();
-    if done > 0 {
-        eprintln!("{done} of {} recordings already have their output in {}; skipping them", chosen.len(), a.out.display());
-    }
+    let Some(plan) = set.plan()? else { return Ok(()) };
     let bodies = Bodies::from_arg(a.body.as_deref())?;
     let (mut est, variant) = estimator(a)?;
-    let total: u64 = todo.iter().filter_map(|(_, p)| frame_count(p)).sum();
-    let bar = bar(a.quiet, total);
-    let t0 = Instant::now();
-    let tracked = todo.iter().any(|(_, p)| mode(a, p) == Mode::Tracking);
+    let tracked = plan.todo.iter().any(|(_, p)| mode(a, p) == Mode::Tracking);
     let in_flight = match a.recordings {
         0 if tracked => est.threads,
         0 => 1,
         n => n,
     }
-    .clamp(1, todo.len().max(1));
-    // With a recording in flight per core, each runs its models one at a time (no palms
-    // looked for ahead, no thread per hand): the other recordings keep the cores busy.
+    .clamp(1, plan.todo.len().max(1));
+    // With a recording in flight per core, each runs its models one at a time (no palms looked
+    // for ahead, no thread per hand): the other recordings keep the cores busy.
     if in_flight >= est.threads {
         est.est.pipeline.overlap = false;
     }
-    // Recordings are taken in list order by `in_flight` workers; each is written whole when
-    // done. Without --skip-bad the first failure stops new ones from starting; those under way
-    // finish and are kept.
-    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-    use std::sync::Mutex;
-    let next = AtomicUsize::new(0);
-    let stop = AtomicBool::new(false);
-    let frames_done = AtomicUsize::new(0);
-    let failures: Mutex<Vec<(usize, anyhow::Error)>> = Mutex::new(Vec::new());
-    let one = |name: &str, path: &Path| -> Result<usize> {
+    let done = set.run(plan, in_flight, |name, path, bar| {
         let source = Source::of(path).with_context(|| format!("{name}: reading its frames"))?;
         let body = bodies.of(name, source.known_len())?;
-        let frames = est.recording(name, &source, body.as_ref(), mode(a, path), &bar)?;
+        let frames = est.recording(name, &source, body.as_ref(), mode(a, path), bar)?;
         // Complete or absent: the file appears whole, under its final name.
-        super::write_atomic(&output(name), lines(&frames)?.as_bytes())?;
+        super::write_atomic(&set.output(name), lines(&frames)?.as_bytes())?;
         Ok(frames.len())
-    };
-    std::thread::scope(|scope| {
-        for _ in 0..in_flight {
-            scope.spawn(|| loop {
-                if stop.load(Ordering::Relaxed) {
-                    break;
-                }
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some((name, path)) = todo.get(k) else { break };
-                bar.set_message(format!("recording {}/{}: {name}", k + 1, todo.len()));
-                match one(name, path) {
-                    Ok(n) => {
-                        frames_done.fetch_add(n, Ordering::Relaxed);
-                    }
-                    Err(e) => {
-                        if a.skip_bad {
-                            bar.println(format!("skipped {name}: {e:#}"));
-                        } else {
-                            stop.store(true, Ordering::Relaxed);
-                        }
-                        failures.lock().expect("no worker panicked holding the list").push((k, e));
-                    }
-                }
-            });
-        }
-    });
-    let mut failures = failures.into_inner().expect("no worker panicked holding the list");
-    failures.sort_by_key(|(k, _)| *k);
-    if !a.skip_bad {
-        if let Some((k, e)) = failures.drain(..).next() {
-            bar.finish_and_clear();
-            let (name, path) = todo[k];
-            return Err(e.context(format!("{name} ({}); finished recordings are kept, run again to go on, or pass --skip-bad", path.display())));
-        }
-    }
-    let skipped: Vec<String> = failures.iter().map(|(k, e)| format!("{}: {e:#}", todo[*k].0)).collect();
-    let frames_done = frames_done.into_inner();
-    bar.finish_and_clear();
-    let secs = t0.elapsed().as_secs_f64();
-    println!(
-        "{}: {} recordings done ({} now, {done} before), {frames_done} frames at {:.1} frames/s ({} models, {})",
-        a.out.display(),
-        chosen.len() - skipped.len(),
-        todo.len() - skipped.len(),
-        frames_done as f64 / secs.max(1e-9),
-        variant.name(),
-        est.est.runtime
-    );
-    if !skipped.is_empty() {
-        println!("skipped {} bad recording(s) (no output written; the others are unaffected):", skipped.len());
-        for s in &skipped {
-            println!("  {s}");
-        }
-    }
+    })?;
+    set.report(&done, &format!("{} models, {}", variant.name(), est.est.runtime));
     Ok(())
 }
 
-/// The Slurm job-array script of `hands_slurm.sh`: task i runs `skelfuse hands --videos ...
-/// --only i` with this run's options; paths absolute.
-fn slurm_script(a: &HandsArgs, videos: &Path, n: usize) -> Result<String> {
-    let abs = |p: &Path| -> Result<PathBuf> { std::path::absolute(p).with_context(|| format!("resolving {}", p.display())) };
-    let q = |s: &str| format!("'{}'", s.replace('\'', "'\\''"));
-    let qp = |p: &Path| -> Result<String> { Ok(q(&abs(p)?.display().to_string())) };
-    let exe = std::env::current_exe().context("locating the skelfuse binary")?;
-    let out = abs(&a.out)?;
+/// This run's options as the Slurm tasks pass them.
+fn slurm_options(a: &HandsArgs) -> Result<String> {
+    use super::recordings::quote_path;
     let mut opts = format!(" --crop {} --max-dist {} --model {} --runtime {} --threads {}", a.crop, a.max_dist, a.model.name(), a.runtime.name(), a.threads);
     if let Some(b) = &a.body {
-        opts += &format!(" --body {}", qp(Path::new(b))?);
+        opts += &format!(" --body {}", quote_path(Path::new(b))?);
     }
     if let Some(m) = &a.models {
-        opts += &format!(" --models {}", qp(m)?);
+        opts += &format!(" --models {}", quote_path(m)?);
     }
     for (flag, on) in
         [(" --mirrored", a.mirrored), (" --no-fill", a.no_fill), (" --skip-bad", a.skip_bad), (" --tracking", a.tracking), (" --no-tracking", a.no_tracking)]
@@ -814,15 +538,5 @@ fn slurm_script(a: &HandsArgs, videos: &Path, n: usize) -> Result<String> {
             opts += flag;
         }
     }
-    let options: String = a.sbatch.iter().map(|o| format!("#SBATCH {o}\n")).collect();
-    Ok(include_str!("hands_slurm.sh")
-        .replace("@SBATCH_OPTIONS@", &options)
-        .replace("@RECORDINGS@", &n.to_string())
-        .replace("@LAST@", &n.saturating_sub(1).to_string())
-        .replace("@OUT_Q@", &q(&out.display().to_string()))
-        .replace("@OUT@", &out.display().to_string())
-        .replace("@CWD@", &std::env::current_dir()?.display().to_string())
-        .replace("@EXE_Q@", &qp(&exe)?)
-        .replace("@VIDEOS_Q@", &qp(videos)?)
-        .replace("@OPTIONS@", &opts))
+    Ok(opts)
 }
