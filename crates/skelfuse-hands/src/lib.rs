@@ -11,12 +11,14 @@
 //! - [`select`]: wrist matching, at most one hand per wrist, filling, the body's frame;
 //! - [`recordings`]: a recording's frames, decoded ahead or several at a time, and sets of
 //!   recordings, shared by every estimation command and the Python package;
+//! - [`holistic`]: MediaPipe Holistic's body and hands (hands from the pose, `hand_recrop`);
 //! - [`pose`]: MediaPipe Pose (detection, landmarks, world landmarks, tracking) and
 //!   [`smoothing`], its temporal filters.
 
 pub mod error;
 pub mod estimator;
 pub mod frame;
+pub mod holistic;
 pub mod palm;
 pub mod pipeline;
 pub mod pose;

@@ -116,6 +116,11 @@ fn ort_session(path: &Path, shape: [usize; 4], sessions: usize) -> Result<Plan> 
         let mut builder = ort::session::Session::builder(env).map_err(|e| bad(e.to_string()))?;
         if sessions > 1 {
             builder = builder.with_intra_threads(1).map_err(|e| bad(e.to_string()))?;
+        } else {
+            // One session runs each model on ONNX Runtime's own threads; spinning between runs
+            // would hold the cores that decoding frames ahead and the caller's work between
+            // runs need (skelfuse pose's video mode: 63 -> 73 frames/s on 2 cores).
+            builder = builder.with_intra_op_spinning(false).map_err(|e| bad(e.to_string()))?;
         }
         let mut session = builder.commit_from_file(path).map_err(|e| bad(e.to_string()))?;
         // A session's first run plans and allocates its buffers (about twice a run's time):

@@ -19,11 +19,14 @@ use image::RgbImage;
 use serde_json::Value;
 use skelfuse_hands::estimator::RuntimeChoice;
 use skelfuse_hands::pose::{Pose, PoseModels, PoseOptions, PosePipeline, PoseTracking};
+use skelfuse_hands::holistic::{Holistic, HolisticTracking};
 use skelfuse_hands::roi::Rect;
+use skelfuse_hands::select::HandSide;
 use skelfuse_hands::runtime::default_dir;
 use std::collections::HashMap;
 
 const GOLDEN: &str = include_str!("fixtures/pose_golden.json");
+const HOLISTIC_GOLDEN: &str = include_str!("fixtures/holistic_golden.json");
 
 fn setup(runtime: RuntimeChoice) -> Option<(PoseModels, HashMap<String, RgbImage>)> {
     let dir =
@@ -184,4 +187,79 @@ fn on_onnx_runtime_too() {
     static_images(models, &photos);
     let Some((models, _)) = setup(RuntimeChoice::Ort) else { return };
     video_checks(models, &photos);
+}
+
+fn holistic_setup(runtime: RuntimeChoice) -> Option<(Holistic, HashMap<String, RgbImage>)> {
+    let (_, photos) = setup(runtime)?;
+    let dir = skelfuse_core::testing::files_in(default_dir(), &["hand_recrop.onnx", "hand_landmark_full.onnx"], "run scripts/hand-models.sh")?;
+    Some((Holistic::load(&dir, runtime, 1, PoseOptions::default()).unwrap(), photos))
+}
+
+/// What is off in a frame's hands against MediaPipe Holistic's (`left_hand`, `right_hand`):
+/// the same sides found, each within 2 px mean and 8 px max over its 21 landmarks.
+fn check_hands(what: &str, hands: &[skelfuse_hands::select::Hand], want: &Value) -> Option<String> {
+    let mut wrong = Vec::new();
+    for (side, key) in [(HandSide::Left, "left_hand"), (HandSide::Right, "right_hand")] {
+        let ours = hands.iter().find(|h| h.side == side);
+        match (ours, want[key].as_array()) {
+            (None, None) => {}
+            (Some(_), None) => wrong.push(format!("{what}: skelfuse finds a {key}, MediaPipe none")),
+            (None, Some(_)) => wrong.push(format!("{what}: MediaPipe finds a {key}, skelfuse none")),
+            (Some(h), Some(w)) => {
+                let d: Vec<f32> = h
+                    .landmarks
+                    .iter()
+                    .zip(w)
+                    .map(|(o, w)| ((o[0] - w[0].as_f64().unwrap() as f32).powi(2) + (o[1] - w[1].as_f64().unwrap() as f32).powi(2)).sqrt())
+                    .collect();
+                let (mean, max) = (d.iter().sum::<f32>() / d.len() as f32, d.iter().fold(0f32, |a, &b| a.max(b)));
+                eprintln!("{what} {key}: mean {mean:.3} px, max {max:.3} px");
+                if !(mean <= 2.0 && max <= 8.0) {
+                    wrong.push(format!("{what} {key}: {mean:.2} px mean, {max:.2} px max"));
+                }
+            }
+        }
+    }
+    (!wrong.is_empty()).then(|| wrong.join("; "))
+}
+
+fn holistic_checks(h: Holistic, photos: &HashMap<String, RgbImage>) {
+    let golden: Value = serde_json::from_str(HOLISTIC_GOLDEN).unwrap();
+    let mut wrong = Vec::new();
+    // Static images one after the other, the hands carried from image to image as MediaPipe does.
+    let mut state = HolisticTracking::default();
+    for c in golden["static"].as_array().unwrap() {
+        let f = h.estimate(&image_of(c, photos), &mut state, false, None).unwrap();
+        let what = format!("holistic {} {}", c["photo"], c["ops"]);
+        wrong.extend(check(&what, f.pose.as_ref(), &c["pose"]));
+        wrong.extend(check_hands(&what, &f.hands, c));
+    }
+    // Video mode one step at a time: the pose from MediaPipe's region.
+    let mut state = HolisticTracking::default();
+    let frames = golden["video"].as_array().unwrap();
+    assert!(frames.iter().filter(|f| !f["left_hand"].is_null() || !f["right_hand"].is_null()).count() >= 5, "the golden video has hands");
+    for (t, c) in frames.iter().enumerate() {
+        let f = h.estimate(&image_of(c, photos), &mut state, true, region_of(c)).unwrap();
+        let what = format!("holistic one step frame {t}");
+        wrong.extend(check(&what, f.pose.as_ref(), &c["pose"]));
+        wrong.extend(check_hands(&what, &f.hands, c));
+    }
+    assert_none_wrong(wrong);
+}
+
+#[test]
+fn holistic_finds_the_hands_mediapipe_holistic_finds() {
+    let Some((h, photos)) = holistic_setup(RuntimeChoice::Tract) else { return };
+    holistic_checks(h, &photos);
+}
+
+#[cfg(feature = "ort")]
+#[test]
+fn holistic_on_onnx_runtime_too() {
+    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
+        skelfuse_core::testing::skip("ORT_DYLIB_PATH (libonnxruntime.so) is not set");
+        return;
+    }
+    let Some((h, photos)) = holistic_setup(RuntimeChoice::Ort) else { return };
+    holistic_checks(h, &photos);
 }

@@ -1,0 +1,201 @@
+//! MediaPipe Holistic's body and hands as legacy `mp.solutions.holistic` runs them
+//! (mediapipe 0.10.21's `HolisticLandmarkCpu` without the face): the pose of [`crate::pose`],
+//! then each hand from the pose (`HandLandmarksLeftAndRightCpu`):
+//!
+//! - the hand is looked for where the pose's wrist is visible (visibility above 0.1);
+//! - its region from the pose's wrist, pinky and index landmarks: centred on the estimated middle
+//!   finger (two thirds of the way from the pinky to the index), twice the wrist-to-middle
+//!   distance across, rotated so that the wrist-to-middle direction points up, moved by -0.1 of
+//!   its height along it, squared and scaled by 2.7;
+//! - refined by the `hand_recrop` model on that region's 256 x 256 crop (two landmarks, the
+//!   region centred on the first, twice their distance across, rotated so that the second
+//!   points down, moved by -0.1 of its height);
+//! - in video, the previous frame's hand region (from its landmarks, as the hand tracker makes
+//!   it) is kept while the refined region has not moved or turned much (at most 40 degrees,
+//!   a fifth of its size, two fifths in size) and holds the previous landmarks (within 90 % of
+//!   it); MediaPipe's graph does this between consecutive images in static image mode too;
+//! - the hand landmark model (full) on the region; a hand where its presence is at least 0.5.
+//!
+//! Hands are the person's own sides (the pose's left wrist gives the left hand) and are not
+//! smoothed.
+
+use crate::error::{HandsError, Result};
+use crate::estimator::{load_on, RuntimeChoice};
+use crate::pipeline::{Options, Pipeline};
+use crate::pose::{alignment_rect, Pose, PoseModels, PoseOptions, PosePipeline, PoseTracking};
+use crate::roi::{normalize_angle, Rect};
+use crate::runtime::{load, Models, Plan, Runtime, Variant};
+use crate::select::{Hand, HandSide};
+use crate::warp::{crop, Border};
+use image::RgbImage;
+use std::f32::consts::PI;
+use std::path::Path;
+
+const RECROP_SIDE: usize = 256;
+/// The pose landmarks of each side's wrist, pinky and index finger.
+const LEFT: [usize; 3] = [15, 17, 19];
+const RIGHT: [usize; 3] = [16, 18, 20];
+
+/// Holistic's models: the pose's, the hand landmark model (full) and `hand_recrop`.
+pub struct Holistic {
+    pub pose: PosePipeline,
+    pub hands: Pipeline,
+    recrop: Plan,
+}
+
+/// Video-mode state: the pose's, and each side's hand landmarks of the previous frame.
+#[derive(Debug, Clone, Default)]
+pub struct HolisticTracking {
+    pub pose: PoseTracking,
+    /// The previous image's hand landmarks (pixels), left then right.
+    previous: [Option<Vec<[f32; 3]>>; 2],
+}
+
+/// One frame's pose and hands.
+#[derive(Debug, Clone)]
+pub struct HolisticFrame {
+    pub pose: Option<Pose>,
+    /// At most one per side, left first; `filled` false.
+    pub hands: Vec<Hand>,
+}
+
+/// The hand region MediaPipe's `HandDetectionsFromPoseToRectsCalculator` and the following
+/// transformation make from a side's pose wrist, pinky and index (pixels).
+pub fn hand_rect_from_pose(wrist: [f32; 2], pinky: [f32; 2], index: [f32; 2]) -> Rect {
+    let middle = [(2.0 * index[0] + pinky[0]) / 3.0, (2.0 * index[1] + pinky[1]) / 3.0];
+    let (dx, dy) = (middle[0] - wrist[0], middle[1] - wrist[1]);
+    let side = (dx * dx + dy * dy).sqrt() * 2.0;
+    let rotation = normalize_angle(PI / 2.0 - (-dy).atan2(dx));
+    Rect { cx: middle[0], cy: middle[1], w: side, h: side, rotation }.transformed(0.0, -0.1, 2.7, 2.7, true)
+}
+
+/// MediaPipe's `RoiTrackingCalculator` (rotation 40 degrees, translation 0.2, scale 0.4,
+/// landmarks margin -0.1): whether the previous frame's region `prev` (from its landmarks
+/// `prev_landmarks`) is kept for this frame, whose refined region is `recrop`.
+pub fn keep_tracking(prev: &Rect, prev_landmarks: &[[f32; 3]], recrop: &Rect) -> bool {
+    let (s, c) = (-recrop.rotation).sin_cos();
+    let turn = |x: f32, y: f32| (x * c - y * s, x * s + y * c);
+    let (px, py) = turn(prev.cx, prev.cy);
+    let (rx, ry) = turn(recrop.cx, recrop.cy);
+    let mut diff = prev.rotation.to_degrees() - recrop.rotation.to_degrees();
+    if diff > 180.0 {
+        diff -= 360.0;
+    }
+    if diff < -180.0 {
+        diff += 360.0;
+    }
+    let rect_ok = diff.abs() <= 40.0
+        && (px - rx).abs() <= recrop.w * 0.2
+        && (py - ry).abs() <= recrop.h * 0.2
+        && (prev.w - recrop.w).abs() <= recrop.w * 0.4
+        && (prev.h - recrop.h).abs() <= recrop.h * 0.4;
+    let (w, h) = (recrop.w * 0.9, recrop.h * 0.9);
+    let inside = prev_landmarks.iter().all(|p| {
+        let (x, y) = turn(p[0], p[1]);
+        rx - w * 0.5 < x && x < rx + w * 0.5 && ry - h * 0.5 < y && y < ry + h * 0.5
+    });
+    rect_ok && inside
+}
+
+impl Holistic {
+    /// Loads the pose models, the full hand landmark model and `hand_recrop.onnx` from `dir` on
+    /// `runtime` (`sessions` ONNX Runtime sessions each).
+    pub fn load(dir: &Path, runtime: RuntimeChoice, sessions: usize, pose: PoseOptions) -> Result<Self> {
+        let pose_models = PoseModels::load(dir, runtime, sessions)?;
+        let rt = if pose_models.runtime == "ort" { Runtime::Ort } else { Runtime::Tract };
+        let (hands, _) = load_on(if rt == Runtime::Ort { RuntimeChoice::Ort } else { RuntimeChoice::Tract }, sessions, |rt, s| Models::load_pooled(dir, Variant::Full, rt, s))?;
+        let recrop = load(&dir.join("hand_recrop.onnx"), [1, RECROP_SIDE, RECROP_SIDE, 3], rt, if rt == Runtime::Ort { sessions.max(1) } else { 1 })?;
+        let mut hands = Pipeline::new(hands, Options::default());
+        hands.overlap = false;
+        Ok(Self { pose: PosePipeline::new(pose_models, pose), hands, recrop })
+    }
+
+    /// The region `hand_recrop` refines `roi` to.
+    fn recrop(&self, img: &RgbImage, roi: &Rect) -> Result<Rect> {
+        let input = crop(img, roi, RECROP_SIDE, Border::Replicate);
+        let out = Models::run(&self.recrop, &input, RECROP_SIDE).map_err(|e| HandsError::Inference(format!("hand recrop model: {e}")))?;
+        let v = out.iter().find(|t| t.len() == 4).ok_or_else(|| HandsError::Inference("hand recrop model: no output of 4 values".into()))?;
+        let side = RECROP_SIDE as f32;
+        let (x0, y0) = roi.to_image(v[0] / side, v[1] / side);
+        let (x1, y1) = roi.to_image(v[2] / side, v[3] / side);
+        // Rotated so that the second point lies below the first (target angle -90 degrees).
+        let r = alignment_rect([x0, y0], [x1, y1]);
+        let r = Rect { rotation: normalize_angle(r.rotation - PI), ..r };
+        Ok(r.transformed(0.0, -0.1, 1.0, 1.0, true))
+    }
+
+    /// One side's hand, given the pose's landmarks.
+    fn hand(&self, img: &RgbImage, pose: &Pose, side: HandSide, previous: &mut Option<Vec<[f32; 3]>>) -> Result<Option<Hand>> {
+        let idx = match side {
+            HandSide::Left => LEFT,
+            HandSide::Right => RIGHT,
+        };
+        let lm = |k: usize| [pose.landmarks[idx[k]][0], pose.landmarks[idx[k]][1]];
+        let prev = previous.take();
+        if pose.landmarks[idx[0]][3] <= 0.1 {
+            return Ok(None);
+        }
+        let recrop = self.recrop(img, &hand_rect_from_pose(lm(0), lm(1), lm(2)))?;
+        let region = match &prev {
+            Some(p) => {
+                let prev_rect = Rect::from_landmarks(p);
+                if keep_tracking(&prev_rect, p, &recrop) {
+                    prev_rect
+                } else {
+                    recrop
+                }
+            }
+            None => recrop,
+        };
+        let Some(mut hand) = self.hands.hand_in(img, &region)? else { return Ok(None) };
+        hand.side = side;
+        *previous = Some(hand.landmarks.clone());
+        Ok(Some(hand))
+    }
+
+    /// The pose and hands of the next image. `video`: the pose tracked from the previous frame
+    /// (MediaPipe's video mode; `region` as in [`PosePipeline::track_in`]), else detected in
+    /// this image alone. The hands carry `state` from image to image in both modes, as
+    /// MediaPipe's graph does.
+    pub fn estimate(&self, img: &RgbImage, state: &mut HolisticTracking, video: bool, region: Option<Rect>) -> Result<HolisticFrame> {
+        let pose = if video { self.pose.track_in(img, &mut state.pose, region)? } else { self.pose.estimate(img)? };
+        let Some(p) = pose else {
+            state.previous = [None, None];
+            return Ok(HolisticFrame { pose: None, hands: Vec::new() });
+        };
+        let [left, right] = &mut state.previous;
+        let mut hands = Vec::new();
+        hands.extend(self.hand(img, &p, HandSide::Left, left)?);
+        hands.extend(self.hand(img, &p, HandSide::Right, right)?);
+        Ok(HolisticFrame { pose: Some(p), hands })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_hand_pointing_up_gets_an_upright_region_around_its_fingers() {
+        // Wrist below, pinky and index 30 px above it: middle at (100, 70); side 2 x 30, moved up
+        // by 6, squared, scaled by 2.7.
+        let r = hand_rect_from_pose([100.0, 100.0], [85.0, 70.0], [107.5, 70.0]);
+        assert!(r.rotation.abs() < 1e-6, "{r:?}");
+        assert!((r.cx - 100.0).abs() < 1e-4 && (r.cy - 64.0).abs() < 1e-4, "{r:?}");
+        assert!((r.w - 162.0).abs() < 1e-3 && (r.h - 162.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn tracking_keeps_a_region_that_barely_moved_and_drops_one_that_jumped() {
+        let prev = Rect { cx: 100.0, cy: 100.0, w: 80.0, h: 80.0, rotation: 0.1 };
+        let lms = vec![[100.0, 100.0, 0.0], [110.0, 90.0, 0.0]];
+        let near = Rect { cx: 104.0, cy: 98.0, w: 84.0, h: 84.0, rotation: 0.2 };
+        assert!(keep_tracking(&prev, &lms, &near));
+        let far = Rect { cx: 130.0, ..near };
+        assert!(!keep_tracking(&prev, &lms, &far), "moved more than a fifth of its size");
+        let turned = Rect { rotation: 0.1 + 50f32.to_radians(), ..near };
+        assert!(!keep_tracking(&prev, &lms, &turned));
+        let outside = vec![[100.0, 100.0, 0.0], [150.0, 100.0, 0.0]];
+        assert!(!keep_tracking(&prev, &outside, &near), "a landmark outside 90 % of the region");
+    }
+}
