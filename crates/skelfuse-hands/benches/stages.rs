@@ -104,7 +104,9 @@ fn bench_pose_stages(c: &mut Criterion) {
         if name == "tract" {
             g.bench_function("landmark crop", |b| b.iter(|| black_box(crop(&img, &region, 256, Border::Replicate))));
         }
-        g.bench_function(BenchmarkId::new("landmarks (crop, model, refinement, projection)", name), |b| b.iter(|| black_box(pipe.landmarks_in(&img, &region).unwrap())));
+        g.bench_function(BenchmarkId::new("landmarks (crop, model, refinement, projection)", name), |b| {
+            b.iter(|| black_box(pipe.landmarks_in(&img, &region).unwrap()))
+        });
         g.bench_function(BenchmarkId::new("static frame", name), |b| b.iter(|| black_box(pipe.estimate(&img).unwrap())));
         let mut state = PoseTracking::default();
         pipe.track(&img, &mut state).unwrap();

@@ -41,6 +41,10 @@ pub struct Holistic {
     pub pose: PosePipeline,
     pub hands: Pipeline,
     recrop: Plan,
+    /// In [`Self::track`], the next frame's pose runs beside this frame's hands (a thread of its
+    /// own). Off, every model runs on the calling thread: what a caller keeping other
+    /// recordings in flight on every core wants. The output is the same either way.
+    pub overlap: bool,
 }
 
 /// Video-mode state: the pose's, and each side's hand landmarks of the previous frame.
@@ -103,11 +107,13 @@ impl Holistic {
     pub fn load(dir: &Path, runtime: RuntimeChoice, sessions: usize, pose: PoseOptions) -> Result<Self> {
         let pose_models = PoseModels::load(dir, runtime, sessions)?;
         let rt = if pose_models.runtime == "ort" { Runtime::Ort } else { Runtime::Tract };
-        let (hands, _) = load_on(if rt == Runtime::Ort { RuntimeChoice::Ort } else { RuntimeChoice::Tract }, sessions, |rt, s| Models::load_pooled(dir, Variant::Full, rt, s))?;
+        let (hands, _) = load_on(if rt == Runtime::Ort { RuntimeChoice::Ort } else { RuntimeChoice::Tract }, sessions, |rt, s| {
+            Models::load_pooled(dir, Variant::Full, rt, s)
+        })?;
         let recrop = load(&dir.join("hand_recrop.onnx"), [1, RECROP_SIDE, RECROP_SIDE, 3], rt, if rt == Runtime::Ort { sessions.max(1) } else { 1 })?;
         let mut hands = Pipeline::new(hands, Options::default());
         hands.overlap = false;
-        Ok(Self { pose: PosePipeline::new(pose_models, pose), hands, recrop })
+        Ok(Self { pose: PosePipeline::new(pose_models, pose), hands, recrop, overlap: true })
     }
 
     /// The region `hand_recrop` refines `roi` to.
@@ -159,15 +165,77 @@ impl Holistic {
     /// MediaPipe's graph does.
     pub fn estimate(&self, img: &RgbImage, state: &mut HolisticTracking, video: bool, region: Option<Rect>) -> Result<HolisticFrame> {
         let pose = if video { self.pose.track_in(img, &mut state.pose, region)? } else { self.pose.estimate(img)? };
+        let hands = self.hands_of(img, pose.as_ref(), &mut state.previous)?;
+        Ok(HolisticFrame { pose, hands })
+    }
+
+    /// The hands of an image whose pose is `pose`; `previous` carries each side's landmarks
+    /// from image to image.
+    fn hands_of(&self, img: &RgbImage, pose: Option<&Pose>, previous: &mut [Option<Vec<[f32; 3]>>; 2]) -> Result<Vec<Hand>> {
         let Some(p) = pose else {
-            state.previous = [None, None];
-            return Ok(HolisticFrame { pose: None, hands: Vec::new() });
+            *previous = [None, None];
+            return Ok(Vec::new());
         };
-        let [left, right] = &mut state.previous;
+        let [left, right] = previous;
         let mut hands = Vec::new();
-        hands.extend(self.hand(img, &p, HandSide::Left, left)?);
-        hands.extend(self.hand(img, &p, HandSide::Right, right)?);
-        Ok(HolisticFrame { pose: Some(p), hands })
+        hands.extend(self.hand(img, p, HandSide::Left, left)?);
+        hands.extend(self.hand(img, p, HandSide::Right, right)?);
+        Ok(hands)
+    }
+
+    /// The consecutive frames of one video in video mode ([`Self::estimate`] frame after frame
+    /// with one [`HolisticTracking`]), with the next frame's pose estimated beside this frame's
+    /// hands where [`Self::overlap`] is on (the pose depends only on the poses before it, the
+    /// hands on this frame's pose and the hands before): the frames are those of
+    /// [`Self::estimate`] either way. `frames` gives each decoded frame in order with what the
+    /// caller keeps of it (`T`); `each(t, frame, kept, found)` gets every frame, in order. The
+    /// first error (a bad frame, a model or `each`) ends the run with it, after the frames
+    /// before it.
+    pub fn track<T, E: From<HandsError>>(
+        &self,
+        frames: impl IntoIterator<Item = std::result::Result<(RgbImage, T), E>>,
+        mut each: impl FnMut(usize, RgbImage, T, HolisticFrame) -> std::result::Result<(), E>,
+    ) -> std::result::Result<(), E> {
+        let mut frames = frames.into_iter();
+        let mut pose_state = PoseTracking::default();
+        let mut previous: [Option<Vec<[f32; 3]>>; 2] = [None, None];
+        let Some(first) = frames.next() else { return Ok(()) };
+        let (mut img, mut kept) = first?;
+        let mut pose = self.pose.track(&img, &mut pose_state)?;
+        let mut t = 0;
+        loop {
+            let next = frames.next();
+            let next_img = match &next {
+                Some(Ok((n, _))) => Some(n),
+                _ => None,
+            };
+            let state = &mut pose_state;
+            let (hands, next_pose) = std::thread::scope(|scope| match next_img {
+                Some(n) if self.overlap => {
+                    let ahead = scope.spawn(move || self.pose.track(n, state));
+                    let hands = self.hands_of(&img, pose.as_ref(), &mut previous);
+                    (hands, Some(ahead.join().expect("a pose thread panicked")))
+                }
+                _ => {
+                    let hands = self.hands_of(&img, pose.as_ref(), &mut previous);
+                    let next_pose = match next_img {
+                        Some(n) if hands.is_ok() => Some(self.pose.track(n, state)),
+                        _ => None,
+                    };
+                    (hands, next_pose)
+                }
+            });
+            each(t, img, kept, HolisticFrame { pose, hands: hands? })?;
+            t += 1;
+            match next {
+                None => return Ok(()),
+                Some(Err(e)) => return Err(e),
+                Some(Ok(n)) => {
+                    (img, kept) = n;
+                    pose = next_pose.expect("the next frame's pose was estimated")?;
+                }
+            }
+        }
     }
 }
 

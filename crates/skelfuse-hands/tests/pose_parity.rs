@@ -18,11 +18,11 @@
 use image::RgbImage;
 use serde_json::Value;
 use skelfuse_hands::estimator::RuntimeChoice;
-use skelfuse_hands::pose::{Pose, PoseModels, PoseOptions, PosePipeline, PoseTracking};
 use skelfuse_hands::holistic::{Holistic, HolisticTracking};
+use skelfuse_hands::pose::{Pose, PoseModels, PoseOptions, PosePipeline, PoseTracking};
 use skelfuse_hands::roi::Rect;
-use skelfuse_hands::select::HandSide;
 use skelfuse_hands::runtime::default_dir;
+use skelfuse_hands::select::HandSide;
 use std::collections::HashMap;
 
 const GOLDEN: &str = include_str!("fixtures/pose_golden.json");

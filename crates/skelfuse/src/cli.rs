@@ -78,6 +78,10 @@ pub enum Command {
     /// Body landmarks from images or videos with MediaPipe Pose (33 landmarks in pixels, 33
     /// world landmarks in metres), as JSON lines; a set of recordings with --videos.
     Pose(cmd::pose::PoseArgs),
+    /// Body and hands from images or videos with MediaPipe Holistic (the pose, and each hand from
+    /// it: hand_recrop and the hand landmark model), as JSON lines that `import pose` reads (and
+    /// `import --hands` too); a set of recordings with --videos.
+    Holistic(cmd::pose::PoseArgs),
     /// Export a dataset to another toolkit's format (PYSKL / MMAction2 pickle).
     Export(cmd::export::ExportArgs),
     /// List the built-in joint layouts, or print one (or a layout file) as a layout TOML file

@@ -61,7 +61,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Stream(a) => cmd::stream::run(a),
         Command::Sweep(a) => cmd::sweep::run(a),
         Command::Hands(a) => cmd::hands::run(a),
-        Command::Pose(a) => cmd::pose::run(a),
+        Command::Pose(a) => cmd::pose::run(a, cmd::pose::Kind::Pose),
+        Command::Holistic(a) => cmd::pose::run(a, cmd::pose::Kind::Holistic),
         Command::Report(a) => cmd::report::run(a),
         Command::Replay(a) => cmd::replay::run(a),
     }

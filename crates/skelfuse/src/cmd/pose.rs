@@ -1,13 +1,14 @@
-//! `skelfuse pose`: MediaPipe Pose (33 body landmarks in pixels and 33 world landmarks in
-//! metres) for the frames of one recording (`--frames`), or a set of recordings into a folder,
-//! resumable and fanned out over Slurm (`--videos`); JSON lines in the format of
-//! `skelfuse_core::pose_file`.
+//! `skelfuse pose` and `skelfuse holistic`: MediaPipe Pose (33 body landmarks in pixels and 33
+//! world landmarks in metres), and for holistic MediaPipe Holistic's hands from the pose, for the
+//! frames of one recording (`--frames`), or a set of recordings into a folder, resumable and
+//! fanned out over Slurm (`--videos`); JSON lines in the format of `skelfuse_core::pose_file`.
 
 use super::hands::HandRuntimeArg;
 use anyhow::{Context, Result};
 use clap::Args;
 use skelfuse_core::pose_file::FramePose;
 use skelfuse_hands::estimator::RuntimeChoice;
+use skelfuse_hands::holistic::{Holistic, HolisticTracking};
 use skelfuse_hands::pose::{PoseModels, PoseOptions, PosePipeline, PoseTracking};
 use skelfuse_hands::recordings::{decoded, frame_count, frame_error, map_frames, Source};
 use skelfuse_hands::runtime::default_dir;
@@ -28,7 +29,9 @@ pub struct PoseArgs {
     pub videos: Option<PathBuf>,
     /// Output: a JSON-lines file (one object per frame) with --frames, a folder with --videos.
     /// A line: {"frame", "width", "height", "pose": null | {"score", "landmarks": [[x, y, z,
-    /// visibility, presence] x 33], "world": [[x, y, z] x 33]}} (x, y, z in pixels, world in metres).
+    /// visibility, presence] x 33], "world": [[x, y, z] x 33]}} (x, y, z in pixels, world in
+    /// metres); holistic adds "hands": [{"side", "score", "landmarks", "world"}] as `skelfuse
+    /// hands` writes them (the person's own sides) and "world_frame": "hand".
     #[arg(long)]
     pub out: PathBuf,
     /// Detect the pose in every frame on its own (MediaPipe's static image mode). By default
@@ -84,9 +87,30 @@ pub struct PoseArgs {
     pub quiet: bool,
 }
 
+/// Which estimation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Pose,
+    Holistic,
+}
+
+impl Kind {
+    fn command(self) -> &'static str {
+        match self {
+            Kind::Pose => "pose",
+            Kind::Holistic => "holistic",
+        }
+    }
+}
+
+enum Model {
+    Pose(PosePipeline),
+    Holistic(Holistic),
+}
+
 /// The pipeline and how a recording is read.
 struct Estimator {
-    pipe: PosePipeline,
+    model: Model,
     threads: usize,
     tracking: bool,
 }
@@ -94,7 +118,7 @@ struct Estimator {
 impl Estimator {
     /// The models with `sessions` ONNX Runtime sessions (one per thread running them at once;
     /// 0: one per thread of `--threads`).
-    fn load(a: &PoseArgs, sessions: usize) -> Result<Self> {
+    fn load(a: &PoseArgs, kind: Kind, sessions: usize) -> Result<Self> {
         let dir = a.models.clone().unwrap_or_else(default_dir);
         let threads = if a.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { a.threads };
         for (name, p) in [("--min-detection-confidence", a.min_detection_confidence), ("--min-tracking-confidence", a.min_tracking_confidence)] {
@@ -105,46 +129,77 @@ impl Estimator {
             HandRuntimeArg::Tract => RuntimeChoice::Tract,
             HandRuntimeArg::Ort => RuntimeChoice::Ort,
         };
-        let models = PoseModels::load(&dir, runtime, if sessions == 0 { threads } else { sessions })?;
+        let sessions = if sessions == 0 { threads } else { sessions };
         let options = PoseOptions { min_detection: a.min_detection_confidence, min_presence: a.min_tracking_confidence, smoothing: !a.no_smoothing };
-        Ok(Self { pipe: PosePipeline::new(models, options), threads, tracking: !a.no_tracking })
+        let model = match kind {
+            Kind::Pose => Model::Pose(PosePipeline::new(PoseModels::load(&dir, runtime, sessions)?, options)),
+            Kind::Holistic => Model::Holistic(Holistic::load(&dir, runtime, sessions, options)?),
+        };
+        Ok(Self { model, threads, tracking: !a.no_tracking })
+    }
+
+    fn runtime(&self) -> &'static str {
+        match &self.model {
+            Model::Pose(p) => p.models.runtime,
+            Model::Holistic(h) => h.pose.models.runtime,
+        }
     }
 
     /// Every frame's line of one recording, in frame order; the first bad frame ends it.
     fn recording(&self, name: &str, source: &Source, bar: &indicatif::ProgressBar) -> Result<Vec<FramePose>> {
-        let line = |t: usize, img: &image::RgbImage, pose: Option<skelfuse_hands::pose::Pose>| FramePose {
+        let holistic = matches!(self.model, Model::Holistic(_));
+        let line = |t: usize, img: &image::RgbImage, pose: Option<skelfuse_hands::pose::Pose>, hands: Vec<skelfuse_hands::select::Hand>| FramePose {
             frame: source.frame_name(t),
             width: img.width(),
             height: img.height(),
             pose: pose.map(|p| p.record()),
-            hands: None,
-            world_frame: None,
+            hands: holistic.then_some(hands),
+            world_frame: holistic.then_some(skelfuse_core::hands_file::WorldFrame::Hand),
         };
-        let frames = if self.tracking {
-            std::thread::scope(|scope| -> Result<Vec<FramePose>> {
+        let frames = match (&self.model, self.tracking) {
+            (Model::Pose(p), true) => std::thread::scope(|scope| -> Result<Vec<FramePose>> {
                 let mut state = PoseTracking::default();
                 let mut out = Vec::new();
                 for (t, img) in decoded(scope, name, source, self.threads)?.enumerate() {
                     let img = img?;
-                    let pose = self.pipe.track(&img, &mut state).map_err(|e| frame_error(name, t, source.place(t), e))?;
-                    out.push(line(t, &img, pose));
+                    let pose = p.track(&img, &mut state).map_err(|e| frame_error(name, t, source.place(t), e))?;
+                    out.push(line(t, &img, pose, Vec::new()));
                     bar.inc(1);
                 }
                 Ok(out)
-            })?
-        } else {
-            map_frames(name, source, self.threads, |t, img| -> Result<FramePose> {
-                let pose = self.pipe.estimate(&img).map_err(|e| frame_error(name, t, source.place(t), e))?;
+            })?,
+            (Model::Holistic(h), true) => std::thread::scope(|scope| -> Result<Vec<FramePose>> {
+                let frames = decoded(scope, name, source, self.threads)?.map(|img| -> Result<(image::RgbImage, ())> { Ok((img?, ())) });
+                let mut out = Vec::new();
+                // A model's error names the frame it failed on (the next frame's pose is estimated
+                // beside this frame's hands, so it may be frame t + 1).
+                h.track(frames, |t, img, (), f| -> Result<()> {
+                    out.push(line(t, &img, f.pose, f.hands));
+                    bar.inc(1);
+                    Ok(())
+                })
+                .with_context(|| format!("{name}: frame {} ({})", out.len() + 1, source.place(out.len()).display()))?;
+                Ok(out)
+            })?,
+            (model, false) => map_frames(name, source, self.threads, |t, img| -> Result<FramePose> {
+                let at = |e: skelfuse_hands::HandsError| frame_error(name, t, source.place(t), e);
+                let (pose, hands) = match model {
+                    Model::Pose(p) => (p.estimate(&img).map_err(at)?, Vec::new()),
+                    Model::Holistic(h) => {
+                        let f = h.estimate(&img, &mut HolisticTracking::default(), false, None).map_err(at)?;
+                        (f.pose, f.hands)
+                    }
+                };
                 bar.inc(1);
-                Ok(line(t, &img, pose))
-            })?
+                Ok(line(t, &img, pose, hands))
+            })?,
         };
         anyhow::ensure!(!frames.is_empty(), "{name}: no frames in {}", source.place(0).display());
         Ok(frames)
     }
 
     fn describe(&self) -> String {
-        format!("{}, {}", if self.tracking { "video mode" } else { "static images" }, self.pipe.models.runtime)
+        format!("{}, {}", if self.tracking { "video mode" } else { "static images" }, self.runtime())
     }
 }
 
@@ -158,30 +213,38 @@ fn lines(frames: &[FramePose]) -> Result<String> {
     Ok(text)
 }
 
-pub fn run(a: PoseArgs) -> Result<()> {
+pub fn run(a: PoseArgs, kind: Kind) -> Result<()> {
     if let Some(videos) = &a.videos {
-        return run_many(&a, videos);
+        return run_many(&a, kind, videos);
     }
     let input = a.frames.as_ref().expect("clap requires --frames or --videos");
     let source = Source::of(input)?;
     // Without tracking, `threads` frames run at once, each on an ONNX Runtime session of its
     // own; with it, one session (with ONNX Runtime's own threads) runs the frames in turn.
-    let est = Estimator::load(&a, if a.no_tracking { 0 } else { 1 })?;
+    let sessions = match (a.no_tracking, kind) {
+        (true, _) => 0,
+        // The next frame's pose runs beside this frame's hands, each on a session of one thread.
+        (false, Kind::Holistic) => 2,
+        (false, Kind::Pose) => 1,
+    };
+    let est = Estimator::load(&a, kind, sessions)?;
     let name = input.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let total = source.known_len().map(|n| n as u64).or_else(|| frame_count(input));
-    let bar = super::recordings::bar("pose", a.quiet, total.unwrap_or(0));
+    let bar = super::recordings::bar(kind.command(), a.quiet, total.unwrap_or(0));
     let t0 = Instant::now();
     let frames = est.recording(&name, &source, &bar);
     bar.finish_and_clear();
     let frames = frames?;
     super::write_atomic(&a.out, lines(&frames)?.as_bytes())?;
     let found = frames.iter().filter(|f| f.pose.is_some()).count();
+    let hands: usize = frames.iter().map(|f| f.hands.as_ref().map_or(0, |h| h.len())).sum();
+    let hands = if kind == Kind::Holistic { format!(", {hands} hands") } else { String::new() };
     let secs = t0.elapsed().as_secs_f64();
-    println!("{}: {} frames, a pose in {found}; {:.1} frames/s ({})", a.out.display(), frames.len(), frames.len() as f64 / secs, est.describe());
+    println!("{}: {} frames, a pose in {found}{hands}; {:.1} frames/s ({})", a.out.display(), frames.len(), frames.len() as f64 / secs, est.describe());
     Ok(())
 }
 
-fn run_many(a: &PoseArgs, videos: &Path) -> Result<()> {
+fn run_many(a: &PoseArgs, kind: Kind, videos: &Path) -> Result<()> {
     let mut opts = format!(
         " --runtime {} --threads {} --min-detection-confidence {} --min-tracking-confidence {}",
         a.runtime.name(),
@@ -198,7 +261,7 @@ fn run_many(a: &PoseArgs, videos: &Path) -> Result<()> {
         }
     }
     let set = super::recordings::Set {
-        command: "pose",
+        command: kind.command(),
         videos,
         out: &a.out,
         only: a.only,
@@ -209,7 +272,7 @@ fn run_many(a: &PoseArgs, videos: &Path) -> Result<()> {
         quiet: a.quiet,
     };
     let Some(plan) = set.plan()? else { return Ok(()) };
-    let mut est = Estimator::load(a, 0)?;
+    let mut est = Estimator::load(a, kind, 0)?;
     let in_flight = match a.recordings {
         0 if est.tracking => est.threads,
         0 => 1,
