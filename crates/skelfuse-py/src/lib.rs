@@ -364,6 +364,132 @@ fn lines(frames: &[FrameHands]) -> PyResult<String> {
     Ok(text)
 }
 
+/// MediaPipe Pose, or Holistic's body and hands, as `skelfuse pose` / `skelfuse holistic` run
+/// them; frames as JSON lines of `skelfuse_core::pose_file`.
+#[pyclass(frozen, module = "skelfuse._skelfuse")]
+struct NativePose {
+    pose: Option<skelfuse_hands::pose::PosePipeline>,
+    holistic: Option<skelfuse_hands::holistic::Holistic>,
+}
+
+/// A frame's line.
+fn pose_line(img: &image::RgbImage, name: String, pose: Option<skelfuse_hands::pose::Pose>, hands: Option<Vec<Hand>>) -> skelfuse_core::pose_file::FramePose {
+    let world_frame = hands.as_ref().map(|_| skelfuse_core::hands_file::WorldFrame::Hand);
+    skelfuse_core::pose_file::FramePose { frame: name, width: img.width(), height: img.height(), pose: pose.map(|p| p.record()), hands, world_frame }
+}
+
+fn pose_lines(frames: &[skelfuse_core::pose_file::FramePose]) -> PyResult<String> {
+    let mut text = String::new();
+    for f in frames {
+        text += &serde_json::to_string(f).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        text.push('\n');
+    }
+    Ok(text)
+}
+
+impl NativePose {
+    /// The lines of consecutive frames in video mode.
+    fn video(
+        &self,
+        frames: impl Iterator<Item = Result<(image::RgbImage, String), HandsError>>,
+    ) -> Result<Vec<skelfuse_core::pose_file::FramePose>, HandsError> {
+        let mut out = Vec::new();
+        if let Some(h) = &self.holistic {
+            h.track(frames, |_, img, name, f| -> Result<(), HandsError> {
+                out.push(pose_line(&img, name, f.pose, Some(f.hands)));
+                Ok(())
+            })?;
+        } else if let Some(p) = &self.pose {
+            let mut state = skelfuse_hands::pose::PoseTracking::default();
+            for f in frames {
+                let (img, name) = f?;
+                let pose = p.track(&img, &mut state)?;
+                out.push(pose_line(&img, name, pose, None));
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[pymethods]
+impl NativePose {
+    #[new]
+    #[pyo3(signature = (models, runtime, holistic, smoothing, min_detection, min_tracking))]
+    fn new(models: Option<PathBuf>, runtime: &str, holistic: bool, smoothing: bool, min_detection: f32, min_tracking: f32) -> PyResult<Self> {
+        for (name, p) in [("min_detection_confidence", min_detection), ("min_tracking_confidence", min_tracking)] {
+            if !(0.0..=1.0).contains(&p) {
+                return Err(PyValueError::new_err(format!("{name} {p}: a probability in [0, 1]")));
+            }
+        }
+        let runtime: RuntimeChoice = runtime.parse().map_err(PyValueError::new_err)?;
+        let dir = models.unwrap_or_else(default_dir);
+        let options = skelfuse_hands::pose::PoseOptions { min_detection, min_presence: min_tracking, smoothing };
+        // Two sessions: in video mode the next frame's pose runs beside this frame's hands.
+        if holistic {
+            let h = skelfuse_hands::holistic::Holistic::load(&dir, runtime, 2, options).map_err(hands_err)?;
+            Ok(Self { pose: None, holistic: Some(h) })
+        } else {
+            let m = skelfuse_hands::pose::PoseModels::load(&dir, runtime, 1).map_err(hands_err)?;
+            Ok(Self { pose: Some(skelfuse_hands::pose::PosePipeline::new(m, options)), holistic: None })
+        }
+    }
+
+    /// The runtime in use ("ort" or "tract").
+    #[getter]
+    fn runtime(&self) -> &'static str {
+        match (&self.pose, &self.holistic) {
+            (Some(p), _) => p.models.runtime,
+            (_, Some(h)) => h.pose.models.runtime,
+            _ => unreachable!("one of the two is loaded"),
+        }
+    }
+
+    /// One image on its own (static image mode), as a JSON frame line.
+    fn estimate(&self, py: Python<'_>, image: &Bound<'_, PyAny>) -> PyResult<String> {
+        let frame = Frame::from_py(image)?;
+        let line = py
+            .detach(|| -> Result<_, HandsError> {
+                let (img, name) = frame.decode()?;
+                Ok(match (&self.pose, &self.holistic) {
+                    (Some(p), _) => pose_line(&img, name, p.estimate(&img)?, None),
+                    (_, Some(h)) => {
+                        let f = h.estimate(&img, &mut Default::default(), false, None)?;
+                        pose_line(&img, name, f.pose, Some(f.hands))
+                    }
+                    _ => unreachable!("one of the two is loaded"),
+                })
+            })
+            .map_err(hands_err)?;
+        serde_json::to_string(&line).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    /// Consecutive frames in video mode; JSON lines, one per frame.
+    fn estimate_video(&self, py: Python<'_>, frames: Vec<Bound<'_, PyAny>>) -> PyResult<String> {
+        let frames: Vec<Frame> = frames.iter().map(Frame::from_py).collect::<PyResult<_>>()?;
+        let out = py.detach(|| self.video(frames.into_iter().map(Frame::decode))).map_err(hands_err)?;
+        pose_lines(&out)
+    }
+
+    /// [`Self::estimate_video`] of a video file, its frames streamed from ffmpeg and named
+    /// `frame_NNNNNN.png` (1-based).
+    fn estimate_video_file(&self, py: Python<'_>, path: PathBuf) -> PyResult<String> {
+        let out = py
+            .detach(|| -> Result<_, HandsError> {
+                let frames = VideoFrames::open(&path)?.enumerate().map(|(t, r)| match r {
+                    Ok(img) => Ok((img, VideoFrames::frame_name(t))),
+                    Err(msg) => Err(HandsError::Image { path: path.clone(), msg: format!("frame {}: {msg}", t + 1) }),
+                });
+                let out = self.video(frames)?;
+                if out.is_empty() {
+                    return Err(HandsError::Image { path: path.clone(), msg: "no frames in the video".into() });
+                }
+                Ok(out)
+            })
+            .map_err(hands_err)?;
+        pose_lines(&out)
+    }
+}
+
 /// The default folder of the hand models (SKELFUSE_HAND_MODELS, else ~/.cache/skelfuse/hand-models).
 #[pyfunction]
 fn default_models_dir() -> PathBuf {
@@ -399,6 +525,7 @@ fn _skelfuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("HandsError", py.get_type::<HandsError_>())?;
     m.add_class::<NativeDataset>()?;
     m.add_class::<NativeHands>()?;
+    m.add_class::<NativePose>()?;
     m.add_function(wrap_pyfunction!(synth, m)?)?;
     m.add_function(wrap_pyfunction!(import_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(default_models_dir, m)?)?;

@@ -750,3 +750,114 @@ fn classes_order_the_labels_of_every_format() {
     ]);
     assert!(err.contains(&names[0]) && err.contains("class list"), "{err}");
 }
+
+fn pose_models() -> Option<PathBuf> {
+    skelfuse_core::testing::files_in(
+        skelfuse_hands::runtime::default_dir(),
+        &["pose_landmark_full.onnx", "hand_recrop.onnx", "photos/bus.png"],
+        "run scripts/hand-models.sh",
+    )
+}
+
+/// From a folder of videos and a labels file to a trained run: `holistic --videos`, `import
+/// pose`, `train` with stacked-s8 on the 3D body and 2D hands, `eval`; and what goes wrong on
+/// the way is refused with the recording and frame named.
+#[test]
+fn videos_become_a_dataset_through_holistic_and_train() {
+    let Some(models) = pose_models() else { return };
+    let d = common::scratch("holistic-videos");
+    let _ = std::fs::remove_dir_all(&d);
+    let (frames, videos, labels) = (d.join("frames"), d.join("videos"), d.join("labels"));
+    for p in [&videos, &labels] {
+        std::fs::create_dir_all(p).unwrap();
+    }
+    // Two 20-frame videos of people (400 x 600 windows panning over the photo), each labelled
+    // reach, screw, reach, screw in runs of 5 frames.
+    let photo = image::open(models.join("photos/bus.png")).unwrap().to_rgb8();
+    for (r, name) in ["worker_a", "worker_b"].iter().enumerate() {
+        let dir = frames.join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        for t in 0..20u32 {
+            image::imageops::crop_imm(&photo, 190 + 10 * r as u32 + 2 * t, 400, 400, 600).to_image().save(dir.join(format!("f{t:03}.png"))).unwrap();
+        }
+        let v = videos.join(format!("{name}.mkv"));
+        if ffmpeg(&["-framerate", "30", "-i", dir.join("f%03d.png").to_str().unwrap(), "-c:v", "ffv1", v.to_str().unwrap()]).is_none() {
+            return;
+        }
+        let text: String = (0..20).map(|t| if (t / 5) % 2 == 0 { "reach\n" } else { "screw\n" }).collect();
+        std::fs::write(labels.join(format!("{name}.txt")), text).unwrap();
+    }
+    std::fs::write(videos.join("notes.txt"), "not a video").unwrap();
+    let est = d.join("estimates");
+    let out = ok(&["holistic", "--videos", videos.to_str().unwrap(), "--out", est.to_str().unwrap(), "--quiet"]);
+    assert!(out.contains("2 recordings done (2 now, 0 before), 40 frames"), "{out}");
+    let lines = std::fs::read_to_string(est.join("worker_a.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), 20);
+    let first: Value = serde_json::from_str(lines.lines().next().unwrap()).unwrap();
+    assert_eq!(first["frame"], "frame_000001.png");
+    assert_eq!(first["pose"]["landmarks"].as_array().unwrap().len(), 33);
+    assert!(first["hands"].is_array() && first["world_frame"] == "hand", "{first}");
+    // The same lines as `pose` for the body (holistic's pose is MediaPipe Pose).
+    let pose_only = d.join("pose-a.jsonl");
+    ok(&["pose", "--frames", videos.join("worker_a.mkv").to_str().unwrap(), "--out", pose_only.to_str().unwrap(), "--quiet"]);
+    let p: Value = serde_json::from_str(std::fs::read_to_string(&pose_only).unwrap().lines().next().unwrap()).unwrap();
+    assert_eq!(p["pose"], first["pose"]);
+
+    std::fs::write(d.join("split.csv"), "worker_a,train\nworker_b,test\n").unwrap();
+    let data = d.join("data");
+    let out = ok(&[
+        "import",
+        "pose",
+        "--input",
+        est.to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--split-file",
+        d.join("split.csv").to_str().unwrap(),
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    assert!(out.contains("imported 8 clips, 2 classes"), "{out}");
+    let info: Value = serde_json::from_str(&ok(&["inspect", data.to_str().unwrap(), "--json"])).unwrap();
+    let views = info.to_string();
+    for v in ["body_2d", "body_3d", "left_hand_2d", "right_hand_2d", "left_hand_3d", "right_hand_3d"] {
+        assert!(views.contains(v), "{v} in {info}");
+    }
+    let cfg = d.join("tiny.toml");
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml")).unwrap();
+    let text = text
+        .replace("fusion = \"stacked-s4\"", "fusion = \"stacked-s8\"")
+        .replace("dir = \"out/demo/dataset\"", "dir = \"out/demo/dataset\"\nselect = \"body3d+hands2d\"")
+        .replace("size = 64", "size = 32")
+        .replace("epochs = 24", "epochs = 2")
+        .replace("batch_size = 16", "batch_size = 2")
+        .replace("device = \"auto\"", "device = \"cpu\"");
+    std::fs::write(&cfg, text).unwrap();
+    let run = d.join("run");
+    ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"]);
+    let results: Value = serde_json::from_str(&std::fs::read_to_string(run.join("results.json")).unwrap()).unwrap();
+    assert_eq!(results["status"], "ok", "{results}");
+    let eval = ok(&["eval", "--run", run.to_str().unwrap(), "--data", data.to_str().unwrap()]);
+    assert!(eval.contains("test") && eval.to_lowercase().contains("acc"), "{eval}");
+
+    // A corrupt video is named; with --skip-bad the others are still done.
+    std::fs::write(videos.join("worker_c.mkv"), b"\x1a\x45\xdf\xa3 not a video").unwrap();
+    let est2 = d.join("estimates2");
+    let err = fails(&["pose", "--videos", videos.to_str().unwrap(), "--out", est2.to_str().unwrap(), "--quiet"]);
+    assert!(err.contains("worker_c") && err.contains("--skip-bad"), "{err}");
+    let o = ok(&["pose", "--videos", videos.to_str().unwrap(), "--out", est2.to_str().unwrap(), "--skip-bad", "--quiet"]);
+    assert!(o.contains("skipped 1 bad recording") && o.contains("worker_c"), "{o}");
+    assert!(est2.join("worker_a.jsonl").exists() && est2.join("worker_b.jsonl").exists() && !est2.join("worker_c.jsonl").exists());
+    // A frame without a person is "pose": null, not an error.
+    let grey = d.join("grey");
+    std::fs::create_dir_all(&grey).unwrap();
+    image::RgbImage::from_pixel(320, 240, image::Rgb([128; 3])).save(grey.join("f0.png")).unwrap();
+    let g = d.join("grey.jsonl");
+    ok(&["pose", "--frames", grey.to_str().unwrap(), "--out", g.to_str().unwrap(), "--quiet"]);
+    assert!(std::fs::read_to_string(&g).unwrap().contains("\"pose\":null"));
+    // The Slurm script runs the command it was made by.
+    let script = d.join("holistic.sh");
+    ok(&["holistic", "--videos", videos.to_str().unwrap(), "--out", est.to_str().unwrap(), "--emit-slurm", script.to_str().unwrap()]);
+    let s = std::fs::read_to_string(&script).unwrap();
+    assert!(s.contains(" holistic --videos ") && s.contains("--array=0-2"), "{s}");
+}

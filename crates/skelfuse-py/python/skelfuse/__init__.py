@@ -30,6 +30,8 @@ __all__ = [
     "ClipInfo",
     "View",
     "HandEstimator",
+    "PoseEstimator",
+    "HolisticEstimator",
     "Hand",
     "FrameHands",
     "ImportReport",
@@ -404,6 +406,70 @@ class HandEstimator:
             frames = [_image_arg(f) for f in video]
         text = self._native.estimate_video(frames, wrists, bool(fill))
         return [_frame(line) for line in text.splitlines() if line]
+
+
+def _video_frames(video: Any) -> Optional[List[Any]]:
+    """The frames of a folder or a sequence (None for a video file, which is streamed)."""
+    if isinstance(video, (str, os.PathLike)):
+        path = Path(video)
+        if path.is_dir():
+            frames: List[Any] = sorted(str(p) for p in path.iterdir() if p.suffix.lower() in _FRAME_EXTENSIONS)
+            if not frames:
+                raise HandsError(f"{path}: no PNG or JPEG frames")
+            return frames
+        if path.is_file():
+            return None
+        raise HandsError(f"{path}: no such folder or video")
+    return [_image_arg(f) for f in video]
+
+
+class PoseEstimator:
+    """MediaPipe Pose (legacy ``mp.solutions.pose``, model_complexity 1), run as ``skelfuse
+    pose`` runs it. Each frame is a dict as a line of ``skelfuse pose`` output: ``frame``,
+    ``width``, ``height`` and ``pose``: None, or ``{"score", "landmarks": [[x, y, z,
+    visibility, presence] x 33], "world": [[x, y, z] x 33]}`` (pixels; world landmarks in
+    metres). ``models`` and ``runtime`` as for :class:`HandEstimator`; ``smoothing`` filters
+    the landmarks in video mode as MediaPipe's ``smooth_landmarks``;
+    ``min_detection_confidence`` and ``min_tracking_confidence`` are MediaPipe's."""
+
+    _holistic = False
+
+    def __init__(
+        self,
+        models: Optional[PathLike] = None,
+        runtime: Optional[str] = None,
+        smoothing: bool = True,
+        min_detection_confidence: float = 0.5,
+        min_tracking_confidence: float = 0.5,
+    ):
+        self._native = _skelfuse.NativePose(None if models is None else os.fspath(models), runtime or "auto", self._holistic, bool(smoothing), float(min_detection_confidence), float(min_tracking_confidence))
+
+    @property
+    def runtime(self) -> str:
+        """The inference library in use: "ort" or "tract"."""
+        return self._native.runtime
+
+    def estimate(self, image: Union[np.ndarray, PathLike]) -> Dict[str, Any]:
+        """One image (``H x W x 3`` uint8 RGB array, or a PNG / JPEG file) on its own
+        (MediaPipe's static image mode)."""
+        return json.loads(self._native.estimate(_image_arg(image)))
+
+    def estimate_video(self, video: Union[PathLike, Iterable[Union[np.ndarray, PathLike]]]) -> List[Dict[str, Any]]:
+        """Consecutive frames in video mode (each frame's region from the previous frame's
+        landmarks): a video file (streamed from ffmpeg; frames named ``frame_000001.png``, ...),
+        a folder of PNG / JPEG frames (in name order), or a sequence of images / frame files."""
+        frames = _video_frames(video)
+        text = self._native.estimate_video_file(os.fspath(video)) if frames is None else self._native.estimate_video(frames)
+        return [json.loads(line) for line in text.splitlines() if line]
+
+
+class HolisticEstimator(PoseEstimator):
+    """MediaPipe Holistic's body and hands (legacy ``mp.solutions.holistic`` without the face),
+    run as ``skelfuse holistic`` runs it: the frames of :class:`PoseEstimator` with ``hands``
+    added, a list of ``{"side", "score", "landmarks": [[x, y, z] x 21], "world": [[x, y, z] x
+    21]}`` (the person's own sides; pixels, and metres around the hand)."""
+
+    _holistic = True
 
 
 def _image_arg(image: Any) -> Any:

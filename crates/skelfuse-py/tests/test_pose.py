@@ -1,0 +1,83 @@
+"""PoseEstimator and HolisticEstimator give what `skelfuse pose` and `skelfuse holistic` give,
+and MediaPipe's poses: on the pose parity test's images (crates/skelfuse-hands/tests/fixtures/
+pose_golden.json, made by MediaPipe 0.10.21 from the real photos), in static image mode and in
+video mode, from arrays, files and a folder of frames."""
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import skelfuse
+from conftest import REPO, need
+
+GOLDEN = json.loads((REPO / "crates" / "skelfuse-hands" / "tests" / "fixtures" / "pose_golden.json").read_text())
+BIN = REPO / "target" / "release" / "skelfuse"
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory):
+    """The golden video's first 12 frames (400 x 600 windows of bus.png) as PNG files."""
+    models = Path(skelfuse._skelfuse.default_models_dir())
+    need((models / "pose_landmark_full.onnx").exists() and (models / "photos" / "bus.png").exists(), f"pose models and photos in {models} (scripts/hand-models.sh)")
+    from torchvision.io import decode_png, read_file, write_png
+
+    bus = decode_png(read_file(str(models / "photos" / "bus.png")))
+    out = tmp_path_factory.mktemp("pose-frames")
+    for k, f in enumerate(GOLDEN["video"]["smoothed"][:12]):
+        _, x, y, w, h = f["ops"][0]
+        write_png(bus[:, y : y + h, x : x + w].contiguous(), str(out / f"frame_{k:03d}.png"))
+    return out
+
+
+def rgb(path):
+    from torchvision.io import decode_png, read_file
+
+    return decode_png(read_file(str(path))).permute(1, 2, 0).contiguous().numpy()
+
+
+def test_a_pose_in_one_image_is_mediapipes(frames):
+    est = skelfuse.PoseEstimator()
+    f = est.estimate(frames / "frame_000.png")
+    want = np.asarray(GOLDEN["video"]["smoothed"][0]["pose"]["landmarks"])
+    got = np.asarray(f["pose"]["landmarks"])
+    assert got.shape == (33, 5) and np.asarray(f["pose"]["world"]).shape == (33, 3)
+    visible = want[:, 3] > 0.5
+    assert np.abs(got[visible, :2] - want[visible, :2]).max() < 1.0
+    # An array gives the same as its file; a grey image has no pose.
+    assert est.estimate(rgb(frames / "frame_000.png"))["pose"] == f["pose"]
+    assert est.estimate(np.full((240, 320, 3), 128, np.uint8))["pose"] is None
+
+
+def test_video_mode_equals_the_command(frames, tmp_path):
+    need(BIN.exists(), f"the skelfuse binary at {BIN} (cargo build --release)")
+    for cls, command in [(skelfuse.PoseEstimator, "pose"), (skelfuse.HolisticEstimator, "holistic")]:
+        est = cls()
+        got = est.estimate_video(frames)
+        assert [f["frame"] for f in got] == [f"frame_{k:03d}.png" for k in range(12)]
+        out = tmp_path / f"{command}.jsonl"
+        subprocess.run([str(BIN), command, "--frames", str(frames), "--out", str(out), "--quiet"], check=True, capture_output=True)
+        want = [json.loads(line) for line in out.read_text().splitlines()]
+        assert got == want, command
+        if command == "holistic":
+            assert all("hands" in f for f in got)
+            # From arrays: the same poses and hands (frames unnamed).
+            arrays = est.estimate_video([rgb(p) for p in sorted(frames.iterdir())])
+            assert [(f["pose"], f["hands"]) for f in arrays] == [(f["pose"], f["hands"]) for f in got]
+
+
+def test_bad_input_is_refused(tmp_path):
+    need((Path(skelfuse._skelfuse.default_models_dir()) / "pose_landmark_full.onnx").exists(), "pose models (scripts/hand-models.sh)")
+    est = skelfuse.PoseEstimator()
+    with pytest.raises(ValueError):
+        est.estimate(np.zeros((10, 10), np.uint8))
+    bad = tmp_path / "bad.png"
+    bad.write_bytes(b"not a png")
+    with pytest.raises(skelfuse.HandsError, match="bad.png"):
+        est.estimate(bad)
+    with pytest.raises(skelfuse.HandsError, match="no such folder or video"):
+        est.estimate_video(tmp_path / "missing")
+    with pytest.raises(ValueError, match="min_detection_confidence"):
+        skelfuse.PoseEstimator(min_detection_confidence=2.0)
