@@ -9,8 +9,9 @@ from conftest import same_dataset
 
 
 def test_every_format_is_offered():
-    assert set(skelfuse.import_formats()) == {"msr-action3d", "mediapipe-npy", "sfinge3d", "azure-kinect-json", "openpose", "ikea-asm", "ntu", "pyskl", "arrays", "bvh"}
+    assert set(skelfuse.import_formats()) == {"msr-action3d", "mediapipe-npy", "sfinge3d", "azure-kinect-json", "openpose", "ikea-asm", "ntu", "pyskl", "arrays", "bvh", "pose"}
     assert "--array-axes" in skelfuse.import_help("arrays")
+    assert "--labels" in skelfuse.import_help("pose")
 
 
 def test_msr_action3d_equals_the_cli(cli, shared, msr, tmp_path):
