@@ -355,7 +355,7 @@ fn tracked(
 }
 
 /// Frames as JSON lines.
-fn lines(frames: &[FrameHands]) -> PyResult<String> {
+fn lines<T: serde::Serialize>(frames: &[T]) -> PyResult<String> {
     let mut text = String::new();
     for f in frames {
         text += &serde_json::to_string(f).map_err(|e| PyValueError::new_err(e.to_string()))?;
@@ -376,15 +376,6 @@ struct NativePose {
 fn pose_line(img: &image::RgbImage, name: String, pose: Option<skelfuse_hands::pose::Pose>, hands: Option<Vec<Hand>>) -> skelfuse_core::pose_file::FramePose {
     let world_frame = hands.as_ref().map(|_| skelfuse_core::hands_file::WorldFrame::Hand);
     skelfuse_core::pose_file::FramePose { frame: name, width: img.width(), height: img.height(), pose: pose.map(|p| p.record()), hands, world_frame }
-}
-
-fn pose_lines(frames: &[skelfuse_core::pose_file::FramePose]) -> PyResult<String> {
-    let mut text = String::new();
-    for f in frames {
-        text += &serde_json::to_string(f).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        text.push('\n');
-    }
-    Ok(text)
 }
 
 impl NativePose {
@@ -467,7 +458,7 @@ impl NativePose {
     fn estimate_video(&self, py: Python<'_>, frames: Vec<Bound<'_, PyAny>>) -> PyResult<String> {
         let frames: Vec<Frame> = frames.iter().map(Frame::from_py).collect::<PyResult<_>>()?;
         let out = py.detach(|| self.video(frames.into_iter().map(Frame::decode))).map_err(hands_err)?;
-        pose_lines(&out)
+        lines(&out)
     }
 
     /// [`Self::estimate_video`] of a video file, its frames streamed from ffmpeg and named
@@ -486,7 +477,7 @@ impl NativePose {
                 Ok(out)
             })
             .map_err(hands_err)?;
-        pose_lines(&out)
+        lines(&out)
     }
 }
 

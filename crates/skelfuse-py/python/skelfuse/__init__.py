@@ -391,20 +391,11 @@ class HandEstimator:
         ``body_wrists``: one entry (or None) per frame. ``fill`` copies a missing hand from the
         frame before, marked ``filled``."""
         wrists = None if body_wrists is None else [_wrists(w) for w in body_wrists]
-        if isinstance(video, (str, os.PathLike)):
-            path = Path(video)
-            if path.is_dir():
-                frames: List[Any] = sorted(str(p) for p in path.iterdir() if p.suffix.lower() in _FRAME_EXTENSIONS)
-                if not frames:
-                    raise HandsError(f"{path}: no PNG or JPEG frames")
-            elif path.is_file():
-                text = self._native.estimate_video_file(str(path), wrists, bool(fill))
-                return [_frame(line) for line in text.splitlines() if line]
-            else:
-                raise HandsError(f"{path}: no such folder or video")
+        frames = _video_frames(video)
+        if frames is None:
+            text = self._native.estimate_video_file(os.fspath(video), wrists, bool(fill))
         else:
-            frames = [_image_arg(f) for f in video]
-        text = self._native.estimate_video(frames, wrists, bool(fill))
+            text = self._native.estimate_video(frames, wrists, bool(fill))
         return [_frame(line) for line in text.splitlines() if line]
 
 

@@ -338,16 +338,6 @@ fn mode(a: &HandsArgs, input: &Path) -> Mode {
     }
 }
 
-/// The JSON lines of `frames`.
-fn lines(frames: &[FrameHands]) -> Result<String> {
-    let mut text = String::new();
-    for f in frames {
-        text += &serde_json::to_string(f)?;
-        text.push('\n');
-    }
-    Ok(text)
-}
-
 fn counts(frames: &[FrameHands]) -> (usize, usize) {
     let found = frames.iter().map(|f| f.hands.iter().filter(|h| !h.filled).count()).sum();
     let filled = frames.iter().map(|f| f.hands.iter().filter(|h| h.filled).count()).sum();
@@ -402,7 +392,7 @@ pub fn run(a: HandsArgs) -> Result<()> {
     let frames = est.recording(&name, &source, body.as_ref(), mode(&a, frames_in), &bar);
     bar.finish_and_clear();
     let frames = frames?;
-    super::write_atomic(&a.out, lines(&frames)?.as_bytes())?;
+    super::write_atomic(&a.out, super::json_lines(&frames)?.as_bytes())?;
     let (found, filled) = counts(&frames);
     let secs = t0.elapsed().as_secs_f64();
     println!(
@@ -514,7 +504,7 @@ fn run_many(a: &HandsArgs) -> Result<()> {
         let body = bodies.of(name, source.known_len())?;
         let frames = est.recording(name, &source, body.as_ref(), mode(a, path), bar)?;
         // Complete or absent: the file appears whole, under its final name.
-        super::write_atomic(&set.output(name), lines(&frames)?.as_bytes())?;
+        super::write_atomic(&set.output(name), super::json_lines(&frames)?.as_bytes())?;
         Ok(frames.len())
     })?;
     set.report(&done, &format!("{} models, {}", variant.name(), est.est.runtime));

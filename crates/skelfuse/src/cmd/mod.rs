@@ -35,6 +35,16 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     skelfuse_core::io::write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
+/// `items` as JSON lines (one object per line, each ending in a newline).
+pub fn json_lines<T: serde::Serialize>(items: &[T]) -> Result<String> {
+    let mut text = String::new();
+    for item in items {
+        text += &serde_json::to_string(item)?;
+        text.push('\n');
+    }
+    Ok(text)
+}
+
 /// The demo's training config, `configs/demo.toml`, built in.
 pub fn demo_config() -> skelfuse_nn::config::TrainConfig {
     skelfuse_nn::config::TrainConfig::from_toml_str(include_str!("../../../../configs/demo.toml")).expect("the built-in config parses")

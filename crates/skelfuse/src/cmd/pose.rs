@@ -203,16 +203,6 @@ impl Estimator {
     }
 }
 
-/// The JSON lines of `frames`.
-fn lines(frames: &[FramePose]) -> Result<String> {
-    let mut text = String::new();
-    for f in frames {
-        text += &serde_json::to_string(f)?;
-        text.push('\n');
-    }
-    Ok(text)
-}
-
 pub fn run(a: PoseArgs, kind: Kind) -> Result<()> {
     if let Some(videos) = &a.videos {
         return run_many(&a, kind, videos);
@@ -235,7 +225,7 @@ pub fn run(a: PoseArgs, kind: Kind) -> Result<()> {
     let frames = est.recording(&name, &source, &bar);
     bar.finish_and_clear();
     let frames = frames?;
-    super::write_atomic(&a.out, lines(&frames)?.as_bytes())?;
+    super::write_atomic(&a.out, super::json_lines(&frames)?.as_bytes())?;
     let found = frames.iter().filter(|f| f.pose.is_some()).count();
     let hands: usize = frames.iter().map(|f| f.hands.as_ref().map_or(0, |h| h.len())).sum();
     let hands = if kind == Kind::Holistic { format!(", {hands} hands") } else { String::new() };
@@ -286,7 +276,7 @@ fn run_many(a: &PoseArgs, kind: Kind, videos: &Path) -> Result<()> {
     let done = set.run(plan, in_flight, |name, path, bar| {
         let source = Source::of(path).with_context(|| format!("{name}: reading its frames"))?;
         let frames = est.recording(name, &source, bar)?;
-        super::write_atomic(&set.output(name), lines(&frames)?.as_bytes())?;
+        super::write_atomic(&set.output(name), super::json_lines(&frames)?.as_bytes())?;
         Ok(frames.len())
     })?;
     set.report(&done, &est.describe());
