@@ -32,6 +32,7 @@ pub mod stream;
 pub mod sweep;
 pub mod swin;
 pub mod train;
+pub mod video;
 pub mod weights;
 
 pub use error::{NnError, Result};

@@ -37,21 +37,23 @@ pub enum StreamError {
     Frame(String),
 }
 
-#[derive(Debug, Deserialize)]
+/// A frame line, parsed: per part, joints x coordinates in the run's view and optional
+/// confidences (None: 1 for every joint); a hand of None was not seen.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct FrameLine {
-    timestamp: f64,
-    body: Vec<Vec<f32>>,
+pub struct FrameLine {
+    pub timestamp: f64,
+    pub body: Vec<Vec<f32>>,
     #[serde(default)]
-    body_conf: Option<Vec<f32>>,
+    pub body_conf: Option<Vec<f32>>,
     #[serde(default)]
-    left_hand: Option<Vec<Vec<f32>>>,
+    pub left_hand: Option<Vec<Vec<f32>>>,
     #[serde(default)]
-    left_hand_conf: Option<Vec<f32>>,
+    pub left_hand_conf: Option<Vec<f32>>,
     #[serde(default)]
-    right_hand: Option<Vec<Vec<f32>>>,
+    pub right_hand: Option<Vec<Vec<f32>>>,
     #[serde(default)]
-    right_hand_conf: Option<Vec<f32>>,
+    pub right_hand_conf: Option<Vec<f32>>,
 }
 
 /// One accepted frame: per part, flat coordinates and confidences (None: the part is not in
@@ -141,8 +143,17 @@ impl Streamer {
         self.push_frame(line).map_err(StreamError::Frame)
     }
 
+    /// Takes one frame already parsed (the same checks as [`Self::push`]).
+    pub fn push_line(&mut self, frame: FrameLine) -> Result<Option<Window>, StreamError> {
+        self.push_parsed(frame).map_err(StreamError::Frame)
+    }
+
     fn push_frame(&mut self, line: &str) -> Result<Option<Window>, String> {
         let f: FrameLine = serde_json::from_str(line).map_err(|e| format!("malformed frame: {e}"))?;
+        self.push_parsed(f)
+    }
+
+    fn push_parsed(&mut self, f: FrameLine) -> Result<Option<Window>, String> {
         if !f.timestamp.is_finite() {
             return Err(format!("timestamp {} is not finite", f.timestamp));
         }
