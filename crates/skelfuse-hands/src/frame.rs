@@ -64,13 +64,23 @@ pub struct VideoFrames {
 impl VideoFrames {
     /// Starts decoding the video at `path`.
     pub fn open(path: &Path) -> Result<Self> {
-        let image_err = |msg: String| HandsError::Image { path: path.to_path_buf(), msg };
         if !path.is_file() {
-            return Err(image_err("no such video file".into()));
+            return Err(HandsError::Image { path: path.to_path_buf(), msg: "no such video file".into() });
         }
+        Self::input(path, &[], path.as_os_str())
+    }
+
+    /// Starts decoding ffmpeg's input `input` with the input options `options` before it (e.g.
+    /// `-re` to read a file at its own frame rate, `-f v4l2` for a camera device); `label`
+    /// names it in errors.
+    pub fn input(label: &Path, options: &[&str], input: &std::ffi::OsStr) -> Result<Self> {
+        let path = label;
+        let image_err = |msg: String| HandsError::Image { path: path.to_path_buf(), msg };
         let mut child = std::process::Command::new("ffmpeg")
-            .args(["-nostdin", "-loglevel", "error", "-i"])
-            .arg(path)
+            .args(["-nostdin", "-loglevel", "error"])
+            .args(options)
+            .arg("-i")
+            .arg(input)
             .args(["-map", "0:v:0", "-fps_mode", "passthrough", "-pix_fmt", "rgb24", "-c:v", "ppm", "-f", "image2pipe", "-"])
             .stdin(std::process::Stdio::null())
             .stdout(std::process::Stdio::piped())
@@ -149,6 +159,23 @@ impl Iterator for VideoFrames {
             }
         }
     }
+}
+
+/// A video's frame rate as ffprobe reports it (its average, else its base rate); None where
+/// ffprobe is missing or gives none.
+pub fn frame_rate(path: &Path) -> Option<f64> {
+    let out = std::process::Command::new("ffprobe")
+        .args(["-v", "error", "-select_streams", "v:0", "-show_entries", "stream=avg_frame_rate,r_frame_rate", "-of", "default=noprint_wrappers=1:nokey=1"])
+        .arg(path)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .ok()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.lines().find_map(|l| {
+        let (n, d) = l.trim().split_once('/').unwrap_or((l.trim(), "1"));
+        let (n, d) = (n.parse::<f64>().ok()?, d.parse::<f64>().ok()?);
+        (n > 0.0 && d > 0.0).then_some(n / d)
+    })
 }
 
 impl Drop for VideoFrames {

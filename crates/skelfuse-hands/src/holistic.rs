@@ -61,6 +61,22 @@ pub struct HolisticFrame {
     pub pose: Option<Pose>,
     /// At most one per side, left first; `filled` false.
     pub hands: Vec<Hand>,
+    /// Time spent on this frame's pose and on its hands (the two may have overlapped).
+    pub times: StageTimes,
+}
+
+/// Time spent on a frame per stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    pub pose: std::time::Duration,
+    pub hands: std::time::Duration,
+}
+
+/// `f()` and how long it took.
+fn timed<R>(f: impl FnOnce() -> R) -> (R, std::time::Duration) {
+    let t0 = std::time::Instant::now();
+    let r = f();
+    (r, t0.elapsed())
 }
 
 /// The hand region MediaPipe's `HandDetectionsFromPoseToRectsCalculator` and the following
@@ -164,9 +180,10 @@ impl Holistic {
     /// this image alone. The hands carry `state` from image to image in both modes, as
     /// MediaPipe's graph does.
     pub fn estimate(&self, img: &RgbImage, state: &mut HolisticTracking, video: bool, region: Option<Rect>) -> Result<HolisticFrame> {
-        let pose = if video { self.pose.track_in(img, &mut state.pose, region)? } else { self.pose.estimate(img)? };
-        let hands = self.hands_of(img, pose.as_ref(), &mut state.previous)?;
-        Ok(HolisticFrame { pose, hands })
+        let (pose, pose_time) = timed(|| if video { self.pose.track_in(img, &mut state.pose, region) } else { self.pose.estimate(img) });
+        let (hands, hands_time) = timed(|| self.hands_of(img, pose.as_ref().ok().and_then(|p| p.as_ref()), &mut state.previous));
+        let pose = pose?;
+        Ok(HolisticFrame { pose, hands: hands?, times: StageTimes { pose: pose_time, hands: hands_time } })
     }
 
     /// The hands of an image whose pose is `pose`; `previous` carries each side's landmarks
@@ -201,7 +218,8 @@ impl Holistic {
         let mut previous: [Option<Vec<[f32; 3]>>; 2] = [None, None];
         let Some(first) = frames.next() else { return Ok(()) };
         let (mut img, mut kept) = first?;
-        let mut pose = self.pose.track(&img, &mut pose_state)?;
+        let (pose, mut pose_time) = timed(|| self.pose.track(&img, &mut pose_state));
+        let mut pose = pose?;
         let mut t = 0;
         loop {
             let next = frames.next();
@@ -210,29 +228,30 @@ impl Holistic {
                 _ => None,
             };
             let state = &mut pose_state;
-            let (hands, next_pose) = std::thread::scope(|scope| match next_img {
+            let ((hands, hands_time), next_pose) = std::thread::scope(|scope| match next_img {
                 Some(n) if self.overlap => {
-                    let ahead = scope.spawn(move || self.pose.track(n, state));
-                    let hands = self.hands_of(&img, pose.as_ref(), &mut previous);
+                    let ahead = scope.spawn(move || timed(|| self.pose.track(n, state)));
+                    let hands = timed(|| self.hands_of(&img, pose.as_ref(), &mut previous));
                     (hands, Some(ahead.join().expect("a pose thread panicked")))
                 }
                 _ => {
-                    let hands = self.hands_of(&img, pose.as_ref(), &mut previous);
+                    let hands = timed(|| self.hands_of(&img, pose.as_ref(), &mut previous));
                     let next_pose = match next_img {
-                        Some(n) if hands.is_ok() => Some(self.pose.track(n, state)),
+                        Some(n) if hands.0.is_ok() => Some(timed(|| self.pose.track(n, state))),
                         _ => None,
                     };
                     (hands, next_pose)
                 }
             });
-            each(t, img, kept, HolisticFrame { pose, hands: hands? })?;
+            each(t, img, kept, HolisticFrame { pose, hands: hands?, times: StageTimes { pose: pose_time, hands: hands_time } })?;
             t += 1;
             match next {
                 None => return Ok(()),
                 Some(Err(e)) => return Err(e),
                 Some(Ok(n)) => {
                     (img, kept) = n;
-                    pose = next_pose.expect("the next frame's pose was estimated")?;
+                    let (p, took) = next_pose.expect("the next frame's pose was estimated");
+                    (pose, pose_time) = (p?, took);
                 }
             }
         }

@@ -100,7 +100,12 @@ pub enum Command {
     Sweep(cmd::sweep::SweepArgs),
     /// Summarize a directory of runs: a Table-1-style table.md (and table.json).
     Report(cmd::report::ReportArgs),
-    /// Recognize actions on a live stream of JSON-line frames (stdin, or TCP with --listen).
+    /// Recognize actions in a video, a frame folder or `pose`/`holistic` output with a run: the
+    /// skeletons the run was trained on are estimated, cut into windows, and each window's top
+    /// classes printed as a JSON line; --overlay draws them on the video.
+    Recognize(cmd::recognize::RecognizeArgs),
+    /// Recognize actions live: on a stream of JSON-line frames (stdin, or TCP with --listen), or
+    /// on a camera or video (--camera, --video), estimating the skeletons as frames come.
     Stream(cmd::stream::StreamArgs),
     /// Write a stored clip as a JSON-lines frame stream (pipe it into `stream`).
     Replay(cmd::replay::ReplayArgs),

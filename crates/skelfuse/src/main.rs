@@ -3,6 +3,7 @@
 
 mod cli;
 mod cmd;
+mod overlay;
 mod png;
 mod report;
 
@@ -65,6 +66,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Holistic(a) => cmd::pose::run(a, cmd::pose::Kind::Holistic),
         Command::Report(a) => cmd::report::run(a),
         Command::Replay(a) => cmd::replay::run(a),
+        Command::Recognize(a) => cmd::recognize::run(a),
     }
     .map(|()| ExitCode::SUCCESS)
 }

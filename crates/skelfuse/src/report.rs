@@ -379,7 +379,7 @@ fn confusion_svg(title: &str, m: &[Vec<u64>], classes: &[String]) -> Result<Stri
 }
 
 /// System fonts for PNG text, loaded once; the flag says whether any was found.
-fn fonts() -> &'static (Arc<resvg::usvg::fontdb::Database>, bool) {
+pub(crate) fn fonts() -> &'static (Arc<resvg::usvg::fontdb::Database>, bool) {
     static DB: OnceLock<(Arc<resvg::usvg::fontdb::Database>, bool)> = OnceLock::new();
     DB.get_or_init(|| {
         let mut db = resvg::usvg::fontdb::Database::new();

@@ -13,6 +13,7 @@ pub mod inspect;
 pub mod layouts;
 pub mod pose;
 pub mod predict;
+pub mod recognize;
 pub mod recordings;
 pub mod replay;
 pub mod report;

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use skelfuse_core::pose_file::FramePose;
 use skelfuse_hands::estimator::RuntimeChoice;
-use skelfuse_hands::holistic::{Holistic, HolisticTracking};
+use skelfuse_hands::holistic::{Holistic, HolisticTracking, StageTimes};
 use skelfuse_hands::pose::{PoseModels, PoseOptions, PosePipeline, PoseTracking};
 use skelfuse_hands::recordings::{decoded, frame_count, frame_error, map_frames, Source};
 use skelfuse_hands::runtime::default_dir;
@@ -40,16 +40,8 @@ pub struct PoseArgs {
     /// the pose was lost.
     #[arg(long)]
     pub no_tracking: bool,
-    /// In video mode, leave the landmarks unfiltered (MediaPipe's smooth_landmarks=False).
-    #[arg(long)]
-    pub no_smoothing: bool,
-    /// Lowest detector score for a pose (MediaPipe's min_detection_confidence).
-    #[arg(long, default_value_t = 0.5, value_name = "P")]
-    pub min_detection_confidence: f32,
-    /// Lowest pose presence of the landmark model (MediaPipe's min_tracking_confidence): below
-    /// it the frame has no pose, and in video mode the next frame detects again.
-    #[arg(long, default_value_t = 0.5, value_name = "P")]
-    pub min_tracking_confidence: f32,
+    #[command(flatten)]
+    pub estimation: EstimationArgs,
     /// Frames in flight without tracking (0: one per core); with tracking, frame files decoded
     /// ahead on these threads. The output is in frame order and the same at any value.
     #[arg(long, default_value_t = 0)]
@@ -74,6 +66,24 @@ pub struct PoseArgs {
     /// 1, since static frames are already in flight --threads at a time).
     #[arg(long, value_name = "N", default_value_t = 0, requires = "videos")]
     pub recordings: usize,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The settings of pose and holistic estimation (`pose`, `holistic`, `recognize`, `stream`).
+#[derive(Debug, Args)]
+pub struct EstimationArgs {
+    /// In video mode, leave the landmarks unfiltered (MediaPipe's smooth_landmarks=False).
+    #[arg(long)]
+    pub no_smoothing: bool,
+    /// Lowest detector score for a pose (MediaPipe's min_detection_confidence).
+    #[arg(long, default_value_t = 0.5, value_name = "P")]
+    pub min_detection_confidence: f32,
+    /// Lowest pose presence of the landmark model (MediaPipe's min_tracking_confidence): below
+    /// it the frame has no pose, and in video mode the next frame detects again.
+    #[arg(long, default_value_t = 0.5, value_name = "P")]
+    pub min_tracking_confidence: f32,
     /// Folder of the converted models (default: $SKELFUSE_HAND_MODELS, else ~/.cache/skelfuse/hand-models).
     #[arg(long)]
     pub models: Option<PathBuf>,
@@ -82,9 +92,25 @@ pub struct PoseArgs {
     /// feature `tract`); auto takes ort where it loads, else tract where built.
     #[arg(long, value_enum, default_value_t = HandRuntimeArg::Auto)]
     pub runtime: HandRuntimeArg,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
+}
+
+impl EstimationArgs {
+    /// These settings as command-line options (for the Slurm script).
+    fn options(&self) -> Result<String> {
+        let mut o = format!(
+            " --runtime {} --min-detection-confidence {} --min-tracking-confidence {}",
+            self.runtime.name(),
+            self.min_detection_confidence,
+            self.min_tracking_confidence
+        );
+        if let Some(m) = &self.models {
+            o += &format!(" --models {}", super::recordings::quote_path(m)?);
+        }
+        if self.no_smoothing {
+            o += " --no-smoothing";
+        }
+        Ok(o)
+    }
 }
 
 /// Which estimation.
@@ -109,18 +135,40 @@ enum Model {
 }
 
 /// The pipeline and how a recording is read.
-struct Estimator {
+pub struct Estimator {
     model: Model,
     threads: usize,
     tracking: bool,
 }
 
+/// One frame's estimate.
+pub struct Estimate {
+    pub pose: Option<skelfuse_hands::pose::Pose>,
+    /// Holistic's hands (none for pose).
+    pub hands: Vec<skelfuse_hands::select::Hand>,
+    pub times: StageTimes,
+}
+
+impl Estimate {
+    /// The frame's line (`frame`: its name).
+    pub fn line(&self, frame: String, img: &image::RgbImage, holistic: bool) -> FramePose {
+        FramePose {
+            frame,
+            width: img.width(),
+            height: img.height(),
+            pose: self.pose.as_ref().map(|p| p.record()),
+            hands: holistic.then(|| self.hands.clone()),
+            world_frame: holistic.then_some(skelfuse_core::hands_file::WorldFrame::Hand),
+        }
+    }
+}
+
 impl Estimator {
     /// The models with `sessions` ONNX Runtime sessions (one per thread running them at once;
-    /// 0: one per thread of `--threads`).
-    fn load(a: &PoseArgs, kind: Kind, sessions: usize) -> Result<Self> {
+    /// 0: one per thread of `threads`, itself 0 for one per core); `tracking`: video mode.
+    pub fn load(a: &EstimationArgs, kind: Kind, threads: usize, tracking: bool, sessions: usize) -> Result<Self> {
         let dir = a.models.clone().unwrap_or_else(default_dir);
-        let threads = if a.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { a.threads };
+        let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
         for (name, p) in [("--min-detection-confidence", a.min_detection_confidence), ("--min-tracking-confidence", a.min_tracking_confidence)] {
             anyhow::ensure!((0.0..=1.0).contains(&p), "{name} {p}: a probability in [0, 1]");
         }
@@ -135,7 +183,40 @@ impl Estimator {
             Kind::Pose => Model::Pose(PosePipeline::new(PoseModels::load(&dir, runtime, sessions)?, options)),
             Kind::Holistic => Model::Holistic(Holistic::load(&dir, runtime, sessions, options)?),
         };
-        Ok(Self { model, threads, tracking: !a.no_tracking })
+        Ok(Self { model, threads, tracking })
+    }
+
+    /// The ONNX Runtime sessions video mode wants: the next frame's pose runs beside this
+    /// frame's hands for holistic, each on a session of one thread.
+    pub fn video_sessions(kind: Kind) -> usize {
+        match kind {
+            Kind::Holistic => 2,
+            Kind::Pose => 1,
+        }
+    }
+
+    pub fn is_holistic(&self) -> bool {
+        matches!(self.model, Model::Holistic(_))
+    }
+
+    /// Video mode over consecutive frames, each given with what the caller keeps of it (`T`):
+    /// `each(t, frame, kept, estimate)` for every frame in order. The first error (a frame's,
+    /// a model's or `each`'s) ends it.
+    pub fn track<T>(&self, frames: impl Iterator<Item = Result<(image::RgbImage, T)>>, mut each: impl FnMut(usize, image::RgbImage, T, Estimate) -> Result<()>) -> Result<()> {
+        match &self.model {
+            Model::Pose(p) => {
+                let mut state = PoseTracking::default();
+                for (t, f) in frames.enumerate() {
+                    let (img, kept) = f?;
+                    let t0 = Instant::now();
+                    let pose = p.track(&img, &mut state)?;
+                    let times = StageTimes { pose: t0.elapsed(), ..Default::default() };
+                    each(t, img, kept, Estimate { pose, hands: Vec::new(), times })?;
+                }
+                Ok(())
+            }
+            Model::Holistic(h) => h.track(frames, |t, img, kept, f| each(t, img, kept, Estimate { pose: f.pose, hands: f.hands, times: f.times })),
+        }
     }
 
     fn runtime(&self) -> &'static str {
@@ -147,55 +228,47 @@ impl Estimator {
 
     /// Every frame's line of one recording, in frame order; the first bad frame ends it.
     fn recording(&self, name: &str, source: &Source, bar: &indicatif::ProgressBar) -> Result<Vec<FramePose>> {
-        let holistic = matches!(self.model, Model::Holistic(_));
-        let line = |t: usize, img: &image::RgbImage, pose: Option<skelfuse_hands::pose::Pose>, hands: Vec<skelfuse_hands::select::Hand>| FramePose {
-            frame: source.frame_name(t),
-            width: img.width(),
-            height: img.height(),
-            pose: pose.map(|p| p.record()),
-            hands: holistic.then_some(hands),
-            world_frame: holistic.then_some(skelfuse_core::hands_file::WorldFrame::Hand),
-        };
-        let frames = match (&self.model, self.tracking) {
-            (Model::Pose(p), true) => std::thread::scope(|scope| -> Result<Vec<FramePose>> {
-                let mut state = PoseTracking::default();
-                let mut out = Vec::new();
-                for (t, img) in decoded(scope, name, source, self.threads)?.enumerate() {
-                    let img = img?;
-                    let pose = p.track(&img, &mut state).map_err(|e| frame_error(name, t, source.place(t), e))?;
-                    out.push(line(t, &img, pose, Vec::new()));
-                    bar.inc(1);
-                }
-                Ok(out)
-            })?,
-            (Model::Holistic(h), true) => std::thread::scope(|scope| -> Result<Vec<FramePose>> {
-                let frames = decoded(scope, name, source, self.threads)?.map(|img| -> Result<(image::RgbImage, ())> { Ok((img?, ())) });
-                let mut out = Vec::new();
-                // A model's error names the frame it failed on (the next frame's pose is estimated
-                // beside this frame's hands, so it may be frame t + 1).
-                h.track(frames, |t, img, (), f| -> Result<()> {
-                    out.push(line(t, &img, f.pose, f.hands));
-                    bar.inc(1);
-                    Ok(())
-                })
-                .with_context(|| format!("{name}: frame {} ({})", out.len() + 1, source.place(out.len()).display()))?;
-                Ok(out)
-            })?,
-            (model, false) => map_frames(name, source, self.threads, |t, img| -> Result<FramePose> {
+        let holistic = self.is_holistic();
+        let frames = if self.tracking {
+            let mut out = Vec::new();
+            self.each_frame(name, source, |t, img, e| {
+                out.push(e.line(source.frame_name(t), &img, holistic));
+                bar.inc(1);
+                Ok(())
+            })?;
+            out
+        } else {
+            map_frames(name, source, self.threads, |t, img| -> Result<FramePose> {
                 let at = |e: skelfuse_hands::HandsError| frame_error(name, t, source.place(t), e);
-                let (pose, hands) = match model {
-                    Model::Pose(p) => (p.estimate(&img).map_err(at)?, Vec::new()),
+                let e = match &self.model {
+                    Model::Pose(p) => Estimate { pose: p.estimate(&img).map_err(at)?, hands: Vec::new(), times: StageTimes::default() },
                     Model::Holistic(h) => {
                         let f = h.estimate(&img, &mut HolisticTracking::default(), false, None).map_err(at)?;
-                        (f.pose, f.hands)
+                        Estimate { pose: f.pose, hands: f.hands, times: f.times }
                     }
                 };
                 bar.inc(1);
-                Ok(line(t, &img, pose, hands))
-            })?,
+                Ok(e.line(source.frame_name(t), &img, holistic))
+            })?
         };
         anyhow::ensure!(!frames.is_empty(), "{name}: no frames in {}", source.place(0).display());
         Ok(frames)
+    }
+
+    /// Video mode over the frames of `source` (decoded ahead on `threads` threads for a frame
+    /// folder): `each(t, frame, estimate)` in order; an error names the recording and frame.
+    pub fn each_frame(&self, name: &str, source: &Source, mut each: impl FnMut(usize, image::RgbImage, Estimate) -> Result<()>) -> Result<()> {
+        std::thread::scope(|scope| -> Result<()> {
+            let frames = decoded(scope, name, source, self.threads)?.map(|img| -> Result<(image::RgbImage, ())> { Ok((img?, ())) });
+            let mut done = 0;
+            // A model's error names the frame it failed on (holistic estimates the next frame's
+            // pose beside this frame's hands, so it may be frame t + 1).
+            self.track(frames, |t, img, (), e| {
+                done = t + 1;
+                each(t, img, e)
+            })
+            .with_context(|| format!("{name}: frame {} ({})", done + 1, source.place(done).display()))
+        })
     }
 
     fn describe(&self) -> String {
@@ -210,14 +283,9 @@ pub fn run(a: PoseArgs, kind: Kind) -> Result<()> {
     let input = a.frames.as_ref().expect("clap requires --frames or --videos");
     let source = Source::of(input)?;
     // Without tracking, `threads` frames run at once, each on an ONNX Runtime session of its
-    // own; with it, one session (with ONNX Runtime's own threads) runs the frames in turn.
-    let sessions = match (a.no_tracking, kind) {
-        (true, _) => 0,
-        // The next frame's pose runs beside this frame's hands, each on a session of one thread.
-        (false, Kind::Holistic) => 2,
-        (false, Kind::Pose) => 1,
-    };
-    let est = Estimator::load(&a, kind, sessions)?;
+    // own; with it, the frames run in turn.
+    let sessions = if a.no_tracking { 0 } else { Estimator::video_sessions(kind) };
+    let est = Estimator::load(&a.estimation, kind, a.threads, !a.no_tracking, sessions)?;
     let name = input.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let total = source.known_len().map(|n| n as u64).or_else(|| frame_count(input));
     let bar = super::recordings::bar(kind.command(), a.quiet, total.unwrap_or(0));
@@ -235,17 +303,8 @@ pub fn run(a: PoseArgs, kind: Kind) -> Result<()> {
 }
 
 fn run_many(a: &PoseArgs, kind: Kind, videos: &Path) -> Result<()> {
-    let mut opts = format!(
-        " --runtime {} --threads {} --min-detection-confidence {} --min-tracking-confidence {}",
-        a.runtime.name(),
-        a.threads,
-        a.min_detection_confidence,
-        a.min_tracking_confidence
-    );
-    if let Some(m) = &a.models {
-        opts += &format!(" --models {}", super::recordings::quote_path(m)?);
-    }
-    for (flag, on) in [(" --no-tracking", a.no_tracking), (" --no-smoothing", a.no_smoothing), (" --skip-bad", a.skip_bad)] {
+    let mut opts = format!("{} --threads {}", a.estimation.options()?, a.threads);
+    for (flag, on) in [(" --no-tracking", a.no_tracking), (" --skip-bad", a.skip_bad)] {
         if on {
             opts += flag;
         }
@@ -262,7 +321,7 @@ fn run_many(a: &PoseArgs, kind: Kind, videos: &Path) -> Result<()> {
         quiet: a.quiet,
     };
     let Some(plan) = set.plan()? else { return Ok(()) };
-    let mut est = Estimator::load(a, kind, 0)?;
+    let mut est = Estimator::load(&a.estimation, kind, a.threads, !a.no_tracking, 0)?;
     let in_flight = match a.recordings {
         0 if est.tracking => est.threads,
         0 => 1,
