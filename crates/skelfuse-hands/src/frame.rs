@@ -59,6 +59,7 @@ pub struct VideoFrames {
     /// ffmpeg's error output, read beside the frames (a full pipe would stall it).
     errors: Option<std::thread::JoinHandle<String>>,
     done: bool,
+    read: std::time::Duration,
 }
 
 impl VideoFrames {
@@ -94,7 +95,14 @@ impl VideoFrames {
             let _ = std::io::Read::read_to_string(&mut err, &mut text);
             text
         });
-        Ok(Self { path: path.to_path_buf(), child, out, errors: Some(errors), done: false })
+        Ok(Self { path: path.to_path_buf(), child, out, errors: Some(errors), done: false, read: Default::default() })
+    }
+
+    /// How long the last frame took to read from ffmpeg once its first byte had come (ffmpeg
+    /// decodes in its own process, beside; waiting for a frame, as a live input makes one wait,
+    /// is not counted).
+    pub fn last_read(&self) -> std::time::Duration {
+        self.read
     }
 
     /// The video's path.
@@ -147,7 +155,9 @@ impl Iterator for VideoFrames {
             self.done = true;
             return self.finish().err().map(Err);
         }
+        let t0 = std::time::Instant::now();
         let frame = image::codecs::pnm::PnmDecoder::new(&mut self.out).and_then(image::DynamicImage::from_decoder);
+        self.read = t0.elapsed();
         match frame {
             Ok(img) => Some(Ok(img.into_rgb8())),
             Err(e) => {

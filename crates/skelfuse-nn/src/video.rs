@@ -98,7 +98,8 @@ impl VideoViews {
         let mut body = None;
         let mut hands: Option<Target> = None;
         for (key, info) in views {
-            let unsupported = || VideoViewsError::Unsupported { view: key.to_string(), layout: info.layout.as_str().to_string(), space: space_name(&info.space) };
+            let unsupported =
+                || VideoViewsError::Unsupported { view: key.to_string(), layout: info.layout.as_str().to_string(), space: space_name(&info.space) };
             let hand = key.part != Part::Body;
             let layout = if hand { LayoutId::MediaPipeHand21 } else { LayoutId::MediaPipePose33 };
             if info.layout != layout {
@@ -163,7 +164,10 @@ impl VideoViews {
         let mut line = FrameLine { timestamp, body, body_conf: Some(body_conf), ..Default::default() };
         if let Some(target) = self.hands {
             let Some(hands) = &f.hands else {
-                return Err(format!("frame {}: the run reads hands and the line has none (lines of `skelfuse pose`; estimate with `skelfuse holistic`)", f.frame));
+                return Err(format!(
+                    "frame {}: the run reads hands and the line has none (lines of `skelfuse pose`; estimate with `skelfuse holistic`)",
+                    f.frame
+                ));
             };
             for side in [HandSide::Left, HandSide::Right] {
                 let Some(h) = hands.iter().find(|h| h.side == side) else { continue };

@@ -202,7 +202,11 @@ impl Estimator {
     /// Video mode over consecutive frames, each given with what the caller keeps of it (`T`):
     /// `each(t, frame, kept, estimate)` for every frame in order. The first error (a frame's,
     /// a model's or `each`'s) ends it.
-    pub fn track<T>(&self, frames: impl Iterator<Item = Result<(image::RgbImage, T)>>, mut each: impl FnMut(usize, image::RgbImage, T, Estimate) -> Result<()>) -> Result<()> {
+    pub fn track<T>(
+        &self,
+        frames: impl Iterator<Item = Result<(image::RgbImage, T)>>,
+        mut each: impl FnMut(usize, image::RgbImage, T, Estimate) -> Result<()>,
+    ) -> Result<()> {
         match &self.model {
             Model::Pose(p) => {
                 let mut state = PoseTracking::default();

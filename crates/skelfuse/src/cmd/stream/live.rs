@@ -2,11 +2,13 @@
 //! resources) that draws the current skeletons, the top classes as bars, latency and drop
 //! counters, fed by server-sent events from every stream the server receives.
 //!
-//! - `GET /`: the page (`/?snapshot`: the latest prediction, then it stops listening, for
+//! - `GET /`: the page (`/?snapshot`: the latest event, then it stops listening, for
 //!   screenshots). `GET /layout`: the run's views (joint names, parents, whether y points
-//!   up). `GET /events`: `text/event-stream`, one `data: {...}` event per prediction; a new
-//!   subscriber gets the latest prediction at once, and a comment every 15 s keeps idle
-//!   connections open.
+//!   up). `GET /events`: `text/event-stream`, one `data: {...}` event per prediction (and, from
+//!   a camera or video, per estimated frame); a new subscriber gets the latest event at once,
+//!   and a comment every 15 s keeps idle connections open. `GET /frame.jpg`: the latest camera
+//!   frame with its skeletons and the top class drawn (404 before the first; events carry
+//!   `"image": N`, its number).
 //! - Each prediction is published to a one-value cell ([`Live::publish`]): subscribers that are
 //!   slow skip to the newest, so the view never holds up recognition or grows memory.
 
@@ -26,6 +28,10 @@ const MAX_VIEWERS: usize = 16;
 struct State {
     seq: u64,
     last: Option<String>,
+    /// The fields of the latest event, as [`Live::merge`] builds it.
+    fields: serde_json::Map<String, Value>,
+    /// The latest camera frame, JPEG.
+    image: Option<Arc<Vec<u8>>>,
     viewers: usize,
 }
 
@@ -44,6 +50,24 @@ impl Live {
         s.seq += 1;
         s.last = Some(event.to_string());
         self.0 .1.notify_all();
+    }
+
+    /// Sets `patch`'s fields in the latest event (the others stay) and publishes it.
+    pub fn merge(&self, patch: &Value) {
+        let mut s = self.lock();
+        if let Value::Object(m) = patch {
+            for (k, v) in m {
+                s.fields.insert(k.clone(), v.clone());
+            }
+        }
+        s.seq += 1;
+        s.last = Some(Value::Object(s.fields.clone()).to_string());
+        self.0 .1.notify_all();
+    }
+
+    /// Makes `jpeg` the latest camera frame.
+    pub fn set_image(&self, jpeg: Vec<u8>) {
+        self.lock().image = Some(Arc::new(jpeg));
     }
 
     /// Waits up to `timeout` for an event newer than `seen`.
@@ -136,6 +160,19 @@ pub fn spawn(addr: &str, enc: &EncoderState, live: Live) -> Result<std::net::Soc
                 "/" | "/index.html" => {
                     let h = tiny_http::Header::from_bytes("Content-Type", "text/html; charset=utf-8").expect("a valid header");
                     let _ = req.respond(tiny_http::Response::from_string(PAGE).with_header(h));
+                }
+                "/frame.jpg" => {
+                    let image = live.lock().image.clone();
+                    match image {
+                        Some(jpeg) => {
+                            let h = tiny_http::Header::from_bytes("Content-Type", "image/jpeg").expect("a valid header");
+                            let nc = tiny_http::Header::from_bytes("Cache-Control", "no-store").expect("a valid header");
+                            let _ = req.respond(tiny_http::Response::from_data(jpeg.as_slice()).with_header(h).with_header(nc));
+                        }
+                        None => {
+                            let _ = req.respond(tiny_http::Response::from_string("no frame yet").with_status_code(404));
+                        }
+                    }
                 }
                 "/layout" => {
                     let h = tiny_http::Header::from_bytes("Content-Type", "application/json").expect("a valid header");

@@ -1,5 +1,7 @@
-//! `skelfuse stream`: live recognition on JSON-line frames (stdin or TCP).
+//! `skelfuse stream`: live recognition on JSON-line frames (stdin or TCP), or on a camera or
+//! video, estimating the skeletons as frames come (`camera`).
 
+mod camera;
 mod live;
 mod server;
 
@@ -44,7 +46,8 @@ pub struct StreamArgs {
     /// current skeletons, the top classes and latency, updated from every stream received.
     #[arg(long)]
     pub http: Option<String>,
-    /// With --http and stdin input: seconds to keep the live view up after the input ends.
+    /// With --http and stdin, --video or --camera input: seconds to keep the live view up after
+    /// the input ends.
     #[arg(long, requires = "http")]
     pub http_linger: Option<f64>,
     /// Classes per prediction.
@@ -54,6 +57,31 @@ pub struct StreamArgs {
     /// by default a window not yet predicted is replaced by the newer one (dropped, counted).
     #[arg(long)]
     pub no_drop: bool,
+    /// Recognize from a camera instead of frame lines: a video device read by ffmpeg's v4l2
+    /// input (Linux), e.g. /dev/video0. The skeletons the run reads are estimated in video mode
+    /// (pose, or holistic where the run reads hands).
+    #[arg(long, value_name = "DEVICE", conflicts_with_all = ["listen", "video"])]
+    pub camera: Option<PathBuf>,
+    /// With --camera: the frame size to ask the camera for, e.g. 640x480.
+    #[arg(long, value_name = "WxH", requires = "camera")]
+    pub camera_size: Option<String>,
+    /// With --camera: the frame rate to ask the camera for.
+    #[arg(long, value_name = "FPS", requires = "camera")]
+    pub camera_fps: Option<f64>,
+    /// Recognize from a video file instead of frame lines, as from a camera (see --camera); every
+    /// frame is estimated unless --realtime.
+    #[arg(long, value_name = "FILE", conflicts_with = "listen")]
+    pub video: Option<PathBuf>,
+    /// With --video: play it at its own frame rate, as a camera delivers frames; frames that
+    /// arrive while estimation is behind are dropped (oldest first, counted).
+    #[arg(long, requires = "video")]
+    pub realtime: bool,
+    /// With --camera or --video: decoded frames waiting for estimation; when it falls behind, the
+    /// oldest is dropped.
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    pub frame_queue: usize,
+    #[command(flatten)]
+    pub estimation: super::pose::EstimationArgs,
 }
 
 pub fn run(a: StreamArgs) -> Result<()> {
@@ -95,6 +123,10 @@ pub fn run(a: StreamArgs) -> Result<()> {
         let bound = live::spawn(addr, &enc, live.clone())?;
         eprintln!("live view on http://{bound}/");
     }
+    if a.camera.is_some() || a.video.is_some() {
+        camera::run(&a, &enc, &model, a.http.is_some().then(|| live.clone()))?;
+        return linger(&a);
+    }
     let reader = server::spawn_reader(settings, mailbox.clone());
     let stdout = std::io::stdout();
     let mut predictions = 0u64;
@@ -126,8 +158,13 @@ pub fn run(a: StreamArgs) -> Result<()> {
         }
     }
     reader.join().map_err(|_| anyhow::anyhow!("the reader thread panicked"))??;
+    linger(&a)
+}
+
+/// With --http and --http-linger: the input has ended; keeps the live view up for a while
+/// (showing the last event).
+fn linger(a: &StreamArgs) -> Result<()> {
     if let (Some(_), Some(linger)) = (&a.http, a.http_linger) {
-        // The input has ended: keep the live view up for a while (showing the last prediction).
         std::thread::sleep(std::time::Duration::from_secs_f64(linger));
     }
     Ok(())

@@ -1,0 +1,353 @@
+//! `stream --camera DEVICE | --video FILE`: live recognition from frames. Three threads:
+//!
+//! - the reader: ffmpeg decodes the camera (`v4l2`) or the video (at its own frame rate with
+//!   `--realtime`) into a bounded frame queue; when the queue is full the oldest frame is dropped
+//!   (counted), so a slow estimator sees the newest frames and memory stays flat. A video without
+//!   `--realtime` is read as fast as it is estimated: no frame is dropped.
+//! - the estimator: pose or holistic in video mode (what the run reads), the frame line of the
+//!   run's views, the window schedule of `stream`; due windows go to the mailbox (the newest
+//!   replaces one still waiting, as for frame lines), and with `--http` each frame is drawn
+//!   (skeletons, the current class) and published as the live view's image.
+//! - this thread: the model, one window at a time; predictions printed as `stream` prints them.
+
+use super::live::Live;
+use super::server::{Job, Mailbox};
+use super::StreamArgs;
+use crate::cmd::pose::{Estimator, Kind};
+use crate::cmd::predict::ranked;
+use crate::overlay::Painter;
+use anyhow::{bail, Context, Result};
+use serde_json::{json, Value};
+use skelfuse_hands::frame::VideoFrames;
+use skelfuse_nn::stream::{FrameLine, Streamer};
+use skelfuse_nn::video::{Estimation, VideoViews};
+use std::collections::VecDeque;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+/// A decoded frame waiting for estimation: the image and [`Captured`].
+type Frame = (image::RgbImage, Captured);
+
+/// When and how a frame was decoded.
+struct Captured {
+    /// Its number among the frames decoded (dropped ones included), 0-based.
+    index: u64,
+    at: Instant,
+    /// Reading it from ffmpeg ([`VideoFrames::last_read`]).
+    decode: Duration,
+}
+
+#[derive(Default)]
+struct QueueState {
+    items: VecDeque<Frame>,
+    dropped: u64,
+    /// None while frames come; then Ok at the end or Err with why decoding stopped.
+    end: Option<std::result::Result<(), String>>,
+}
+
+/// The bounded frame queue between the reader and the estimator.
+struct FrameQueue {
+    state: Mutex<QueueState>,
+    cv: Condvar,
+    capacity: usize,
+    /// Wait for room instead of dropping (a video read as fast as it is estimated).
+    lossless: bool,
+}
+
+impl FrameQueue {
+    fn lock(&self) -> std::sync::MutexGuard<'_, QueueState> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Queues a frame; false once the queue has ended (the reader stops).
+    fn push(&self, f: Frame) -> bool {
+        let mut s = self.lock();
+        while self.lossless && s.items.len() >= self.capacity && s.end.is_none() {
+            s = self.cv.wait(s).unwrap_or_else(|e| e.into_inner());
+        }
+        if s.end.is_some() {
+            return false;
+        }
+        if s.items.len() >= self.capacity {
+            s.items.pop_front();
+            s.dropped += 1;
+        }
+        s.items.push_back(f);
+        self.cv.notify_all();
+        true
+    }
+
+    fn finish(&self, end: std::result::Result<(), String>) {
+        let mut s = self.lock();
+        s.end.get_or_insert(end);
+        self.cv.notify_all();
+    }
+
+    /// The oldest waiting frame; None at the end.
+    fn pop(&self) -> Option<std::result::Result<Frame, String>> {
+        let mut s = self.lock();
+        loop {
+            if let Some(c) = s.items.pop_front() {
+                self.cv.notify_all();
+                return Some(Ok(c));
+            }
+            match &s.end {
+                Some(Err(e)) => {
+                    let e = e.clone();
+                    s.end = Some(Ok(()));
+                    return Some(Err(e));
+                }
+                Some(Ok(())) => return None,
+                None => s = self.cv.wait(s).unwrap_or_else(|e| e.into_inner()),
+            }
+        }
+    }
+
+    fn dropped(&self) -> u64 {
+        self.lock().dropped
+    }
+}
+
+/// Mean of the last values of a stage, in milliseconds.
+#[derive(Default, Clone)]
+struct Recent(VecDeque<f64>);
+
+impl Recent {
+    fn add(&mut self, d: Duration) {
+        if self.0.len() == 30 {
+            self.0.pop_front();
+        }
+        self.0.push_back(d.as_secs_f64() * 1000.0);
+    }
+
+    fn mean(&self) -> Option<f64> {
+        (!self.0.is_empty()).then(|| self.0.iter().sum::<f64>() / self.0.len() as f64)
+    }
+}
+
+/// Per-stage times, shared by the estimator (decode, pose, hands, view) and the model thread
+/// (encode, model).
+#[derive(Default)]
+struct Stages {
+    decode: Recent,
+    pose: Recent,
+    hands: Recent,
+    view: Recent,
+    encode: Recent,
+    model: Recent,
+    /// Instants of the last frames estimated, for the frame rate.
+    done: VecDeque<Instant>,
+    frames: u64,
+    label: Option<String>,
+}
+
+impl Stages {
+    fn json(&self, dropped: u64) -> Value {
+        let fps = match (self.done.front(), self.done.back()) {
+            (Some(a), Some(b)) if self.done.len() > 1 => (self.done.len() - 1) as f64 / b.duration_since(*a).as_secs_f64().max(1e-9),
+            _ => 0.0,
+        };
+        json!({
+            "fps": fps,
+            "frames": self.frames,
+            "frames_dropped": dropped,
+            "stages_ms": {
+                "decode": self.decode.mean(), "pose": self.pose.mean(), "hands": self.hands.mean(),
+                "view": self.view.mean(), "encode": self.encode.mean(), "model": self.model.mean(),
+            },
+        })
+    }
+}
+
+/// The current frame in the run's views for the live view's canvas (null: a missing joint).
+fn frame_json(line: &FrameLine) -> Value {
+    let part = |pts: &Option<Vec<Vec<f32>>>, conf: &Option<Vec<f32>>| -> Value {
+        match pts {
+            None => Value::Null,
+            Some(p) => p.iter().enumerate().map(|(j, q)| if conf.as_ref().is_none_or(|c| c[j] > 0.0) { json!(q) } else { Value::Null }).collect(),
+        }
+    };
+    json!({
+        "body": part(&Some(line.body.clone()), &line.body_conf),
+        "left_hand": part(&line.left_hand, &line.left_hand_conf),
+        "right_hand": part(&line.right_hand, &line.right_hand_conf),
+    })
+}
+
+/// ffmpeg's input for `--camera` or `--video`, and the frame rate windows are timed by (None:
+/// the wall clock).
+fn input(a: &StreamArgs) -> Result<(VideoFrames, Option<f64>, String)> {
+    if let Some(dev) = &a.camera {
+        if !dev.exists() {
+            let found: Vec<String> = std::fs::read_dir("/dev")
+                .map(|d| d.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with("video")).collect())
+                .unwrap_or_default();
+            let found = if found.is_empty() { "none".to_string() } else { found.iter().map(|n| format!("/dev/{n}")).collect::<Vec<_>>().join(", ") };
+            bail!("--camera {}: no such camera device (video devices here: {found})", dev.display());
+        }
+        let mut opts: Vec<String> = vec!["-f".into(), "v4l2".into()];
+        if let Some(size) = &a.camera_size {
+            opts.extend(["-video_size".into(), size.clone()]);
+        }
+        if let Some(fps) = a.camera_fps {
+            opts.extend(["-framerate".into(), fps.to_string()]);
+        }
+        let opts: Vec<&str> = opts.iter().map(String::as_str).collect();
+        return Ok((VideoFrames::input(dev, &opts, dev.as_os_str())?, None, format!("camera {}", dev.display())));
+    }
+    let video = a.video.as_ref().expect("--camera or --video");
+    if !video.is_file() {
+        bail!("--video {}: no such video file", video.display());
+    }
+    let fps = skelfuse_hands::frame::frame_rate(video).unwrap_or(30.0);
+    let opts: &[&str] = if a.realtime { &["-re"] } else { &[] };
+    Ok((VideoFrames::input(video, opts, video.as_os_str())?, Some(fps), format!("video {}", video.display())))
+}
+
+pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &skelfuse_nn::model::Model, live: Option<Live>) -> Result<()> {
+    let views = VideoViews::of(enc).with_context(|| format!("run {}", a.run.display()))?;
+    let mut streamer = Streamer::new(enc.clone(), a.window, a.stride)?;
+    anyhow::ensure!(a.frame_queue > 0, "--frame-queue must be at least 1");
+    let kind = match views.estimation() {
+        Estimation::Pose => Kind::Pose,
+        Estimation::Holistic => Kind::Holistic,
+    };
+    let est = Estimator::load(&a.estimation, kind, 1, true, Estimator::video_sessions(kind))?;
+    let (frames, fps, source) = input(a)?;
+    let queue = Arc::new(FrameQueue { state: Default::default(), cv: Condvar::new(), capacity: a.frame_queue, lossless: a.video.is_some() && !a.realtime });
+    let stages = Arc::new(Mutex::new(Stages::default()));
+    let mailbox = Mailbox::default();
+    let started = Instant::now();
+    eprintln!("recognizing from {source} ({} estimation{})", kind_name(kind), if a.http.is_some() { ", live view" } else { "" });
+    // Not scoped: a camera's reader may be blocked on its next frame when estimation fails, and
+    // is then left to end with the process (its ffmpeg with it).
+    let q = queue.clone();
+    let reader = std::thread::spawn(move || {
+        let mut frames = frames;
+        let mut index = 0;
+        loop {
+            match frames.next() {
+                Some(Ok(img)) => {
+                    if !q.push((img, Captured { index, at: Instant::now(), decode: frames.last_read() })) {
+                        return;
+                    }
+                    index += 1;
+                }
+                Some(Err(e)) => return q.finish(Err(e)),
+                None => return q.finish(Ok(())),
+            }
+        }
+    });
+    std::thread::scope(|scope| -> Result<()> {
+        let estimator = {
+            let (queue, stages, mailbox, live) = (queue.clone(), stages.clone(), mailbox.clone(), live.clone());
+            let (est, source) = (&est, source.clone());
+            let no_drop = a.no_drop;
+            scope.spawn(move || -> Result<()> {
+                let mut painter = Painter::default();
+                let holistic = est.is_holistic();
+                let frames = std::iter::from_fn(|| queue.pop()).map(|r| r.map_err(anyhow::Error::msg));
+                let run = est.track(frames, |_, img, cap, e| {
+                    let f = e.line(skelfuse_hands::frame::VideoFrames::frame_name(cap.index as usize), &img, holistic);
+                    let timestamp = match fps {
+                        Some(fps) => cap.index as f64 / fps,
+                        None => cap.at.duration_since(started).as_secs_f64(),
+                    };
+                    let line = views.line(&f, timestamp).map_err(anyhow::Error::msg)?;
+                    let shown = live.as_ref().map(|_| frame_json(&line));
+                    if let Some(window) = streamer.push_line(line)? {
+                        mailbox.post(0, Job { window, arrived: cap.at, reply: None, source: source.clone() }, no_drop);
+                    }
+                    let label = {
+                        let mut s = lock(&stages);
+                        s.decode.add(cap.decode);
+                        s.pose.add(e.times.pose);
+                        if holistic {
+                            s.hands.add(e.times.hands);
+                        }
+                        s.frames += 1;
+                        if s.done.len() == 30 {
+                            s.done.pop_front();
+                        }
+                        s.done.push_back(Instant::now());
+                        s.label.clone()
+                    };
+                    if let Some(live) = &live {
+                        let t0 = Instant::now();
+                        let drawn = painter.draw(&img, &f, label.as_deref())?;
+                        let mut jpeg = Vec::new();
+                        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 80).encode_image(&drawn)?;
+                        live.set_image(jpeg);
+                        let took = t0.elapsed();
+                        let video = {
+                            let mut s = lock(&stages);
+                            s.view.add(took);
+                            s.json(queue.dropped())
+                        };
+                        live.merge(&json!({"source": source, "image": cap.index + 1, "video": video, "frame": shown}));
+                    }
+                    Ok(())
+                });
+                mailbox.close();
+                run
+            })
+        };
+        let mut predictions = 0u64;
+        let stdout = std::io::stdout();
+        while let Some((job, dropped)) = mailbox.take() {
+            let t0 = Instant::now();
+            let images = enc.encode(&job.window.clip)?;
+            let t1 = Instant::now();
+            let top = ranked(model, &enc.classes, images, a.top)?;
+            let label = top.first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
+            let video = {
+                let mut s = lock(&stages);
+                s.encode.add(t1 - t0);
+                s.model.add(t1.elapsed());
+                s.label = label;
+                s.json(queue.dropped())
+            };
+            predictions += 1;
+            let top: Vec<Value> = top.into_iter().map(|(c, p)| json!({"class": c, "probability": p})).collect();
+            let out = json!({
+                "timestamp": job.window.last_timestamp,
+                "window": [job.window.first_timestamp, job.window.last_timestamp],
+                "top": top,
+                "latency_ms": job.arrived.elapsed().as_secs_f64() * 1000.0,
+                "dropped": dropped,
+                "frames_dropped": video["frames_dropped"],
+                "stages_ms": video["stages_ms"],
+            });
+            if let Some(live) = &live {
+                let mut ev = out.clone();
+                ev["source"] = job.source.clone().into();
+                ev["predictions"] = predictions.into();
+                ev["video"] = video;
+                live.merge(&ev);
+            }
+            use std::io::Write;
+            writeln!(stdout.lock(), "{out}")?;
+        }
+        // The estimator has ended (the mailbox is closed): stop the reader if it still runs.
+        let result = estimator.join().map_err(|_| anyhow::anyhow!("the estimation thread panicked"))?;
+        // The reader stops at its next frame.
+        queue.finish(Ok(()));
+        result.with_context(|| source.clone())
+    })?;
+    // Estimation ended with the frames, so the reader has ended too.
+    let _ = reader.join();
+    let s = lock(&stages);
+    eprintln!("{source}: {} frames estimated, {} dropped", s.frames, queue.dropped());
+    Ok(())
+}
+
+fn lock(s: &Mutex<Stages>) -> std::sync::MutexGuard<'_, Stages> {
+    s.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn kind_name(k: Kind) -> &'static str {
+    match k {
+        Kind::Pose => "pose",
+        Kind::Holistic => "holistic",
+    }
+}

@@ -1,0 +1,356 @@
+//! From video to actions: `recognize --video` against `holistic` then `recognize --skeletons`,
+//! for a run trained on MediaPipe keypoints (BISINDO7 from `../shared/data`) and one trained on
+//! `holistic` output; the overlay video; `stream --video --realtime` with its live view in
+//! headless Chromium; and the refusals (a video that does not decode, a camera that does not
+//! exist, a run whose views a video cannot give).
+//!
+//! The videos are made here from a real photo that scripts/hand-models.sh fetches (the
+//! ultralytics `bus.jpg`): a window panning over the people, encoded by ffmpeg.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+mod common;
+use common::{bin, fails, ok};
+
+fn pose_models() -> Option<PathBuf> {
+    skelfuse_core::testing::files_in(
+        skelfuse_hands::runtime::default_dir(),
+        &["pose_landmark_full.onnx", "hand_landmark_full.onnx", "hand_recrop.onnx", "photos/bus.png"],
+        "run scripts/hand-models.sh",
+    )
+}
+
+fn ffmpeg(args: &[&str]) -> Option<()> {
+    let Ok(o) = std::process::Command::new("ffmpeg").args(["-loglevel", "error", "-y"]).args(args).output() else {
+        skelfuse_core::testing::skip("no ffmpeg (apt-get install ffmpeg)");
+        return None;
+    };
+    assert!(o.status.success(), "ffmpeg {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    Some(())
+}
+
+/// `frames` frames of a 480 x 640 window panning right over the photo from x = `x0`, 2 px a
+/// frame (the person on the left stays in view), as an H.264 video at 30 frames/s.
+fn pan_video(models: &Path, dir: &Path, name: &str, x0: u32, frames: u32) -> Option<PathBuf> {
+    let photo = image::open(models.join("photos/bus.png")).unwrap().to_rgb8();
+    let fr = dir.join(format!("{name}-frames"));
+    std::fs::create_dir_all(&fr).unwrap();
+    for t in 0..frames {
+        image::imageops::crop_imm(&photo, x0 + 2 * t, 300, 480, 640).to_image().save(fr.join(format!("f{t:03}.png"))).unwrap();
+    }
+    let v = dir.join(format!("{name}.mp4"));
+    ffmpeg(&["-framerate", "30", "-i", fr.join("f%03d.png").to_str().unwrap(), "-c:v", "libx264", "-pix_fmt", "yuv420p", v.to_str().unwrap()])?;
+    Some(v)
+}
+
+fn tiny_config(dir: &Path, select: &str) -> PathBuf {
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml")).unwrap();
+    let text = if select.contains("hands") { text } else { text.replace("fusion = \"stacked-s4\"", "fusion = \"body\"") };
+    let text = text
+        .replace("dir = \"out/demo/dataset\"", &format!("dir = \"out/demo/dataset\"\nselect = \"{select}\""))
+        .replace("size = 64", "size = 32")
+        .replace("epochs = 24", "epochs = 1")
+        .replace("device = \"auto\"", "device = \"cpu\"");
+    let cfg = dir.join(format!("tiny-{select}.toml"));
+    std::fs::write(&cfg, text).unwrap();
+    cfg
+}
+
+/// What the tests share: the models folder, the scratch folder, the test video, and a run
+/// trained on BISINDO7's MediaPipe keypoints (normalized image coordinates, body and hands 2D).
+struct Setup {
+    models: PathBuf,
+    dir: PathBuf,
+    video: PathBuf,
+    bisindo_run: PathBuf,
+}
+
+fn setup() -> Option<&'static Setup> {
+    static S: std::sync::OnceLock<Option<Setup>> = std::sync::OnceLock::new();
+    S.get_or_init(|| {
+        let models = pose_models()?;
+        let bisindo = common::shared_data()?.join("bisindo7/MP_Data");
+        let dir = common::scratch("recognize");
+        let video = pan_video(&models, &dir, "pan", 0, 60)?;
+        let data = dir.join("bisindo7");
+        let _ = std::fs::remove_dir_all(&data);
+        ok(&["import", "mediapipe-npy", "--input", bisindo.to_str().unwrap(), "--out", data.to_str().unwrap()]);
+        let run = dir.join("run-bisindo7");
+        let _ = std::fs::remove_dir_all(&run);
+        let cfg = tiny_config(&dir, "body2d+hands2d");
+        ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"]);
+        Some(Setup { models, dir, video, bisindo_run: run })
+    })
+    .as_ref()
+}
+
+fn lines(text: &str) -> Vec<Value> {
+    text.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+/// Same windows, same top classes, probabilities within 1e-5.
+fn assert_same_windows(a: &[Value], b: &[Value]) {
+    assert_eq!(a.len(), b.len(), "window counts");
+    for (x, y) in a.iter().zip(b) {
+        for k in ["first_frame", "last_frame", "frames", "time"] {
+            assert_eq!(x[k], y[k], "{k}: {x} vs {y}");
+        }
+        let (tx, ty) = (x["top"].as_array().unwrap(), y["top"].as_array().unwrap());
+        assert_eq!(tx.len(), ty.len());
+        for (p, q) in tx.iter().zip(ty) {
+            assert_eq!(p["class"], q["class"], "{x} vs {y}");
+            let d = (p["probability"].as_f64().unwrap() - q["probability"].as_f64().unwrap()).abs();
+            assert!(d <= 1e-5, "probability differs by {d}: {x} vs {y}");
+        }
+    }
+}
+
+/// `recognize --video` and `recognize --skeletons` on `holistic`'s lines of the same video.
+fn video_and_skeletons_agree(s: &Setup, run: &Path, tag: &str) -> Vec<Value> {
+    let (v, r) = (s.video.to_str().unwrap(), run.to_str().unwrap());
+    let direct = lines(&ok(&["recognize", "--run", r, "--video", v, "--window", "16", "--stride", "8", "--quiet"]));
+    // 60 frames, windows of 16 every 8: frames 0-15, 8-23, ..., 40-55.
+    assert_eq!(direct.len(), 6, "{direct:?}");
+    assert_eq!(direct[0]["first_frame"], 0);
+    assert_eq!(direct[5]["last_frame"], 55);
+    assert_eq!(direct[1]["frames"], serde_json::json!(["frame_000009.png", "frame_000024.png"]));
+    let t = direct[1]["time"].as_array().unwrap();
+    assert!((t[0].as_f64().unwrap() - 8.0 / 30.0).abs() < 1e-9 && (t[1].as_f64().unwrap() - 23.0 / 30.0).abs() < 1e-9, "{t:?}");
+    let classes: Vec<String> = serde_json::from_str::<Value>(&std::fs::read_to_string(run.join("normalization.json")).unwrap()).unwrap()["classes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap().to_string())
+        .collect();
+    for w in &direct {
+        let top = w["top"].as_array().unwrap();
+        assert_eq!(top.len(), classes.len().min(3));
+        assert!(top.iter().all(|c| classes.contains(&c["class"].as_str().unwrap().to_string())), "{w}");
+        let p: Vec<f64> = top.iter().map(|c| c["probability"].as_f64().unwrap()).collect();
+        assert!(p.windows(2).all(|x| x[0] >= x[1]) && p.iter().sum::<f64>() <= 1.0 + 1e-6, "{w}");
+    }
+    let sk = s.dir.join(format!("{tag}-holistic.jsonl"));
+    ok(&["holistic", "--frames", v, "--out", sk.to_str().unwrap(), "--quiet"]);
+    let from_lines = lines(&ok(&["recognize", "--run", r, "--skeletons", sk.to_str().unwrap(), "--window", "16", "--stride", "8"]));
+    assert_same_windows(&direct, &from_lines);
+    direct
+}
+
+#[test]
+fn a_run_on_mediapipe_keypoints_recognizes_a_video_as_it_does_holistic_output() {
+    let Some(s) = setup() else { return };
+    let direct = video_and_skeletons_agree(s, &s.bisindo_run, "bisindo7");
+
+    // --out is written whole; --overlay is the video with the skeletons and the class drawn.
+    let (v, r) = (s.video.to_str().unwrap(), s.bisindo_run.to_str().unwrap());
+    let out = s.dir.join("windows.jsonl");
+    let overlay = s.dir.join("overlay.mp4");
+    let saved = s.dir.join("saved.jsonl");
+    let printed = ok(&[
+        "recognize",
+        "--run",
+        r,
+        "--video",
+        v,
+        "--window",
+        "16",
+        "--stride",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+        "--overlay",
+        overlay.to_str().unwrap(),
+        "--save-skeletons",
+        saved.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(printed.is_empty(), "{printed}");
+    assert_same_windows(&direct, &lines(&std::fs::read_to_string(&out).unwrap()));
+    assert_eq!(std::fs::read_to_string(&saved).unwrap().lines().count(), 60);
+    let frames = s.dir.join("overlay-frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    ffmpeg(&["-i", overlay.to_str().unwrap(), frames.join("o%03d.png").to_str().unwrap()]).unwrap();
+    ffmpeg(&["-i", v, frames.join("v%03d.png").to_str().unwrap()]).unwrap();
+    assert!(frames.join("o060.png").exists() && !frames.join("o061.png").exists(), "60 frames in the overlay");
+    // Frame 20 (after the first window): the label band in the top left corner darkens the
+    // photo, and the skeleton's cyan bones appear where the video has none.
+    let (o, f) = (image::open(frames.join("o020.png")).unwrap().to_rgb8(), image::open(frames.join("v020.png")).unwrap().to_rgb8());
+    let luma = |img: &image::RgbImage, x0: u32, y0: u32, w: u32, h: u32| -> f64 {
+        let mut sum = 0.0;
+        for y in y0..y0 + h {
+            for x in x0..x0 + w {
+                let p = img.get_pixel(x, y).0;
+                sum += (p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0;
+            }
+        }
+        sum / (w * h) as f64
+    };
+    assert!(luma(&o, 100, 2, 60, 10) < luma(&f, 100, 2, 60, 10) - 20.0, "no label band");
+    let cyan = |img: &image::RgbImage| img.pixels().filter(|p| p.0[0] < 90 && p.0[1] > 170 && p.0[2] > 200).count();
+    assert!(cyan(&o) > cyan(&f) + 200, "no skeleton drawn: {} vs {} cyan pixels", cyan(&o), cyan(&f));
+}
+
+#[test]
+fn a_run_trained_on_holistic_output_recognizes_a_video_as_it_does_holistic_output() {
+    let Some(s) = setup() else { return };
+    let d = s.dir.join("holistic-run");
+    let _ = std::fs::remove_dir_all(&d);
+    let (videos, labels) = (d.join("videos"), d.join("labels"));
+    for p in [&videos, &labels] {
+        std::fs::create_dir_all(p).unwrap();
+    }
+    // Two recordings, labelled reach, screw, ... in runs of 5 frames.
+    for (r, name) in ["worker_a", "worker_b"].iter().enumerate() {
+        let Some(v) = pan_video(&s.models, &d, name, 190 + 10 * r as u32, 20) else { return };
+        std::fs::rename(v, videos.join(format!("{name}.mp4"))).unwrap();
+        let text: String = (0..20).map(|t| if (t / 5) % 2 == 0 { "reach\n" } else { "screw\n" }).collect();
+        std::fs::write(labels.join(format!("{name}.txt")), text).unwrap();
+    }
+    let est = d.join("estimates");
+    ok(&["holistic", "--videos", videos.to_str().unwrap(), "--out", est.to_str().unwrap(), "--quiet"]);
+    std::fs::write(d.join("split.csv"), "worker_a,train\nworker_b,test\n").unwrap();
+    let data = d.join("data");
+    ok(&[
+        "import",
+        "pose",
+        "--input",
+        est.to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+        "--split-file",
+        d.join("split.csv").to_str().unwrap(),
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    let run = d.join("run");
+    let cfg = tiny_config(&d, "body3d+hands2d");
+    ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"]);
+    let direct = video_and_skeletons_agree(s, &run, "holistic-run");
+    let classes: Vec<&str> = direct.iter().map(|w| w["top"][0]["class"].as_str().unwrap()).collect();
+    assert!(classes.iter().all(|c| ["reach", "screw"].contains(c)), "{classes:?}");
+}
+
+#[test]
+fn what_a_video_or_a_run_cannot_give_is_refused_and_nothing_is_written() {
+    let Some(s) = setup() else { return };
+    let r = s.bisindo_run.to_str().unwrap();
+    let out = s.dir.join("refused.jsonl");
+    let overlay = s.dir.join("refused.mp4");
+    // A video that does not decode.
+    let bad = s.dir.join("bad.mp4");
+    std::fs::write(&bad, b"\x00\x00\x00\x18ftypmp42 not really a video").unwrap();
+    let err =
+        fails(&["recognize", "--run", r, "--video", bad.to_str().unwrap(), "--out", out.to_str().unwrap(), "--overlay", overlay.to_str().unwrap(), "--quiet"]);
+    assert!(err.contains("bad") && err.contains("ffmpeg"), "{err}");
+    let err = fails(&["recognize", "--run", r, "--video", s.dir.join("missing.mp4").to_str().unwrap(), "--quiet"]);
+    assert!(err.contains("missing.mp4") && err.contains("no such video file"), "{err}");
+    // A camera that does not exist.
+    let err = fails(&["stream", "--run", r, "--camera", "/dev/video-skelfuse-none"]);
+    assert!(err.contains("/dev/video-skelfuse-none") && err.contains("no such camera"), "{err}");
+    // A run on the Azure Kinect's 3D joints (the synthetic dataset's views).
+    let data = s.dir.join("synth");
+    let _ = std::fs::remove_dir_all(&data);
+    ok(&["synth", "--out", data.to_str().unwrap(), "--persons", "4", "--clips-per-class", "2", "--seed", "5"]);
+    let kinect = s.dir.join("run-kinect");
+    let _ = std::fs::remove_dir_all(&kinect);
+    let cfg = tiny_config(&s.dir, "body3d");
+    ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", kinect.to_str().unwrap(), "--quiet"]);
+    let err = fails(&["recognize", "--run", kinect.to_str().unwrap(), "--video", s.video.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(err.contains("body_3d") && err.contains("azure_kinect_32") && err.contains("cannot give"), "{err}");
+    let err = fails(&["stream", "--run", kinect.to_str().unwrap(), "--video", s.video.to_str().unwrap()]);
+    assert!(err.contains("azure_kinect_32"), "{err}");
+    // Pose lines for a run that reads hands.
+    let pose = s.dir.join("pose-only.jsonl");
+    ok(&["pose", "--frames", s.video.to_str().unwrap(), "--out", pose.to_str().unwrap(), "--quiet"]);
+    let err = fails(&["recognize", "--run", r, "--skeletons", pose.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(err.contains("pose-only.jsonl line 1") && err.contains("holistic"), "{err}");
+    assert!(!out.exists() && !overlay.exists(), "nothing written");
+    let partial: Vec<_> = std::fs::read_dir(&s.dir).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().contains("partial")).collect();
+    assert!(partial.is_empty(), "{partial:?}");
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+struct Server(std::process::Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The live view while `stream --video --realtime` plays: the frame, the skeleton drawn on it
+/// and the top class, in headless Chromium; the predictions on stdout as `stream` prints them.
+#[test]
+fn the_live_view_of_a_playing_video_shows_the_frame_the_skeleton_and_the_class() {
+    let Some(s) = setup() else { return };
+    let Some(chromium) = common::chromium("the live camera view check") else { return };
+    let addr = format!("127.0.0.1:{}", free_port());
+    let (out, err) = (s.dir.join("live.out"), s.dir.join("live.err"));
+    let child = bin()
+        .args(["stream", "--run", s.bisindo_run.to_str().unwrap(), "--video", s.video.to_str().unwrap(), "--realtime", "--window", "16", "--stride", "8"])
+        .args(["--http", &addr, "--http-linger", "120"])
+        .stdout(std::fs::File::create(&out).unwrap())
+        .stderr(std::fs::File::create(&err).unwrap())
+        .spawn()
+        .unwrap();
+    let _server = Server(child);
+    // The video lasts 2 s; wait for its end (the view lingers).
+    let t0 = std::time::Instant::now();
+    let said = loop {
+        let said = std::fs::read_to_string(&err).unwrap();
+        if said.contains("frames estimated") {
+            break said;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(90), "the video did not end: {said}");
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    // Frames estimation could not keep up with are dropped and counted: all 60 are accounted for.
+    let counts: Vec<u64> = said.split("frames estimated, ").flat_map(|x| x.split(' ')).filter_map(|w| w.trim_end_matches(',').parse().ok()).collect();
+    assert!(said.contains("pan.mp4: ") && counts.len() >= 2, "{said}");
+    let (estimated, dropped) = (counts[counts.len() - 2], counts[counts.len() - 1]);
+    assert_eq!(estimated + dropped, 60, "{said}");
+    assert!(estimated >= 16, "at least one window estimated: {said}");
+    let first: Value = serde_json::from_str(std::fs::read_to_string(&out).unwrap().lines().next().unwrap()).unwrap();
+    for k in ["timestamp", "window", "top", "latency_ms", "dropped", "frames_dropped", "stages_ms"] {
+        assert!(!first[k].is_null(), "{k} in {first}");
+    }
+    for stage in ["decode", "pose", "hands", "view", "encode", "model"] {
+        assert!(first["stages_ms"][stage].as_f64().is_some_and(|v| v >= 0.0), "{stage} in {first}");
+    }
+    let classes: Vec<String> = serde_json::from_str::<Value>(&std::fs::read_to_string(s.bisindo_run.join("normalization.json")).unwrap()).unwrap()["classes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap().to_string())
+        .collect();
+    let dir = s.dir.join("live");
+    std::fs::create_dir_all(&dir).unwrap();
+    let url = format!("http://{addr}/?snapshot");
+    let profile = dir.join("profile");
+    let browse = |extra: &[&str]| common::browse(&chromium, &profile, &url, 5000, extra);
+    let dom = browse(&["--dump-dom"]);
+    let body = dom.split("<body").nth(1).and_then(|b| b.split('>').next()).unwrap_or_default().to_string();
+    let attr = |name: &str| body.split(&format!("{name}=\"")).nth(1).and_then(|v| v.split('"').next()).unwrap_or_default().to_string();
+    assert_eq!(attr("data-image-loaded"), "1", "the frame is shown: <body{body}>");
+    assert!(classes.contains(&attr("data-top-class")), "the top class: <body{body}>");
+    assert!(attr("data-joints-drawn").parse::<u32>().unwrap_or(0) > 0, "<body{body}>");
+    assert!(dom.contains("frames/s") && dom.contains("pose ") && dom.contains("hands "), "the frame rate and stage latencies");
+    let shot = dir.join("live.png");
+    browse(&["--window-size=1300,800", &format!("--screenshot={}", shot.display())]);
+    let png = image::open(&shot).unwrap().to_rgb8();
+    // The photo: many colours, over an area the size of the frame (the page itself is white,
+    // grey and two skeleton colours).
+    let mut colours = std::collections::HashSet::new();
+    for p in png.pixels() {
+        colours.insert([p.0[0] / 8, p.0[1] / 8, p.0[2] / 8]);
+    }
+    assert!(colours.len() > 1000, "the screenshot shows no camera frame ({} colours)", colours.len());
+    let cyan = png.pixels().filter(|p| p.0[0] < 90 && p.0[1] > 170 && p.0[2] > 200).count();
+    assert!(cyan > 100, "no skeleton drawn on the frame ({cyan} pixels)");
+}
