@@ -81,3 +81,26 @@ def test_bad_input_is_refused(tmp_path):
         est.estimate_video(tmp_path / "missing")
     with pytest.raises(ValueError, match="min_detection_confidence"):
         skelfuse.PoseEstimator(min_detection_confidence=2.0)
+
+
+def test_recognize_yields_the_windows_of_the_command(frames, bisindo7, tmp_path):
+    """skelfuse.recognize on a run trained on BISINDO7 (MediaPipe keypoints) gives the lines
+    of `skelfuse recognize`, window by window; its errors name what is wrong."""
+    need(BIN.exists(), f"the skelfuse binary at {BIN} (cargo build --release)")
+    cfg = (REPO / "configs" / "synthetic-small.toml").read_text()
+    cfg = cfg.replace('dir = "out/demo/dataset"', 'dir = "out/demo/dataset"\nselect = "body2d+hands2d"')
+    cfg = cfg.replace("size = 64", "size = 32").replace("epochs = 24", "epochs = 1").replace('device = "auto"', 'device = "cpu"')
+    (tmp_path / "tiny.toml").write_text(cfg)
+    run = tmp_path / "run"
+    subprocess.run([str(BIN), "train", "--config", str(tmp_path / "tiny.toml"), "--data", str(bisindo7), "--out", str(run), "--quiet"], check=True, capture_output=True)
+    got = list(skelfuse.recognize(run, frames=frames, window=8, stride=2, binary=BIN))
+    out = subprocess.run([str(BIN), "recognize", "--run", str(run), "--frames", str(frames), "--window", "8", "--stride", "2", "--quiet"],
+                         check=True, capture_output=True, text=True).stdout
+    want = [json.loads(line) for line in out.splitlines()]
+    # 12 frames, windows of 8 every 2: frames 0-7, 2-9, 4-11.
+    assert got == want and [w["first_frame"] for w in got] == [0, 2, 4]
+    assert got[0]["frames"] == ["frame_000.png", "frame_007.png"] and len(got[0]["top"]) == 3
+    with pytest.raises(skelfuse.SkelfuseError, match="no such video file"):
+        list(skelfuse.recognize(run, tmp_path / "missing.mp4", binary=BIN))
+    with pytest.raises(ValueError):
+        list(skelfuse.recognize(run, binary=BIN))

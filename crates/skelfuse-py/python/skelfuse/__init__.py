@@ -18,7 +18,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -32,6 +32,7 @@ __all__ = [
     "HandEstimator",
     "PoseEstimator",
     "HolisticEstimator",
+    "recognize",
     "Hand",
     "FrameHands",
     "ImportReport",
@@ -461,6 +462,71 @@ class HolisticEstimator(PoseEstimator):
     21]}`` (the person's own sides; pixels, and metres around the hand)."""
 
     _holistic = True
+
+
+def _skelfuse_command(binary: Optional[PathLike]) -> str:
+    """The skelfuse command: ``binary``, else ``$SKELFUSE_BIN``, else ``skelfuse`` on the PATH."""
+    import shutil
+
+    exe = binary or os.environ.get("SKELFUSE_BIN") or shutil.which("skelfuse")
+    if not exe or not Path(exe).exists():
+        raise SkelfuseError(
+            "skelfuse.recognize runs the skelfuse command, which holds the run's model (libtorch): "
+            "build it (cargo build --release -p skelfuse) and pass binary=..., set SKELFUSE_BIN, or put it on the PATH"
+        )
+    return os.fspath(exe)
+
+
+def recognize(
+    run: PathLike,
+    video: Optional[PathLike] = None,
+    *,
+    frames: Optional[PathLike] = None,
+    skeletons: Optional[PathLike] = None,
+    window: int = 48,
+    stride: int = 8,
+    top: int = 3,
+    fps: Optional[float] = None,
+    models: Optional[PathLike] = None,
+    runtime: Optional[str] = None,
+    binary: Optional[PathLike] = None,
+) -> Iterator[Dict[str, Any]]:
+    """Recognizes actions with the trained run ``run`` in a video file (or a folder of
+    ``frames``, or the ``skeletons`` lines of ``skelfuse pose`` / ``holistic``), as ``skelfuse
+    recognize`` does: yields one dict per window as it is predicted, ``{"first_frame",
+    "last_frame", "frames", "time": [start, end] (seconds), "top": [{"class", "probability"},
+    ...]}``.
+
+    The model runs in the ``skelfuse`` command (this package holds no libtorch): ``binary``,
+    else ``$SKELFUSE_BIN``, else ``skelfuse`` on the PATH. Its error (a video that does not
+    decode, a run whose views a video cannot give) is raised as :class:`SkelfuseError` with the
+    command's message."""
+    import subprocess
+
+    inputs = [(flag, p) for flag, p in (("--video", video), ("--frames", frames), ("--skeletons", skeletons)) if p is not None]
+    if len(inputs) != 1:
+        raise ValueError("give exactly one of video, frames or skeletons")
+    cmd = [_skelfuse_command(binary), "recognize", "--run", os.fspath(run), inputs[0][0], os.fspath(inputs[0][1])]
+    cmd += ["--window", str(int(window)), "--stride", str(int(stride)), "--top", str(int(top)), "--quiet"]
+    if fps is not None:
+        cmd += ["--fps", str(float(fps))]
+    if models is not None:
+        cmd += ["--models", os.fspath(models)]
+    if runtime is not None:
+        cmd += ["--runtime", runtime]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if line.strip():
+                yield json.loads(line)
+        err = proc.stderr.read() if proc.stderr else ""
+        if proc.wait() != 0:
+            raise SkelfuseError(err.strip().removeprefix("error: ") or f"skelfuse recognize failed ({proc.returncode})")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def _image_arg(image: Any) -> Any:

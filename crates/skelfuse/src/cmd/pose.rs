@@ -275,7 +275,7 @@ impl Estimator {
         })
     }
 
-    fn describe(&self) -> String {
+    pub fn describe(&self) -> String {
         format!("{}, {}", if self.tracking { "video mode" } else { "static images" }, self.runtime())
     }
 }

@@ -78,6 +78,7 @@ struct Recognizer<'a> {
     out: Output,
     /// The latest window's top class and probability, for the overlay.
     current: Option<String>,
+    windows: usize,
 }
 
 enum Output {
@@ -97,6 +98,7 @@ impl Recognizer<'_> {
         let top = ranked(self.model, &self.enc.classes, self.enc.encode(&w.clip)?, self.top)?;
         let first = t + 1 - self.names.len();
         self.current = top.first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
+        self.windows += 1;
         let line = serde_json::json!({
             "first_frame": first,
             "last_frame": t,
@@ -125,7 +127,11 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
     }
     let fps = a.fps.or_else(|| a.video.as_deref().and_then(skelfuse_hands::frame::frame_rate)).unwrap_or(30.0);
     let out = if a.out.is_some() { Output::File(String::new()) } else { Output::Stdout };
-    let mut rec = Recognizer { enc: &enc, model: &model, streamer, views, window: a.window, fps, top: a.top, names: Default::default(), out, current: None };
+    // From the first frame's decoding on (the models are loaded).
+    let mut t0 = std::time::Instant::now();
+    let mut how = "skeleton lines".to_string();
+    let mut rec =
+        Recognizer { enc: &enc, model: &model, streamer, views, window: a.window, fps, top: a.top, names: Default::default(), out, current: None, windows: 0 };
     let mut frames = 0usize;
     if let Some(path) = &a.skeletons {
         let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
@@ -159,6 +165,8 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
         let mut writer: Option<VideoWriter> = None;
         let mut saved = String::new();
         let holistic = est.is_holistic();
+        how = est.describe();
+        t0 = std::time::Instant::now();
         let done = est.each_frame(&name, &source, |t, img, e| {
             let f = e.line(source.frame_name(t), &img, holistic);
             rec.push(t, &f)?;
@@ -194,6 +202,10 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
     }
     if frames < a.window {
         eprintln!("note: {frames} frames, fewer than one window of {} (--window): no prediction", a.window);
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    if !a.quiet {
+        eprintln!("{frames} frames, {} windows; {:.1} frames/s from the first frame to the last label ({how})", rec.windows, frames as f64 / secs);
     }
     Ok(())
 }
