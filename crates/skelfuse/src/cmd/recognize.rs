@@ -65,16 +65,42 @@ pub struct RecognizeArgs {
     pub quiet: bool,
 }
 
-/// Windows to lines: the streamer, the model and where lines go.
-struct Recognizer<'a> {
-    enc: &'a skelfuse_nn::encoder::EncoderState,
-    model: &'a skelfuse_nn::model::Model,
+/// Frames to due windows: the run's views, the streamer and the frames' names.
+struct Windows {
     streamer: Streamer,
     views: VideoViews,
     window: usize,
     fps: f64,
-    top: usize,
     names: std::collections::VecDeque<String>,
+}
+
+/// A window due for prediction, with its first and last frames' positions and names.
+struct Due {
+    first: usize,
+    last: usize,
+    names: [String; 2],
+    window: skelfuse_nn::stream::Window,
+}
+
+impl Windows {
+    /// Frame `t`; the window it completes, if one is due.
+    fn push(&mut self, t: usize, f: &FramePose) -> Result<Option<Due>> {
+        let line = self.views.line(f, t as f64 / self.fps).map_err(anyhow::Error::msg)?;
+        self.names.push_back(f.frame.clone());
+        if self.names.len() > self.window {
+            self.names.pop_front();
+        }
+        let Some(window) = self.streamer.push_line(line).with_context(|| format!("frame {} ({})", t + 1, f.frame))? else { return Ok(None) };
+        let names = [self.names.front().cloned().unwrap_or_default(), self.names.back().cloned().unwrap_or_default()];
+        Ok(Some(Due { first: t + 1 - self.names.len(), last: t, names, window }))
+    }
+}
+
+/// Due windows to lines: the model and where lines go.
+struct Predictor<'a> {
+    enc: &'a skelfuse_nn::encoder::EncoderState,
+    model: &'a skelfuse_nn::model::Model,
+    top: usize,
     out: Output,
     /// The latest window's top class and probability, for the overlay.
     current: Option<String>,
@@ -86,24 +112,16 @@ enum Output {
     File(String),
 }
 
-impl Recognizer<'_> {
-    /// Frame `t` (named `name`); a line when a window is due.
-    fn push(&mut self, t: usize, f: &FramePose) -> Result<()> {
-        let line = self.views.line(f, t as f64 / self.fps).map_err(anyhow::Error::msg)?;
-        self.names.push_back(f.frame.clone());
-        if self.names.len() > self.window {
-            self.names.pop_front();
-        }
-        let Some(w) = self.streamer.push_line(line).with_context(|| format!("frame {} ({})", t + 1, f.frame))? else { return Ok(()) };
-        let top = ranked(self.model, &self.enc.classes, self.enc.encode(&w.clip)?, self.top)?;
-        let first = t + 1 - self.names.len();
+impl Predictor<'_> {
+    fn predict(&mut self, d: Due) -> Result<()> {
+        let top = ranked(self.model, &self.enc.classes, self.enc.encode(&d.window.clip)?, self.top)?;
         self.current = top.first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
         self.windows += 1;
         let line = serde_json::json!({
-            "first_frame": first,
-            "last_frame": t,
-            "frames": [self.names.front(), self.names.back()],
-            "time": [w.first_timestamp, w.last_timestamp],
+            "first_frame": d.first,
+            "last_frame": d.last,
+            "frames": d.names,
+            "time": [d.window.first_timestamp, d.window.last_timestamp],
             "top": top.iter().map(|(c, p)| serde_json::json!({"class": c, "probability": p})).collect::<Vec<_>>(),
         })
         .to_string();
@@ -118,6 +136,9 @@ impl Recognizer<'_> {
     }
 }
 
+/// Frames estimated ahead of the model (and of the overlay's drawing) at most.
+const AHEAD: usize = 4;
+
 pub fn run(a: RecognizeArgs) -> Result<()> {
     let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, tch::Device::Cpu)?;
     let views = VideoViews::of(&enc).with_context(|| format!("run {}", a.run.display()))?;
@@ -130,8 +151,8 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
     // From the first frame's decoding on (the models are loaded).
     let mut t0 = std::time::Instant::now();
     let mut how = "skeleton lines".to_string();
-    let mut rec =
-        Recognizer { enc: &enc, model: &model, streamer, views, window: a.window, fps, top: a.top, names: Default::default(), out, current: None, windows: 0 };
+    let mut windows = Windows { streamer, views, window: a.window, fps, names: Default::default() };
+    let mut rec = Predictor { enc: &enc, model: &model, top: a.top, out, current: None, windows: 0 };
     let mut frames = 0usize;
     if let Some(path) = &a.skeletons {
         let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
@@ -141,7 +162,9 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
                 continue;
             }
             let f: FramePose = serde_json::from_str(&line).with_context(|| format!("{} line {}: not a pose or holistic line", path.display(), k + 1))?;
-            rec.push(frames, &f).with_context(|| format!("{} line {}", path.display(), k + 1))?;
+            if let Some(due) = windows.push(frames, &f).with_context(|| format!("{} line {}", path.display(), k + 1))? {
+                rec.predict(due)?;
+            }
             frames += 1;
         }
         if frames == 0 {
@@ -153,7 +176,7 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
             bail!("--video {}: no such video file", input.display());
         }
         let source = Source::of(input)?;
-        let kind = match rec.views.estimation() {
+        let kind = match windows.views.estimation() {
             Estimation::Pose => Kind::Pose,
             Estimation::Holistic => Kind::Holistic,
         };
@@ -167,23 +190,52 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
         let holistic = est.is_holistic();
         how = est.describe();
         t0 = std::time::Instant::now();
-        let done = est.each_frame(&name, &source, |t, img, e| {
-            let f = e.line(source.frame_name(t), &img, holistic);
-            rec.push(t, &f)?;
-            if let Some(path) = &a.overlay {
-                let w = match &mut writer {
-                    Some(w) => w,
-                    None => writer.insert(VideoWriter::create(path, img.width(), img.height(), fps)?),
-                };
-                w.push(t, &painter.draw(&img, &f, rec.current.as_deref())?)?;
+        // Estimation on a thread of its own, `AHEAD` frames ahead of the model and the overlay
+        // here (the model of one window runs beside the estimation of the next frames).
+        let keep_images = a.overlay.is_some();
+        let done = std::thread::scope(|scope| -> Result<()> {
+            let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Option<image::RgbImage>, FramePose, Option<Due>)>(AHEAD);
+            let (est, source, name, windows) = (&est, &source, &name, &mut windows);
+            let estimating = scope.spawn(move || {
+                est.each_frame(name, source, |t, img, e| {
+                    let f = e.line(source.frame_name(t), &img, holistic);
+                    let due = windows.push(t, &f)?;
+                    // A closed channel: the model side failed, and says why.
+                    tx.send((t, keep_images.then_some(img), f, due)).map_err(|_| anyhow::anyhow!("stopped"))
+                })
+            });
+            let mut failed = None;
+            for (t, img, f, due) in rx.iter() {
+                let step = (|| -> Result<()> {
+                    if let Some(due) = due {
+                        rec.predict(due)?;
+                    }
+                    if let (Some(path), Some(img)) = (&a.overlay, &img) {
+                        let w = match &mut writer {
+                            Some(w) => w,
+                            None => writer.insert(VideoWriter::create(path, img.width(), img.height(), fps)?),
+                        };
+                        w.push(t, &painter.draw(img, &f, rec.current.as_deref())?)?;
+                    }
+                    if a.save_skeletons.is_some() {
+                        saved += &serde_json::to_string(&f)?;
+                        saved.push('\n');
+                    }
+                    Ok(())
+                })();
+                if let Err(e) = step {
+                    failed = Some(e);
+                    break;
+                }
+                frames = t + 1;
+                bar.inc(1);
             }
-            if a.save_skeletons.is_some() {
-                saved += &serde_json::to_string(&f)?;
-                saved.push('\n');
+            drop(rx);
+            let estimated = estimating.join().map_err(|_| anyhow::anyhow!("the estimation thread panicked"))?;
+            match failed {
+                Some(e) => Err(e),
+                None => estimated,
             }
-            frames = t + 1;
-            bar.inc(1);
-            Ok(())
         });
         bar.finish_and_clear();
         done?;
