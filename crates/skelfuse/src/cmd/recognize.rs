@@ -181,6 +181,9 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
             Estimation::Holistic => Kind::Holistic,
         };
         let est = Estimator::load(&a.estimation, kind, a.threads, true, Estimator::video_sessions(kind))?;
+        // The estimation keeps the cores busy; libtorch's own thread pool beside it would
+        // oversubscribe them.
+        tch::set_num_threads(1);
         let name = input.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let total = source.known_len().map(|n| n as u64).or_else(|| skelfuse_hands::recordings::frame_count(input));
         let bar = super::recordings::bar("recognize", a.quiet, total.unwrap_or(0));

@@ -108,6 +108,52 @@ impl FrameQueue {
     }
 }
 
+/// Most live-view frames drawn a second.
+const VIEW_FPS: f64 = 15.0;
+
+/// A frame for the live view.
+struct Shown {
+    img: image::RgbImage,
+    pose: skelfuse_core::pose_file::FramePose,
+    label: Option<String>,
+    index: u64,
+    /// The frame in the run's views, for the page's canvas.
+    frame: Value,
+}
+
+/// The newest frame for the live view (one slot: a newer frame replaces one not yet drawn).
+#[derive(Default)]
+struct ViewSlot {
+    slot: Mutex<(Option<Shown>, bool)>,
+    cv: Condvar,
+}
+
+impl ViewSlot {
+    fn put(&self, s: Shown) {
+        self.slot.lock().unwrap_or_else(|e| e.into_inner()).0 = Some(s);
+        self.cv.notify_all();
+    }
+
+    fn close(&self) {
+        self.slot.lock().unwrap_or_else(|e| e.into_inner()).1 = true;
+        self.cv.notify_all();
+    }
+
+    /// The newest frame not yet drawn; None once closed and drawn.
+    fn take(&self) -> Option<Shown> {
+        let mut g = self.slot.lock().unwrap_or_else(|e| e.into_inner());
+        loop {
+            if let Some(s) = g.0.take() {
+                return Some(s);
+            }
+            if g.1 {
+                return None;
+            }
+            g = self.cv.wait(g).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+}
+
 /// Mean of the last values of a stage, in milliseconds.
 #[derive(Default, Clone)]
 struct Recent(VecDeque<f64>);
@@ -213,10 +259,14 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
         Estimation::Holistic => Kind::Holistic,
     };
     let est = Estimator::load(&a.estimation, kind, 1, true, Estimator::video_sessions(kind))?;
+    // The estimation keeps the cores busy; libtorch's own thread pool beside it would
+    // oversubscribe them.
+    tch::set_num_threads(1);
     let (frames, fps, source) = input(a)?;
     let queue = Arc::new(FrameQueue { state: Default::default(), cv: Condvar::new(), capacity: a.frame_queue, lossless: a.video.is_some() && !a.realtime });
     let stages = Arc::new(Mutex::new(Stages::default()));
     let mailbox = Mailbox::default();
+    let view = Arc::new(ViewSlot::default());
     let started = Instant::now();
     eprintln!("recognizing from {source} ({} estimation{})", kind_name(kind), if a.http.is_some() { ", live view" } else { "" });
     // Not scoped: a camera's reader may be blocked on its next frame when estimation fails, and
@@ -240,11 +290,10 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
     });
     std::thread::scope(|scope| -> Result<()> {
         let estimator = {
-            let (queue, stages, mailbox, live) = (queue.clone(), stages.clone(), mailbox.clone(), live.clone());
+            let (queue, stages, mailbox, live, view) = (queue.clone(), stages.clone(), mailbox.clone(), live.clone(), view.clone());
             let (est, source) = (&est, source.clone());
             let no_drop = a.no_drop;
             scope.spawn(move || -> Result<()> {
-                let mut painter = Painter::default();
                 let holistic = est.is_holistic();
                 let frames = std::iter::from_fn(|| queue.pop()).map(|r| r.map_err(anyhow::Error::msg));
                 let run = est.track(frames, |_, img, cap, e| {
@@ -272,26 +321,40 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
                         s.done.push_back(Instant::now());
                         s.label.clone()
                     };
-                    if let Some(live) = &live {
-                        let t0 = Instant::now();
-                        let drawn = painter.draw(&img, &f, label.as_deref())?;
-                        let mut jpeg = Vec::new();
-                        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 80).encode_image(&drawn)?;
-                        live.set_image(jpeg);
-                        let took = t0.elapsed();
-                        let video = {
-                            let mut s = lock(&stages);
-                            s.view.add(took);
-                            s.json(queue.dropped())
-                        };
-                        live.merge(&json!({"source": source, "image": cap.index + 1, "video": video, "frame": shown}));
+                    if let Some(frame) = shown {
+                        view.put(Shown { img, pose: f, label, index: cap.index, frame });
                     }
                     Ok(())
                 });
                 mailbox.close();
+                view.close();
                 run
             })
         };
+        // The live view's frames, drawn on a thread of their own from the newest estimated frame,
+        // at most `VIEW_FPS` a second (the page needs no more, and the estimator never waits).
+        let viewer = live.clone().map(|live| {
+            let (view, stages, queue, source) = (view.clone(), stages.clone(), queue.clone(), source.clone());
+            scope.spawn(move || -> Result<()> {
+                let mut painter = Painter::default();
+                while let Some(s) = view.take() {
+                    let t0 = Instant::now();
+                    let drawn = painter.draw(&s.img, &s.pose, s.label.as_deref())?;
+                    let mut jpeg = Vec::new();
+                    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 80).encode_image(&drawn)?;
+                    live.set_image(jpeg);
+                    let took = t0.elapsed();
+                    let video = {
+                        let mut st = lock(&stages);
+                        st.view.add(took);
+                        st.json(queue.dropped())
+                    };
+                    live.merge(&json!({"source": source, "image": s.index + 1, "video": video, "frame": s.frame}));
+                    std::thread::sleep(Duration::from_secs_f64(1.0 / VIEW_FPS).saturating_sub(t0.elapsed()));
+                }
+                Ok(())
+            })
+        });
         let mut predictions = 0u64;
         let stdout = std::io::stdout();
         while let Some((job, dropped)) = mailbox.take() {
@@ -330,6 +393,9 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
         }
         // The estimator has ended (the mailbox is closed): stop the reader if it still runs.
         let result = estimator.join().map_err(|_| anyhow::anyhow!("the estimation thread panicked"))?;
+        if let Some(v) = viewer {
+            v.join().map_err(|_| anyhow::anyhow!("the live view thread panicked"))??;
+        }
         // The reader stops at its next frame.
         queue.finish(Ok(()));
         result.with_context(|| source.clone())
