@@ -57,7 +57,7 @@ fn load_model_tensors(model: &Model, tensors: &BTreeMap<String, Tensor>, path: &
 /// streaming loader; returns the metrics and the softmax probabilities `[N, classes]`.
 pub fn evaluate(model: &Model, ds: &Dataset, enc: &EncoderState, clips: &[usize], batch: usize, loader: LoaderConfig) -> Result<(Metrics, Tensor)> {
     let classes = enc.classes.len();
-    let labels: Vec<usize> = clips.iter().map(|&i| ds.manifest.clips[i].label).collect();
+    let labels = run_labels(ds, enc, clips)?;
     let mut probs = Vec::new();
     let device = model.vs.device();
     tch::no_grad(|| {
@@ -73,6 +73,36 @@ pub fn evaluate(model: &Model, ds: &Dataset, enc: &EncoderState, clips: &[usize]
     Ok((Metrics::compute(&labels, &pred, classes), probs))
 }
 
+/// The labels of `clips` of `ds` as the run's class indices, matched by class name (a dataset
+/// imported on its own may order or hold its classes differently); a class the run does not know
+/// is an error naming the clip.
+pub fn run_labels(ds: &Dataset, enc: &EncoderState, clips: &[usize]) -> Result<Vec<usize>> {
+    clips
+        .iter()
+        .map(|&i| {
+            let c = &ds.manifest.clips[i];
+            let name = &ds.manifest.classes[c.label];
+            enc.classes.iter().position(|k| k == name).ok_or_else(|| {
+                NnError::Config(format!("clip {}: class {name:?} is not one of the run's {} classes ({})", c.id, enc.classes.len(), enc.classes.join(", ")))
+            })
+        })
+        .collect()
+}
+
+/// Refuses a dataset whose views differ in layout from those the run was trained on.
+pub fn check_views(ds: &Dataset, enc: &EncoderState) -> Result<()> {
+    for (key, info) in &enc.views {
+        match ds.manifest.views.get(key) {
+            None => return Err(NnError::Config(format!("the dataset has no {key} view, which the run reads ({})", info.layout))),
+            Some(v) if v.layout != info.layout => {
+                return Err(NnError::Config(format!("the dataset's {key} view is {}, the run was trained on {}", v.layout, info.layout)));
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
+}
+
 /// Trains from scratch into `run` (which must not hold a run yet) or, with `resume`, continues
 /// the run in `run` from its last finished epoch.
 pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnMut(&Progress)) -> Result<Results> {
@@ -86,6 +116,15 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
     }
     std::fs::create_dir_all(run).map_err(|e| NnError::Io { path: run.to_path_buf(), source: e })?;
     let ds = Dataset::open(&cfg.data.dir)?;
+    if !ds.manifest.clips.iter().any(|c| c.split == "train") {
+        let splits: std::collections::BTreeSet<&str> = ds.manifest.clips.iter().map(|c| c.split.as_str()).collect();
+        return Err(NnError::Config(format!(
+            "the dataset {} has no training split (its clips are {}): it can only be evaluated with a run trained elsewhere (eval --run RUN --data {} --split test, predict)",
+            cfg.data.dir.display(),
+            splits.into_iter().collect::<Vec<_>>().join(", "),
+            cfg.data.dir.display()
+        )));
+    }
     let enc = if resume { rd.read_encoder()? } else { encoder_state(cfg, &ds)? };
     if !resume {
         let path = rd.config();
@@ -286,6 +325,7 @@ pub fn evaluate_run_split(run: &Path, ds: &Dataset, split: &str, model: Option<&
     if clips.is_empty() {
         return Err(NnError::Config(format!("split {split:?} has no clips")));
     }
+    check_views(ds, &enc)?;
     Ok(evaluate(&best, ds, &enc, &clips, eval_batch(ds, &enc, &clips, cfg.optim.batch_size)?, LoaderConfig::for_device(device))?.0)
 }
 

@@ -861,3 +861,93 @@ fn videos_become_a_dataset_through_holistic_and_train() {
     let s = std::fs::read_to_string(&script).unwrap();
     assert!(s.contains(" holistic --videos ") && s.contains("--array=0-2"), "{s}");
 }
+
+/// Recordings to evaluate a run trained elsewhere on: IKEA ASM segments that are all
+/// `testing` import (with a note) and cannot train; a BISINDO7 subset imported as test only is
+/// evaluated and predicted with the run's own normalization, its two classes matched by name
+/// to the run's seven.
+#[test]
+fn a_dataset_without_training_clips_is_evaluated_with_a_run_trained_elsewhere() {
+    let Some(shared) = common::shared_data() else { return };
+    let d = common::scratch("test-only");
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    // IKEA ASM: the real annotations with the scan whose predictions are here made `testing`.
+    let ikea = d.join("ikea");
+    std::fs::create_dir_all(&ikea).unwrap();
+    let real = shared.join("real_formats/ikea_asm");
+    let mut seg: Value = serde_json::from_str(&std::fs::read_to_string(real.join("gt_segments.json")).unwrap()).unwrap();
+    for (_, v) in seg["database"].as_object_mut().unwrap() {
+        v["subset"] = "testing".into();
+    }
+    std::fs::write(ikea.join("gt_segments.json"), seg.to_string()).unwrap();
+    std::os::unix::fs::symlink(real.join("Kallax_Shelf_Drawer"), ikea.join("Kallax_Shelf_Drawer")).unwrap();
+    let ikea_data = d.join("ikea-data");
+    let out = ok(&["import", "ikea-asm", "--input", ikea.to_str().unwrap(), "--out", ikea_data.to_str().unwrap(), "--skip-bad"]);
+    assert!(out.contains("can only be evaluated"), "{out}");
+    let info: Value = serde_json::from_str(&ok(&["inspect", ikea_data.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(info["split_clips"], serde_json::json!({"test": 1}), "{info}");
+    let cfg = d.join("tiny.toml");
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml")).unwrap();
+    let text = text.replace("size = 64", "size = 32").replace("epochs = 24", "epochs = 1").replace("device = \"auto\"", "device = \"cpu\"");
+    std::fs::write(&cfg, text.replace("dir = \"out/demo/dataset\"", "dir = \"out/demo/dataset\"\nselect = \"body2d+hands2d\"")).unwrap();
+    let err = fails(&["train", "--config", cfg.to_str().unwrap(), "--data", ikea_data.to_str().unwrap(), "--out", d.join("no-run").to_str().unwrap()]);
+    assert!(err.contains("no training split") && err.contains("test") && err.contains("eval --run"), "{err}");
+    assert!(!d.join("no-run").join("config.toml").exists());
+
+    // A run on the whole of BISINDO7; ten sequences of two signs imported as test only.
+    let bisindo = shared.join("bisindo7/MP_Data");
+    let full = d.join("bisindo7");
+    ok(&["import", "mediapipe-npy", "--input", bisindo.to_str().unwrap(), "--out", full.to_str().unwrap()]);
+    let run = d.join("run");
+    ok(&["train", "--config", cfg.to_str().unwrap(), "--data", full.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"]);
+    let sub = d.join("two-signs");
+    let mut split = String::new();
+    for sign in ["pagi", "hello"] {
+        for q in 0..5 {
+            let (from, to) = (bisindo.join(sign).join(q.to_string()), sub.join(sign).join(q.to_string()));
+            std::fs::create_dir_all(&to).unwrap();
+            for f in std::fs::read_dir(&from).unwrap().flatten() {
+                std::fs::copy(f.path(), to.join(f.file_name())).unwrap();
+            }
+            split += &format!("{sign}/{q},test\n");
+        }
+    }
+    std::fs::write(d.join("split.csv"), split).unwrap();
+    let sub_data = d.join("two-signs-data");
+    let out = ok(&[
+        "import",
+        "mediapipe-npy",
+        "--input",
+        sub.to_str().unwrap(),
+        "--out",
+        sub_data.to_str().unwrap(),
+        "--split-file",
+        d.join("split.csv").to_str().unwrap(),
+    ]);
+    assert!(out.contains("can only be evaluated"), "{out}");
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(sub_data.join("manifest.json")).unwrap()).unwrap();
+    assert!(manifest["normalization"].is_null(), "no normalization of its own");
+    let (r, s) = (run.to_str().unwrap(), sub_data.to_str().unwrap());
+    let m: Value = serde_json::from_str(&ok(&["eval", "--run", r, "--data", s, "--split", "test", "--json"])).unwrap();
+    assert_eq!(m["samples"], 10);
+    // The same clips predicted in the run's own dataset and in this one: the same probabilities
+    // (the run's normalization), and eval's top-1 is the share of them whose top class is the
+    // clip's sign.
+    let mut right = 0;
+    for sign in ["pagi", "hello"] {
+        for q in 0..5 {
+            let id = format!("{sign}/{q}");
+            let here: Value = serde_json::from_str(&ok(&["predict", "--run", r, "--data", s, "--clip", &id, "--json"])).unwrap();
+            let there: Value = serde_json::from_str(&ok(&["predict", "--run", r, "--data", full.to_str().unwrap(), "--clip", &id, "--json"])).unwrap();
+            assert_eq!(here["top"][0]["class"], there["top"][0]["class"], "{id}");
+            let (p, q2) = (here["top"][0]["probability"].as_f64().unwrap(), there["top"][0]["probability"].as_f64().unwrap());
+            assert!((p - q2).abs() < 1e-6, "{id}: {here} vs {there}");
+            right += usize::from(here["top"][0]["class"] == sign);
+        }
+    }
+    assert!((m["top1"].as_f64().unwrap() - right as f64 / 10.0).abs() < 1e-9, "{m} vs {right} of 10");
+    // Evaluating a dataset of other views is refused naming the view.
+    let err = fails(&["eval", "--run", r, "--data", ikea_data.to_str().unwrap(), "--split", "test"]);
+    assert!(err.contains("body_2d") && err.contains("coco_17"), "{err}");
+}

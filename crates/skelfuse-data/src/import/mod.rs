@@ -208,6 +208,18 @@ pub fn apply_class_list(parsed: &mut Parsed, path: &Path) -> Result<()> {
     Ok(())
 }
 
+/// What the split note says of a dataset without training clips.
+pub const NO_TRAINING_SPLIT: &str =
+    "no training clips: this dataset can only be evaluated with a run trained elsewhere (eval --run RUN --data DIR --split test, predict), which brings its own normalization";
+
+/// Fits normalization on the training split, where there is one (a dataset without it has none).
+fn fit_if_trainable(dataset: &mut Dataset) -> Result<()> {
+    if dataset.manifest.clips.iter().any(|c| c.split == "train") {
+        dataset.fit_normalization(NormMode::PerChannel, "train")?;
+    }
+    Ok(())
+}
+
 /// Assigns splits, carves validation, fits normalization and builds the dataset in memory.
 pub fn finish(parsed: Parsed, opts: &ImportOptions) -> Result<Imported> {
     let Parsed { name, description, fps, classes, clips, split, errors } = parsed;
@@ -279,7 +291,7 @@ fn finish_clips(
     let data: Vec<ClipData> = clips.into_iter().map(|c| ClipData { views: c.views }).collect();
     let manifest = new_manifest(name, description, fps, classes, persons, views, infos);
     let mut dataset = Dataset::new(manifest, data)?;
-    dataset.fit_normalization(NormMode::PerChannel, "train")?;
+    fit_if_trainable(&mut dataset)?;
     Ok((dataset, note, absent))
 }
 
@@ -428,7 +440,7 @@ fn plan_splits(clips: &[RawClip], classes: &[String], split: SplitRule, opts: &I
     }
     // Carve validation out of the training persons where there is none.
     let mut note = note;
-    if !assign.iter().any(|s| s == "val") {
+    if !assign.iter().any(|s| s == "val") && assign.iter().any(|s| s == "train") {
         let mut train_persons: Vec<String> =
             clips.iter().zip(&assign).filter(|(_, s)| *s == "train").filter_map(|(c, _)| c.person.clone()).collect::<BTreeSet<_>>().into_iter().collect();
         if train_persons.len() >= 2 {
@@ -452,7 +464,9 @@ fn plan_splits(clips: &[RawClip], classes: &[String], split: SplitRule, opts: &I
         }
     }
     if !assign.iter().any(|s| s == "train") {
-        return Err(DataError::Import("the split leaves no training clip".into()));
+        // Recordings to evaluate a run trained elsewhere on (eval, predict): no normalization of
+        // their own is fitted (a run brings its own).
+        note.push_str(&format!("; {NO_TRAINING_SPLIT}"));
     }
 
     Ok((assign, note))
@@ -639,7 +653,7 @@ pub fn import_streaming(
                 dataset.save_sharded(&tmp, true, opts.shard_bytes)?;
                 dataset = Dataset::open(&tmp)?;
             }
-            dataset.fit_normalization(NormMode::PerChannel, "train")?;
+            fit_if_trainable(&mut dataset)?;
             write(&dataset.manifest)?;
             Ok((note, absent))
         })();

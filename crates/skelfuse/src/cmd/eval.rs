@@ -13,7 +13,9 @@ pub struct EvalArgs {
     /// Split to evaluate.
     #[arg(long, default_value = "test")]
     pub split: String,
-    /// Dataset directory (default: the run's data.dir).
+    /// Dataset directory (default: the run's data.dir); another dataset of the same views (one
+    /// imported without a training split, for example) is evaluated with the run's own
+    /// normalization, its classes matched by name.
     #[arg(long)]
     pub data: Option<PathBuf>,
     /// Print the metrics as JSON.
@@ -22,7 +24,9 @@ pub struct EvalArgs {
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
-    let cfg = RunDir::new(&a.run).read_config()?;
+    let rd = RunDir::new(&a.run);
+    let cfg = rd.read_config()?;
+    let classes = rd.read_encoder()?.classes;
     let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
     let ds = super::open(&data)?;
     let m = skelfuse_nn::train::evaluate_run_split(&a.run, &ds, &a.split, None)?;
@@ -33,7 +37,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         );
     } else {
         println!("{} on {} ({} clips): mAcc {:.4}  top-1 {:.4}", a.run.display(), a.split, m.samples, m.macc, m.top1);
-        for (c, r) in ds.manifest.classes.iter().zip(&m.per_class) {
+        for (c, r) in classes.iter().zip(&m.per_class) {
             println!("  {c:24} {}", r.map(|v| format!("{v:.3}")).unwrap_or_else(|| "-".into()));
         }
     }

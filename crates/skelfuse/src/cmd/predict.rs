@@ -43,6 +43,7 @@ pub fn ranked(model: &Model, classes: &[String], images: Vec<tch::Tensor>, top: 
 pub fn run(a: PredictArgs) -> Result<()> {
     let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, tch::Device::Cpu)?;
     let ds = super::open(&a.data)?;
+    skelfuse_nn::train::check_views(&ds, &enc)?;
     let i = ds.find_clip(&a.clip)?;
     let images = match a.start {
         Some(start) => {
