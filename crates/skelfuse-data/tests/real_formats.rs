@@ -133,3 +133,85 @@ fn ntu_samples_import_with_their_frame_counts_and_the_first_seen_of_tied_actors(
     assert_eq!(two.joint(0, 0), &[0.7201789f32, 0.1647426, 3.561895][..]);
     assert_eq!(two.present_frames(), 70);
 }
+
+/// The real BODY_25 recording cut to frames 100-299 (OpenPose run on part of a video) takes a
+/// clip list in the video's own frame numbers and gives exactly the clips that the whole folder
+/// gives for those numbers; a frame file missing inside a clip is a frame with nobody in it;
+/// clips outside the files' frames, or with no file at all, are refused naming the line.
+#[test]
+fn openpose_clip_lists_use_the_frame_numbers_in_the_file_names() {
+    let Some(real) = real() else { return };
+    let dir = temp("op-numbers");
+    let whole = real.join("openpose_body25_nohands");
+    let cut = dir.join("cut");
+    std::fs::create_dir_all(cut.join("badminton")).unwrap();
+    for f in std::fs::read_dir(whole.join("badminton")).unwrap().flatten() {
+        let n = openpose::frame_number(&f.path()).unwrap();
+        // Frames 100-299, frame 180 left out.
+        if (100..300).contains(&n) && n != 180 {
+            std::fs::copy(f.path(), cut.join("badminton").join(f.file_name())).unwrap();
+        }
+    }
+    let list = dir.join("clips.csv");
+    std::fs::write(&list, "badminton,100,149,serve,p0\nbadminton,150,199,rally,p0\nbadminton,250,299,serve,p1\n").unwrap();
+    let opts = |list: &Path| openpose::OpenPoseOptions {
+        clip_list: list.to_path_buf(),
+        classes: None,
+        image_size: (1280, 720),
+        image_sizes: None,
+        person_rule: skelfuse_data::import::tracking::PersonRule::Confident,
+    };
+    let from_whole = openpose::import(&whole, &opts(&list)).unwrap();
+    let from_cut = openpose::import(&cut, &opts(&list)).unwrap();
+    assert!(from_whole.errors.is_empty() && from_cut.errors.is_empty(), "{:?} {:?}", from_whole.errors, from_cut.errors);
+    assert_eq!(from_cut.clips.len(), 3);
+    let key = ViewKey::new(Part::Body, 2);
+    for (a, b) in from_whole.clips.iter().zip(&from_cut.clips) {
+        assert_eq!((&a.id, &a.source), (&b.id, &b.source));
+        let (sa, sb) = (&a.views[&key], &b.views[&key]);
+        assert_eq!(sa.frames(), 50);
+        if a.id == "badminton_150-199" {
+            // Frame 180 (position 30) has no file in the cut folder: every joint missing there;
+            // the other frames equal the whole folder's.
+            let j = sa.joints();
+            assert!(sb.conf()[30 * j..31 * j].iter().all(|&c| c == 0.0));
+            assert!(sa.conf()[30 * j..31 * j].iter().any(|&c| c > 0.0));
+            for t in (0..50).filter(|&t| t != 30) {
+                assert_eq!(sa.conf()[t * j..(t + 1) * j], sb.conf()[t * j..(t + 1) * j], "frame {t}");
+                for q in 0..j {
+                    assert_eq!(sa.joint(t, q), sb.joint(t, q), "frame {t}, joint {q}");
+                }
+            }
+        } else {
+            assert_eq!(sa, sb, "{}", a.id);
+        }
+    }
+    // The first frame of clip 250-299 is file 250 of the whole folder, not its 250th file of the
+    // cut one.
+    let f250: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(whole.join("badminton/video_000000000250_keypoints.json")).unwrap()).unwrap();
+    let people = f250["people"].as_array().unwrap();
+    let first = from_cut.clips[2].views[&key].joint(0, 1).to_vec();
+    assert!(people
+        .iter()
+        .any(|p| p["pose_keypoints_2d"][3].as_f64().unwrap() as f32 == first[0] && p["pose_keypoints_2d"][4].as_f64().unwrap() as f32 == first[1]));
+    // Outside the files' frames 100-299, and with no file at all.
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "badminton,50,120,serve,p0\nbadminton,280,320,rally,p0\nbadminton,100,149,serve,p0\n").unwrap();
+    let parsed = openpose::import(&cut, &opts(&bad)).unwrap();
+    assert_eq!(parsed.clips.len(), 1);
+    let reasons: Vec<&str> = parsed.errors.iter().map(|e| e.reason.as_str()).collect();
+    assert!(
+        reasons.iter().any(|r| r.contains("line 1") && r.contains("frames 50..=120 lie outside recording badminton (its files hold frames 100..=299)")),
+        "{reasons:?}"
+    );
+    assert!(reasons.iter().any(|r| r.contains("line 2") && r.contains("280..=320")), "{reasons:?}");
+    let gap = dir.join("gap");
+    std::fs::create_dir_all(gap.join("badminton")).unwrap();
+    for n in [100u64, 200] {
+        let name = format!("video_{n:012}_keypoints.json");
+        std::fs::copy(whole.join("badminton").join(&name), gap.join("badminton").join(&name)).unwrap();
+    }
+    std::fs::write(&bad, "badminton,120,150,serve,p0\n").unwrap();
+    let parsed = openpose::import(&gap, &opts(&bad)).unwrap();
+    assert!(parsed.clips.is_empty() && parsed.errors[0].reason.contains("no frame file of recording badminton in frames 120..=150"), "{:?}", parsed.errors);
+}

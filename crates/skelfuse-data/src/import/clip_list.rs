@@ -1,8 +1,9 @@
 //! Clip lists: which frames of which recording form a clip.
 //!
 //! CSV with the columns `recording,start_frame,end_frame,label,person[,hand]` (a header row
-//! with these names is optional). Frames are 0-based positions in the recording and
-//! `end_frame` is inclusive. `hand` is `left`, `right` or `both` for per-hand labels (as in
+//! with these names is optional). Frames are the recording's frame numbers as its importer
+//! defines them (OpenPose: the numbers in the file names; Azure Kinect: 0-based positions in
+//! `frames[]`) and `end_frame` is inclusive. `hand` is `left`, `right` or `both` for per-hand labels (as in
 //! ATTACH); it becomes part of the clip id.
 //!
 //! Classes are the lines of a class-list file (one name per line, in label order) where one is

@@ -1,9 +1,14 @@
 //! OpenPose per-frame JSON: one directory per recording holding `<name>_<frame>_keypoints.json`
-//! files (ordered by the last number in the name), each
-//! `{"people": [{"pose_keypoints_2d": [...], "hand_left_keypoints_2d": [...],
+//! files, each `{"people": [{"pose_keypoints_2d": [...], "hand_left_keypoints_2d": [...],
 //! "hand_right_keypoints_2d": [...]}]}` with flat `x, y, score` triples, plus a clip list
 //! ([`super::clip_list`]).
 //!
+//! - Frames are the numbers OpenPose writes into the file names (the last number before
+//!   `_keypoints.json`: `video_000000000300_keypoints.json` is frame 300), and a clip list's
+//!   `start_frame`/`end_frame` are those numbers: a folder holding frames 300-749 (OpenPose run
+//!   on part of a video) takes the clip list of the whole video. A recording spans its first to
+//!   its last numbered file; a clip reaching outside it is an error, and a number inside it
+//!   with no file is a missing frame (nobody in it), unless the clip has no file at all.
 //! - Body layout by length: 75 values = BODY_25, 54 = COCO-18. Hands: 21 keypoints, which
 //!   OpenPose orders as MediaPipe does, so they use [`LayoutId::MediaPipeHand21`].
 //! - Person: each clip follows one person ([`super::tracking`]): chosen in the clip's first
@@ -17,7 +22,7 @@
 
 use super::clip_list::{classes, read_clip_list, stream_clips, ClipSpec};
 use super::tracking::{follow, Candidate, PersonRule};
-use super::{natural_key, parse_error, walk, Parsed, SplitRule};
+use super::{parse_error, walk, Parsed, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
 use serde::Deserialize;
@@ -87,11 +92,29 @@ pub fn parse_people(path: &Path, bytes: &[u8]) -> Result<Vec<FramePose>> {
     Ok(f.people.into_iter().map(|p| FramePose { pose: p.pose_keypoints_2d, left: p.hand_left_keypoints_2d, right: p.hand_right_keypoints_2d }).collect())
 }
 
-/// A recording: every frame's people, with the file each came from, and the body layout.
+/// A recording: every frame's people by frame number (from the file names), with the file each
+/// came from, and the body layout.
 #[derive(Debug, Clone)]
 pub struct Recording {
-    pub frames: Vec<(PathBuf, Vec<FramePose>)>,
+    pub frames: BTreeMap<u64, (PathBuf, Vec<FramePose>)>,
     pub layout: LayoutId,
+}
+
+impl Recording {
+    /// The first and last frame numbers.
+    pub fn span(&self) -> (u64, u64) {
+        (self.frames.keys().next().copied().unwrap_or(0), self.frames.keys().next_back().copied().unwrap_or(0))
+    }
+}
+
+/// The frame number in an OpenPose file name (`<name>_<frame>_keypoints.json`).
+pub fn frame_number(path: &Path) -> Result<u64> {
+    let name = path.file_name().unwrap_or_default().to_string_lossy().trim_end_matches("_keypoints.json").to_string();
+    let last = name.rsplit('_').next().unwrap_or("");
+    match last.parse::<u64>() {
+        Ok(n) if !last.is_empty() && last.bytes().all(|b| b.is_ascii_digit()) => Ok(n),
+        _ => Err(parse_error(path, "file name", "no frame number before _keypoints.json (OpenPose names frames <video>_<frame>_keypoints.json)")),
+    }
 }
 
 /// Triples -> (coords, conf) for `joints` joints; an empty triple list is an absent part.
@@ -117,21 +140,19 @@ pub fn triples(path: &Path, frame: usize, field: &str, v: &[f32], joints: usize,
 
 /// Reads one recording directory: every frame's people, their arrays checked.
 pub fn read_recording(dir: &Path) -> Result<Recording> {
-    let mut files = walk(dir, &|p| p.file_name().is_some_and(|n| n.to_string_lossy().ends_with("_keypoints.json")))?;
-    let frame_no = |p: &PathBuf| {
-        let n = p.file_name().unwrap_or_default().to_string_lossy().trim_end_matches("_keypoints.json").to_string();
-        let last: String = n.rsplit('_').next().unwrap_or("").to_string();
-        natural_key(&last)
-    };
-    files.sort_by_key(frame_no);
+    let files = walk(dir, &|p| p.file_name().is_some_and(|n| n.to_string_lossy().ends_with("_keypoints.json")))?;
     if files.is_empty() {
         return Err(parse_error(dir, "directory", "no *_keypoints.json frames (empty recording)"));
     }
-    let frames: Vec<(PathBuf, Vec<FramePose>)> = files
-        .into_iter()
-        .map(|f| std::fs::read(&f).map_err(|e| DataError::io(&f, e)).and_then(|b| parse_people(&f, &b)).map(|p| (f, p)))
-        .collect::<Result<_>>()?;
-    let body_len = frames.iter().flat_map(|(_, p)| p.iter()).map(|p| p.pose.len()).find(|&n| n > 0).unwrap_or(75);
+    let mut frames: BTreeMap<u64, (PathBuf, Vec<FramePose>)> = BTreeMap::new();
+    for f in files {
+        let n = frame_number(&f)?;
+        let people = std::fs::read(&f).map_err(|e| DataError::io(&f, e)).and_then(|b| parse_people(&f, &b))?;
+        if let Some((other, _)) = frames.insert(n, (f.clone(), people)) {
+            return Err(parse_error(&f, "file name", format!("frame {n} again (also {})", other.display())));
+        }
+    }
+    let body_len = frames.values().flat_map(|(_, p)| p.iter()).map(|p| p.pose.len()).find(|&n| n > 0).unwrap_or(75);
     let layout = match body_len {
         75 => LayoutId::OpenPoseBody25,
         54 => LayoutId::OpenPoseCoco18,
@@ -139,7 +160,8 @@ pub fn read_recording(dir: &Path) -> Result<Recording> {
     };
     // Check every person's arrays once, naming the file, frame and person.
     let (mut c, mut k) = (Vec::new(), Vec::new());
-    for (t, (path, people)) in frames.iter().enumerate() {
+    for (&t, (path, people)) in &frames {
+        let t = t as usize;
         for (i, p) in people.iter().enumerate() {
             for (field, v, n) in
                 [("pose_keypoints_2d", &p.pose, layout.num_joints()), ("hand_left_keypoints_2d", &p.left, 21), ("hand_right_keypoints_2d", &p.right, 21)]
@@ -156,15 +178,21 @@ pub fn read_recording(dir: &Path) -> Result<Recording> {
 /// Clip `s`'s views: the person [`follow`]ed through its frames, body and hands, in pixels of
 /// an image of `size`, or normalized by it.
 pub fn clip_views(list: &Path, s: &ClipSpec, rec: &Recording, rule: PersonRule, size: (u32, u32), normalize: bool) -> Result<BTreeMap<ViewKey, Sequence>> {
-    let n = rec.frames.len();
-    if s.end >= n {
+    let (first, last) = rec.span();
+    let at = || format!("line {}", s.line);
+    if (s.start as u64) < first || s.end as u64 > last {
         return Err(parse_error(
             list,
-            format!("line {}", s.line),
-            format!("frames {}..={} lie outside recording {} ({n} frames)", s.start, s.end, s.recording),
+            at(),
+            format!("frames {}..={} lie outside recording {} (its files hold frames {first}..={last})", s.start, s.end, s.recording),
         ));
     }
-    let frames = &rec.frames[s.start..=s.end];
+    // Every frame number of the clip: its file's people, or nobody where it has no file.
+    let empty: (PathBuf, Vec<FramePose>) = (PathBuf::new(), Vec::new());
+    let frames: Vec<&(PathBuf, Vec<FramePose>)> = (s.start as u64..=s.end as u64).map(|n| rec.frames.get(&n).unwrap_or(&empty)).collect();
+    if rec.frames.range(s.start as u64..=s.end as u64).next().is_none() {
+        return Err(parse_error(list, at(), format!("no frame file of recording {} in frames {}..={}", s.recording, s.start, s.end)));
+    }
     let cands: Vec<Vec<Candidate>> = frames.iter().map(|(_, people)| people.iter().map(|p| Candidate { triples: &p.pose, bbox: None }).collect()).collect();
     let chosen = follow(&cands, rule, size);
     let layout = rec.layout;
@@ -172,6 +200,7 @@ pub fn clip_views(list: &Path, s: &ClipSpec, rec: &Recording, rule: PersonRule, 
     let none = FramePose::default();
     for (t, ((path, people), who)) in frames.iter().zip(&chosen).enumerate() {
         let p = who.map(|i| &people[i]).unwrap_or(&none);
+        let t = s.start + t;
         triples(path, t, "pose_keypoints_2d", &p.pose, layout.num_joints(), &mut parts[0].0, &mut parts[0].1)?;
         triples(path, t, "hand_left_keypoints_2d", &p.left, 21, &mut parts[1].0, &mut parts[1].1)?;
         triples(path, t, "hand_right_keypoints_2d", &p.right, 21, &mut parts[2].0, &mut parts[2].1)?;
