@@ -67,44 +67,148 @@ struct Hand {
     score: f32,
 }
 
-/// Reads `skelfuse hands` JSON lines (the file stem is the recording) into the JSON form.
+/// What the lines of `skelfuse hands` files say about all of them: the frame size, whether
+/// world landmarks are in the body's frame, and whether any hand has world landmarks.
+#[derive(Debug, Default, Clone, Copy)]
+struct LinesInfo {
+    width: u32,
+    height: u32,
+    body_frame: bool,
+    has_world: bool,
+}
+
+impl LinesInfo {
+    /// Takes one line's frame size and world frame; an error where the size differs.
+    fn add(&mut self, path: &Path, at: &str, f: &LineFrame) -> Result<()> {
+        if f.width == 0 || f.height == 0 {
+            return Err(parse_error(path, at, "no frame width and height"));
+        }
+        if (self.width, self.height) != (0, 0) && (self.width, self.height) != (f.width, f.height) {
+            return Err(parse_error(path, at, format!("frame size {}x{} differs from {}x{}", f.width, f.height, self.width, self.height)));
+        }
+        (self.width, self.height) = (f.width, f.height);
+        self.body_frame |= f.world_frame == WorldFrame::Body;
+        Ok(())
+    }
+}
+
+/// A line's hands as frame `frame` (its position among the file's lines).
+fn line_hands(path: &Path, at: &str, frame: usize, f: LineFrame) -> Result<FrameHands> {
+    let mut fh = FrameHands { frame, left: None, right: None };
+    for h in f.hands {
+        let world = (!h.world.is_empty()).then_some(h.world);
+        let hand = Some(Hand { image: h.landmarks.iter().map(|p| [p[0], p[1]]).collect(), world, score: h.score });
+        let slot = match h.side {
+            HandSide::Left => &mut fh.left,
+            HandSide::Right => &mut fh.right,
+        };
+        if slot.is_some() {
+            return Err(parse_error(path, at, format!("the {:?} hand is listed twice", h.side)));
+        }
+        *slot = hand;
+    }
+    Ok(fh)
+}
+
+/// Checks one frame's hands (landmark counts, finite values, score); returns whether one has
+/// world landmarks.
+fn check_frame(path: &Path, at: &str, f: &FrameHands, layout: LayoutId) -> Result<bool> {
+    let j_n = layout.num_joints();
+    let mut world = false;
+    for (side, h) in [("left", &f.left), ("right", &f.right)] {
+        let Some(h) = h else { continue };
+        let at = format!("{at}.{side}");
+        if h.image.len() != j_n || h.world.as_ref().is_some_and(|w| w.len() != j_n) {
+            return Err(parse_error(path, &at, format!("expected {j_n} landmarks for {layout}")));
+        }
+        let finite = h.image.iter().flatten().chain(h.world.iter().flatten().flatten()).all(|v| v.is_finite());
+        // Written so that a NaN score fails too.
+        let score_ok = h.score > 0.0 && h.score <= 1.0;
+        if !finite || !score_ok {
+            return Err(parse_error(path, &at, "landmarks must be finite and score in (0, 1]"));
+        }
+        world |= h.world.is_some();
+    }
+    Ok(world)
+}
+
+/// Reads a `skelfuse hands` JSON-lines file line by line (never whole): `each(frame, place,
+/// line)` for every non-empty line, `frame` its position among them.
+fn read_lines(path: &Path, mut each: impl FnMut(usize, &str, LineFrame) -> Result<()>) -> Result<()> {
+    use std::io::BufRead;
+    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let mut frame = 0;
+    for (k, line) in std::io::BufReader::with_capacity(1 << 20, file).lines().enumerate() {
+        let at = format!("line {}", k + 1);
+        let line = line.map_err(|e| parse_error(path, &at, format!("unreadable (not UTF-8 text?): {e}")))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: LineFrame = serde_json::from_str(&line).map_err(|e| parse_error(path, &at, e))?;
+        each(frame, &at, f)?;
+        frame += 1;
+    }
+    Ok(())
+}
+
+/// One recording's hands from its JSON-lines file, by frame.
+fn load_lines(path: &Path, layout: LayoutId) -> Result<BTreeMap<usize, FrameHands>> {
+    let mut frames = BTreeMap::new();
+    read_lines(path, |t, at, f| {
+        let fh = line_hands(path, at, t, f)?;
+        check_frame(path, at, &fh, layout)?;
+        frames.insert(t, fh);
+        Ok(())
+    })?;
+    Ok(frames)
+}
+
+/// Reads `skelfuse hands` JSON lines held in memory (the file stem is the recording) into the
+/// JSON form.
 fn from_lines(files: &[(String, std::path::PathBuf, Vec<u8>)]) -> Result<(HandFile, bool)> {
     let mut recordings = BTreeMap::new();
-    let (mut width, mut height, mut body_frame) = (0, 0, false);
+    let mut info = LinesInfo::default();
     for (rec, path, bytes) in files {
         let text = std::str::from_utf8(bytes).map_err(|_| parse_error(path, "file", "not UTF-8 text"))?;
         let mut frames = Vec::new();
         for (k, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            let f: LineFrame = serde_json::from_str(line).map_err(|e| parse_error(path, format!("line {}", k + 1), e))?;
-            if f.width == 0 || f.height == 0 {
-                return Err(parse_error(path, format!("line {}", k + 1), "no frame width and height"));
-            }
-            if (width, height) != (0, 0) && (width, height) != (f.width, f.height) {
-                return Err(parse_error(path, format!("line {}", k + 1), format!("frame size {}x{} differs from {width}x{height}", f.width, f.height)));
-            }
-            (width, height) = (f.width, f.height);
-            body_frame |= f.world_frame == WorldFrame::Body;
-            let mut fh = FrameHands { frame: frames.len(), left: None, right: None };
-            for h in f.hands {
-                let world = (!h.world.is_empty()).then_some(h.world);
-                let hand = Some(Hand { image: h.landmarks.iter().map(|p| [p[0], p[1]]).collect(), world, score: h.score });
-                let slot = match h.side {
-                    HandSide::Left => &mut fh.left,
-                    HandSide::Right => &mut fh.right,
-                };
-                if slot.is_some() {
-                    return Err(parse_error(path, format!("line {}", k + 1), format!("the {:?} hand is listed twice", h.side)));
-                }
-                *slot = hand;
-            }
-            frames.push(fh);
+            let at = format!("line {}", k + 1);
+            let f: LineFrame = serde_json::from_str(line).map_err(|e| parse_error(path, &at, e))?;
+            info.add(path, &at, &f)?;
+            frames.push(line_hands(path, &at, frames.len(), f)?);
         }
         recordings.insert(rec.clone(), frames);
     }
     Ok((
-        HandFile { format: "skelfuse-hands".into(), version: 1, layout: LayoutId::MediaPipeHand21, image: ImageSize { width, height }, recordings },
-        body_frame,
+        HandFile {
+            format: "skelfuse-hands".into(),
+            version: 1,
+            layout: LayoutId::MediaPipeHand21,
+            image: ImageSize { width: info.width, height: info.height },
+            recordings,
+        },
+        info.body_frame,
     ))
+}
+
+/// Whether `path`'s first line is a `skelfuse hands` line (read without reading the file whole).
+fn first_line_is_hands_line(path: &Path) -> Result<bool> {
+    use std::io::BufRead;
+    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let mut first = Vec::new();
+    // At most 1 MiB: a hands line is a few kB; a skelfuse-hands JSON document may have no line
+    // break at all.
+    std::io::Read::take(std::io::BufReader::new(file), 1 << 20).read_until(b'\n', &mut first).map_err(|e| DataError::io(path, e))?;
+    Ok(serde_json::from_slice::<LineFrame>(&first).is_ok())
+}
+
+/// The space of world landmarks: the body's camera frame, or hand-centred.
+fn world_space(body_frame: bool) -> CoordSpace {
+    if body_frame {
+        CoordSpace::Camera { unit: LengthUnit::M }
+    } else {
+        CoordSpace::HandCentred { unit: LengthUnit::M }
+    }
 }
 
 /// Adds the hands of `path` to every clip of `parsed`: a skelfuse-hands JSON file, a
@@ -123,33 +227,62 @@ pub fn attach_bytes(parsed: &mut Parsed, path: &Path, bytes: &[u8]) -> Result<()
 pub struct HandAttacher {
     path: PathBuf,
     layout: LayoutId,
-    /// Recording -> frame number -> hands.
-    frames: BTreeMap<String, BTreeMap<usize, FrameHands>>,
+    store: Store,
     has_world: bool,
     pix: CoordSpace,
     world: CoordSpace,
 }
 
+/// Where the hands are: parsed whole (a skelfuse-hands JSON file), or `<recording>.jsonl` files
+/// checked line by line when opened and read again one recording at a time as its clips come, so
+/// that memory holds one recording's hands, whatever the files' size.
+enum Store {
+    /// Recording -> frame number -> hands.
+    Whole(BTreeMap<String, BTreeMap<usize, FrameHands>>),
+    Lines {
+        files: BTreeMap<String, PathBuf>,
+        current: Option<(String, BTreeMap<usize, FrameHands>)>,
+    },
+}
+
 impl HandAttacher {
-    /// Reads and checks the hands of `path` (a file or a folder of `<recording>.jsonl`).
+    /// Reads and checks the hands of `path` (a file or a folder of `<recording>.jsonl`). JSON-lines
+    /// files are read line by line and not kept: memory stays flat in their size.
     pub fn open(path: &Path) -> Result<Self> {
-        if path.is_dir() {
-            let mut files = Vec::new();
+        let files: Vec<PathBuf> = if path.is_dir() {
             let entries = std::fs::read_dir(path).map_err(|e| DataError::io(path, e))?;
             let mut paths: Vec<_> = entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "jsonl")).collect();
             paths.sort();
-            for p in paths {
-                let bytes = std::fs::read(&p).map_err(|e| DataError::io(&p, e))?;
-                files.push((p.file_stem().unwrap_or_default().to_string_lossy().into_owned(), p, bytes));
-            }
-            if files.is_empty() {
+            if paths.is_empty() {
                 return Err(parse_error(path, "folder", "no <recording>.jsonl hand files"));
             }
-            let (file, body) = from_lines(&files)?;
-            return Self::new(path, file, body);
+            paths
+        } else if first_line_is_hands_line(path)? {
+            vec![path.to_path_buf()]
+        } else {
+            let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+            return Self::from_bytes(path, &bytes);
+        };
+        let layout = LayoutId::MediaPipeHand21;
+        let mut info = LinesInfo::default();
+        let mut by_recording = BTreeMap::new();
+        for p in files {
+            read_lines(&p, |t, at, f| {
+                info.add(&p, at, &f)?;
+                let fh = line_hands(&p, at, t, f)?;
+                info.has_world |= check_frame(&p, at, &fh, layout)?;
+                Ok(())
+            })?;
+            by_recording.insert(p.file_stem().unwrap_or_default().to_string_lossy().into_owned(), p);
         }
-        let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-        Self::from_bytes(path, &bytes)
+        Ok(Self {
+            path: path.to_path_buf(),
+            layout,
+            store: Store::Lines { files: by_recording, current: None },
+            has_world: info.has_world,
+            pix: CoordSpace::ImagePixels { width: info.width, height: info.height },
+            world: world_space(info.body_frame),
+        })
     }
 
     /// [`HandAttacher::open`] from a file's bytes; errors name `path`.
@@ -175,27 +308,13 @@ impl HandAttacher {
         if layout.layout().kind != LayoutKind::Hand {
             return Err(parse_error(path, "layout", format!("{layout} is not a hand layout")));
         }
-        let j_n = layout.num_joints();
         // Check every hand once, and index frames.
         let mut index: BTreeMap<String, BTreeMap<usize, FrameHands>> = BTreeMap::new();
         let mut has_world = false;
         for (rec, frames) in file.recordings {
             let map = index.entry(rec.clone()).or_default();
             for (k, f) in frames.into_iter().enumerate() {
-                for (side, h) in [("left", &f.left), ("right", &f.right)] {
-                    let Some(h) = h else { continue };
-                    let at = format!("recordings.{rec}[{k}].{side}");
-                    if h.image.len() != j_n || h.world.as_ref().is_some_and(|w| w.len() != j_n) {
-                        return Err(parse_error(path, &at, format!("expected {j_n} landmarks for {layout}")));
-                    }
-                    let finite = h.image.iter().flatten().chain(h.world.iter().flatten().flatten()).all(|v| v.is_finite());
-                    // Written so that a NaN score fails too.
-                    let score_ok = h.score > 0.0 && h.score <= 1.0;
-                    if !finite || !score_ok {
-                        return Err(parse_error(path, &at, "landmarks must be finite and score in (0, 1]"));
-                    }
-                    has_world |= h.world.is_some();
-                }
+                has_world |= check_frame(path, &format!("recordings.{rec}[{k}]"), &f, layout)?;
                 let frame = f.frame;
                 if map.insert(frame, f).is_some() {
                     return Err(parse_error(path, format!("recordings.{rec}[{k}]"), format!("frame {frame} listed twice")));
@@ -203,12 +322,11 @@ impl HandAttacher {
             }
         }
         let pix = CoordSpace::ImagePixels { width: file.image.width, height: file.image.height };
-        let world = if body_frame { CoordSpace::Camera { unit: LengthUnit::M } } else { CoordSpace::HandCentred { unit: LengthUnit::M } };
-        Ok(Self { path: path.to_path_buf(), layout, frames: index, has_world, pix, world })
+        Ok(Self { path: path.to_path_buf(), layout, store: Store::Whole(index), has_world, pix, world: world_space(body_frame) })
     }
 
     /// Every clip of `parsed` with its hands; clips whose recording has none go to its errors.
-    pub fn attach_all(&self, parsed: &mut Parsed) -> Result<()> {
+    pub fn attach_all(&mut self, parsed: &mut Parsed) -> Result<()> {
         let mut keep = Vec::with_capacity(parsed.clips.len());
         for clip in std::mem::take(&mut parsed.clips) {
             if let Some(c) = self.attach(clip, &mut parsed.errors)? {
@@ -222,8 +340,9 @@ impl HandAttacher {
     /// `clip` with its hand views added; `None` (the reason pushed to `errors`) where its
     /// recording is not in the hand file. A clip that already has hands, or no recording
     /// frames, is an error.
-    pub fn attach(&self, mut clip: RawClip, errors: &mut Vec<Skipped>) -> Result<Option<RawClip>> {
-        let path = self.path.as_path();
+    pub fn attach(&mut self, mut clip: RawClip, errors: &mut Vec<Skipped>) -> Result<Option<RawClip>> {
+        let path = self.path.clone();
+        let path = path.as_path();
         let layout = self.layout;
         let j_n = layout.num_joints();
         if clip.views.keys().any(|k| k.part != Part::Body) {
@@ -232,7 +351,20 @@ impl HandAttacher {
         let Some(origin) = clip.origin.clone() else {
             return Err(parse_error(path, format!("clip {}", clip.id), "this format gives no recording frames to attach hands by"));
         };
-        let Some(frames) = self.frames.get(origin.recording.as_str()) else {
+        let layout_id = self.layout;
+        let frames = match &mut self.store {
+            Store::Whole(index) => index.get(origin.recording.as_str()),
+            Store::Lines { files, current } => {
+                if current.as_ref().is_none_or(|(r, _)| *r != origin.recording) {
+                    *current = match files.get(origin.recording.as_str()) {
+                        Some(p) => Some((origin.recording.clone(), load_lines(p, layout_id)?)),
+                        None => None,
+                    };
+                }
+                current.as_ref().map(|(_, f)| f)
+            }
+        };
+        let Some(frames) = frames else {
             let reason = parse_error(path, format!("clip {}", clip.id), format!("recording {} is not in the hand file", origin.recording)).to_string();
             errors.push(Skipped { path: path.to_path_buf(), reason });
             return Ok(None);

@@ -547,7 +547,7 @@ impl ShardSink {
 
 impl ClipSink for ShardSink {
     fn push(&mut self, clip: RawClip) -> Result<()> {
-        let clip = match &self.hands {
+        let clip = match &mut self.hands {
             Some(h) => match h.attach(clip, &mut self.errors)? {
                 Some(c) => c,
                 None => return Ok(()),
