@@ -44,9 +44,11 @@ pub struct EncodingConfig {
 pub struct ModelConfig {
     /// `resnet18`, `resnet50`, `swinv2_t`.
     pub arch: Arch,
-    /// torchvision / timm checkpoint (safetensors) to start from; none: random initialization.
+    /// Weights to start from (none: random initialization): a local torchvision / timm
+    /// checkpoint (safetensors, torch.save .pth, libtorch archive), `hf-hub:ORG/NAME[@REVISION]`,
+    /// a torchvision URL or `torchvision:ARCH.WEIGHTS` ([`crate::hub`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub weights: Option<PathBuf>,
+    pub weights: Option<String>,
     /// How fresh weights are drawn: `tch` (default) or `pytorch` (torchvision's / timm's rules).
     #[serde(default, skip_serializing_if = "InitRule::is_default")]
     pub init: InitRule,
@@ -208,6 +210,9 @@ impl TrainConfig {
         }
         if self.encoding.size < 32 {
             return Err(NnError::Config(format!("encoding size {} is below 32 (ResNet's downsampling)", self.encoding.size)));
+        }
+        if let Some(w) = &self.model.weights {
+            crate::hub::Source::parse(w)?;
         }
         Ok(())
     }

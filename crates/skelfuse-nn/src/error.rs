@@ -13,6 +13,9 @@ pub enum NnError {
     Shape { path: PathBuf, key: String, expected: Vec<i64>, got: Vec<i64> },
     #[error("invalid setting: {0}")]
     Config(String),
+    /// Named weights that could not be fetched (what failed, and what to do without network).
+    #[error("{0}")]
+    Download(String),
     /// `cuda` was asked for and libtorch sees no CUDA device.
     #[error("libtorch sees no CUDA device")]
     NoCuda,

@@ -1,7 +1,8 @@
 //! skelfuse-nn: models, weight import, training and inference on tch (libtorch).
 //!
 //! - [`resnet`]: ResNet-18/50 in torchvision's layout; [`swin`]: SwinV2-T in timm's.
-//! - [`weights`]: loading torchvision / timm safetensors state dicts.
+//! - [`weights`]: loading torchvision / timm state dicts (safetensors, [`pth`]: `torch.save`
+//!   files); [`hub`]: weights by name (Hugging Face Hub, torchvision URLs) into their caches.
 //! - [`model`]: building a model by architecture name and running it; [`init`]: its fresh
 //!   weights drawn by torchvision's and timm's rules.
 //! - [`schedule`]: PyTorch's one-cycle schedule; [`adam`]: PyTorch's Adam with saveable state.
@@ -21,10 +22,12 @@ pub mod compute;
 pub mod config;
 pub mod encoder;
 pub mod error;
+pub mod hub;
 pub mod init;
 pub mod loader;
 pub mod metrics;
 pub mod model;
+pub mod pth;
 pub mod resnet;
 pub mod run_dir;
 pub mod schedule;

@@ -142,7 +142,7 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
     tch::manual_seed(cfg.seed as i64);
     let mut model = Model::with_init(cfg.model.arch, enc.channels, classes as i64, enc.encode.fusion.image_names().len(), device, cfg.model.init)?;
     if let Some(w) = &cfg.model.weights {
-        model.load(w)?;
+        model.load(&crate::hub::resolve(w, cfg.model.arch)?)?;
     }
     model.set_compute(cfg.precision, cfg.memory_format)?;
     let mut adam = Adam::with_impl(cfg.optim.weight_decay, cfg.optim.adam);

@@ -1,4 +1,5 @@
-//! Importing torchvision / timm state dicts from safetensors.
+//! Importing torchvision / timm state dicts: safetensors, `torch.save` `.pth` files
+//! ([`crate::pth`]) and libtorch archives; by name through [`crate::hub`].
 //!
 //! Every key of the file must be used by the model and every model parameter must come from
 //! the file, except:
@@ -35,22 +36,19 @@ fn is_head(key: &str) -> bool {
     key.starts_with("fc.") || key.starts_with("head.fc.") || key.starts_with("head.")
 }
 
-/// Reads a state dict into name -> tensor: safetensors, or (any other extension) an archive
-/// that libtorch's readers take (tensors saved from C++ / tch, TorchScript). A Python
-/// `torch.save` pickle is not among them: the error says how to convert it to safetensors.
+/// Reads a state dict into name -> tensor: safetensors, a Python `torch.save` file (`.pth`,
+/// `.pt`, `.bin`: [`crate::pth`]), or an archive that libtorch's readers take (tensors saved
+/// from C++ / tch, TorchScript).
 pub fn read(path: &Path) -> Result<BTreeMap<String, Tensor>> {
     let list = if path.extension().is_some_and(|e| e == "safetensors") {
         Tensor::read_safetensors(path).map_err(|e| NnError::File { path: path.to_path_buf(), msg: format!("cannot read safetensors: {e}") })?
+    } else if crate::pth::is_torch_save(path) {
+        return crate::pth::read(path);
     } else {
         Tensor::loadz_multi(path).or_else(|_| Tensor::load_multi(path)).map_err(|e| {
             // libtorch's message carries a C++ backtrace; its first line says what failed.
             let first = e.to_string().lines().next().unwrap_or_default().to_string();
-            NnError::File {
-                path: path.to_path_buf(),
-                msg: format!(
-                    "libtorch cannot read this checkpoint ({first}); convert it to safetensors: python -c \"import torch, safetensors.torch as s; s.save_file(torch.load('IN', map_location='cpu'), 'OUT.safetensors')\""
-                ),
-            }
+            NnError::File { path: path.to_path_buf(), msg: format!("neither safetensors, a torch.save file nor an archive libtorch reads ({first})") }
         })?
     };
     Ok(list.into_iter().collect())

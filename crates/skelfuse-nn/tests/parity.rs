@@ -110,11 +110,36 @@ fn resnet18_matches_torchvision() {
 }
 
 #[test]
-fn a_torch_save_pickle_is_refused_with_the_conversion_command() {
+fn a_torch_save_pth_file_loads_too() {
+    check_with("resnet18_64", Arch::Resnet18, "pth");
+}
+
+#[test]
+fn torch_save_views_of_shared_storages_are_read_as_torch_wrote_them() {
+    let Some(dir) = references() else { return };
+    let got = skelfuse_nn::weights::read(&dir.join("views.pth")).unwrap();
+    let want = skelfuse_nn::weights::read(&dir.join("views.safetensors")).unwrap();
+    assert_eq!(got.keys().collect::<Vec<_>>(), want.keys().collect::<Vec<_>>());
+    for (k, w) in &want {
+        let g = &got[k];
+        assert_eq!((g.size(), g.kind()), (w.size(), w.kind()), "{k}");
+        assert!(g.equal(w), "{k}: {g} vs {w}");
+    }
+}
+
+#[test]
+fn broken_and_legacy_torch_save_files_are_refused_naming_the_file() {
     let Some(dir) = references() else { return };
     let mut model = Model::new(Arch::Resnet18, 3, 7, 1, Device::Cpu).unwrap();
-    let err = model.load(&dir.join("resnet18_64.weights.pth")).unwrap_err().to_string();
-    assert!(err.contains("resnet18_64.weights.pth") && err.contains("safetensors") && err.lines().count() == 1, "{err}");
+    let legacy = dir.join("resnet18_64.weights.legacy.pth");
+    let err = model.load(&legacy).unwrap_err().to_string();
+    assert!(err.contains("resnet18_64.weights.legacy.pth") && err.contains("before 1.6"), "{err}");
+    // Cut short: the zip's directory (at its end) is gone.
+    let bytes = std::fs::read(dir.join("resnet18_64.weights.pth")).unwrap();
+    let cut = dir.join("resnet18_64.cut.pth");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let err = model.load(&cut).unwrap_err().to_string();
+    assert!(err.contains("resnet18_64.cut.pth") && err.lines().count() == 1, "{err}");
 }
 
 #[test]

@@ -10,6 +10,13 @@
 //! (protocol 5), `_codecs.encode` (bytes under protocol 2) and `builtins.bytearray`. Any other
 //! callable is an error naming it. Memoized containers are shared, as in Python.
 //!
+//! It also reads the pickle inside a `torch.save` archive (`data.pkl`): storages arrive as
+//! persistent ids `('storage', torch.<Type>Storage, key, location, numel)` ([`Value::Storage`],
+//! whose bytes are the archive's `data/<key>` entry), tensors as
+//! `torch._utils._rebuild_tensor_v2(storage, offset, size, stride, ...)` ([`Value::Tensor`]),
+//! parameters as `torch._utils._rebuild_parameter(tensor, ...)`, state dicts as
+//! `collections.OrderedDict` (their `_metadata` state is dropped).
+//!
 //! The writer emits protocol 4 with arrays as `numpy.core.multiarray._reconstruct`, which
 //! NumPy 1.x and 2.x both load.
 
@@ -86,6 +93,43 @@ pub enum Value {
     Global(String, String),
     /// `_reconstruct(...)` awaiting its `BUILD` state.
     PendingArray,
+    /// A torch storage: the archive entry `data/<key>`, its element type as a NumPy dtype
+    /// string (`<f4`, `<f2`, `bf16`, `<i8`, `|b1`, ...) and its element count.
+    Storage {
+        key: String,
+        dtype: String,
+        numel: usize,
+    },
+    /// A torch tensor: a strided view (in elements) of a storage.
+    Tensor(TorchTensor),
+}
+
+/// A tensor of a `torch.save` pickle: `size` / `stride` elements from `offset` of the storage.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TorchTensor {
+    pub storage: String,
+    pub dtype: String,
+    pub storage_numel: usize,
+    pub offset: usize,
+    pub size: Vec<usize>,
+    pub stride: Vec<usize>,
+}
+
+/// The element type of `torch.<name>` storages, as a NumPy-style dtype string.
+fn storage_dtype(name: &str) -> Option<&'static str> {
+    Some(match name {
+        "FloatStorage" => "<f4",
+        "DoubleStorage" => "<f8",
+        "HalfStorage" => "<f2",
+        "BFloat16Storage" => "bf16",
+        "LongStorage" => "<i8",
+        "IntStorage" => "<i4",
+        "ShortStorage" => "<i2",
+        "CharStorage" => "|i1",
+        "ByteStorage" => "|u1",
+        "BoolStorage" => "|b1",
+        _ => return None,
+    })
 }
 
 impl Value {
@@ -147,6 +191,8 @@ impl Value {
             Value::Dtype(_) => "dtype",
             Value::Global(..) => "global",
             Value::PendingArray => "ndarray (unbuilt)",
+            Value::Storage { .. } => "torch storage",
+            Value::Tensor(_) => "torch tensor",
         }
     }
 }
@@ -416,8 +462,32 @@ fn load_ops(bytes: &[u8]) -> Result<Value, String> {
                 let obj = pop!();
                 stack.push(build(obj, state, at)?);
             }
+            b'Q' => {
+                let pid = pop!();
+                stack.push(persistent(pid, at)?);
+            }
             other => return Err(format!("byte {at}: pickle opcode 0x{other:02x} is not supported")),
         }
+    }
+}
+
+/// A persistent id: only torch's storages are known.
+fn persistent(pid: Value, at: usize) -> Result<Value, String> {
+    let Value::Tuple(t) = &pid else {
+        return Err(format!("byte {at}: persistent id is a {}", pid.kind()));
+    };
+    match t.as_slice() {
+        [Value::Str(tag), Value::Global(module, name), key, _location, numel] if tag == "storage" && module == "torch" => {
+            let dtype = storage_dtype(name).ok_or_else(|| format!("byte {at}: torch.{name} is not a supported storage type"))?;
+            let key = match key {
+                Value::Str(k) => k.clone(),
+                Value::Int(i) => i.to_string(),
+                other => return Err(format!("byte {at}: storage key is a {}", other.kind())),
+            };
+            let numel = numel.as_int().and_then(|n| usize::try_from(n).ok()).ok_or_else(|| format!("byte {at}: bad storage size"))?;
+            Ok(Value::Storage { key, dtype: dtype.to_string(), numel })
+        }
+        _ => Err(format!("byte {at}: persistent id {pid:?} is not a torch storage")),
     }
 }
 
@@ -450,7 +520,29 @@ fn call(f: Value, args: Vec<Value>, at: usize) -> Result<Value, String> {
             }
             _ => Err(bad("expected (buffer, dtype, shape, order)")),
         },
-        _ => Err(format!("byte {at}: {module}.{name} is not supported in annotation files")),
+        ("collections", "OrderedDict") if args.is_empty() => Ok(Value::dict(Vec::new())),
+        ("torch._utils", "_rebuild_tensor_v2") => match args.as_slice() {
+            [Value::Storage { key, dtype, numel }, offset, Value::Tuple(size), Value::Tuple(stride), ..] => {
+                let offset = offset.as_int().and_then(|o| usize::try_from(o).ok()).ok_or_else(|| bad("bad storage offset"))?;
+                let size = shape_of(size).ok_or_else(|| bad("bad size"))?;
+                let stride = shape_of(stride).ok_or_else(|| bad("bad stride"))?;
+                if size.len() != stride.len() {
+                    return Err(bad("size and stride differ in length"));
+                }
+                // The last element read must lie inside the storage.
+                let last = offset + size.iter().zip(&stride).map(|(n, s)| n.saturating_sub(1) * s).sum::<usize>();
+                if size.iter().all(|&n| n > 0) && last >= *numel {
+                    return Err(bad(&format!("a view up to element {last} of a storage of {numel}")));
+                }
+                Ok(Value::Tensor(TorchTensor { storage: key.clone(), dtype: dtype.clone(), storage_numel: *numel, offset, size, stride }))
+            }
+            _ => Err(bad("expected (storage, offset, size, stride, ...)")),
+        },
+        ("torch._utils", "_rebuild_parameter" | "_rebuild_parameter_with_state") => match args.into_iter().next() {
+            Some(t @ Value::Tensor(_)) => Ok(t),
+            _ => Err(bad("expected a tensor")),
+        },
+        _ => Err(format!("byte {at}: {module}.{name} is not supported")),
     }
 }
 
@@ -482,6 +574,8 @@ fn build(obj: Value, state: Value, at: usize) -> Result<Value, String> {
                 _ => Ok(Value::Dtype(d)),
             }
         }
+        // An OrderedDict's attributes (a state dict's `_metadata`): not kept.
+        (d @ Value::Dict(_), Value::Dict(_)) => Ok(d),
         (obj, _) => Err(format!("byte {at}: cannot BUILD a {}", obj.kind())),
     }
 }
@@ -500,7 +594,8 @@ fn normalize_dtype(s: &str) -> String {
     }
 }
 
-/// Serializes a value as a protocol 4 pickle.
+/// Serializes a value as a protocol 4 pickle. Torch storages and tensors are read-only values
+/// (they live in an archive beside the pickle) and are written as `None`.
 pub fn dump(v: &Value) -> Vec<u8> {
     let mut out = vec![0x80, 4];
     write(v, &mut out);
@@ -595,7 +690,7 @@ fn write(v: &Value, out: &mut Vec<u8>) {
             out.extend(n.as_bytes());
             out.push(b'\n');
         }
-        Value::PendingArray => out.push(b'N'),
+        Value::PendingArray | Value::Storage { .. } | Value::Tensor(_) => out.push(b'N'),
     }
 }
 

@@ -13,9 +13,11 @@ pub struct ForwardArgs {
     /// Architecture.
     #[arg(long, value_parser = arch())]
     pub arch: Arch,
-    /// torchvision / timm state dict as safetensors (the head size is taken from it).
-    #[arg(long)]
-    pub weights: PathBuf,
+    /// torchvision / timm state dict (the head size is taken from it): a local file
+    /// (safetensors, torch.save .pth, libtorch archive), hf-hub:ORG/NAME[@REVISION], a
+    /// torchvision URL or torchvision:ARCH.WEIGHTS (downloaded into their caches).
+    #[arg(long, value_name = "FILE|NAME")]
+    pub weights: String,
     /// safetensors file with a tensor `input` [batch, C, H, W] (C = 2 or 3).
     #[arg(long)]
     pub input: PathBuf,
@@ -44,9 +46,10 @@ pub fn run(a: ForwardArgs) -> Result<()> {
         }
         inputs.push(t.to_kind(tch::Kind::Float));
     }
-    let classes = classes_in(&a.weights, arch)?;
+    let weights = skelfuse_nn::hub::resolve(&a.weights, arch)?;
+    let classes = classes_in(&weights, arch)?;
     let mut model = Model::new(arch, inputs[0].size()[1], classes, n_images, tch::Device::Cpu)?;
-    let report = model.load(&a.weights)?;
+    let report = model.load(&weights)?;
     let logits = tch::no_grad(|| model.forward_t(&inputs, false))?;
     tch::Tensor::write_safetensors(&[("logits", &logits)], &a.output).with_context(|| format!("writing {}", a.output.display()))?;
     println!(

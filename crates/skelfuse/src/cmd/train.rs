@@ -53,8 +53,14 @@ pub struct TrainArgs {
     /// rules, the default) or tch (tch's layer defaults).
     #[arg(long, value_parser = named::<InitRule>(InitRule::NAMES))]
     pub init: Option<InitRule>,
+    /// Weights to start from (overrides model.weights): a local checkpoint (safetensors,
+    /// torch.save .pth), hf-hub:ORG/NAME[@REVISION] (for example
+    /// hf-hub:timm/resnet50.tv_in1k), a torchvision URL or torchvision:ARCH.WEIGHTS; names are
+    /// downloaded into the Hugging Face / torchvision caches on first use.
+    #[arg(long, value_name = "FILE|NAME")]
+    pub weights: Option<String>,
     /// Continue the run in this directory from its last finished epoch.
-    #[arg(long, conflicts_with_all = ["config", "out", "data", "epochs", "max_lr", "max_steps", "seed", "precision", "memory_format", "init"])]
+    #[arg(long, conflicts_with_all = ["config", "out", "data", "epochs", "max_lr", "max_steps", "seed", "precision", "memory_format", "init", "weights"])]
     pub resume: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
@@ -150,6 +156,9 @@ pub fn run(a: TrainArgs) -> Result<ExitCode> {
             }
             if let Some(i) = a.init {
                 cfg.model.init = i;
+            }
+            if let Some(w) = &a.weights {
+                cfg.model.weights = Some(w.clone());
             }
             if let Some(p) = a.precision {
                 cfg.precision = p;

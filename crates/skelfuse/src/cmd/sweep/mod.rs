@@ -54,6 +54,22 @@ fn run_command(exe: &Path, r: &SweepRun, cfg_dir: &Path, run_dir: &Path) -> Resu
     Ok(Some(cmd))
 }
 
+/// Fetches each named starting weights (`hf-hub:`, URLs) once, before any run starts: parallel
+/// runs and Slurm tasks then read the cache (on a cluster, one the nodes share: HF_HOME,
+/// TORCH_HOME).
+fn fetch_weights(runs: &[skelfuse_nn::sweep::SweepRun]) -> Result<()> {
+    let mut seen = std::collections::BTreeSet::new();
+    for r in runs {
+        let (weights, arch) = (&r.config.model.weights, r.config.model.arch);
+        if let Some(w) = weights {
+            if seen.insert((w.clone(), arch.name())) {
+                skelfuse_nn::hub::resolve(w, arch).with_context(|| format!("run {}: weights {w}", r.id))?;
+            }
+        }
+    }
+    Ok(())
+}
+
 pub fn run(a: SweepArgs) -> Result<()> {
     if a.jobs == 0 {
         bail!("--jobs must be at least 1");
@@ -65,6 +81,9 @@ pub fn run(a: SweepArgs) -> Result<()> {
     std::fs::create_dir_all(&cfg_dir).with_context(|| format!("creating {}", cfg_dir.display()))?;
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     let exe = std::env::current_exe()?;
+    if a.only.is_none() {
+        fetch_weights(&runs)?;
+    }
     if let Some(file) = &a.emit_slurm {
         let script = slurm_script(&a, &sweep.name, runs.len(), &exe, &out)?;
         super::write_atomic(file, script.as_bytes())?;
