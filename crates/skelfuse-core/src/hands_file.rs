@@ -2,12 +2,32 @@
 //! (`skelfuse hands`) and read by the importers' hand attachment. One definition for both.
 //!
 //! ```text
-//! {"frame": NAME, "width": W, "height": H, "world_frame": "hand"|"body",
+//! {"frame": NAME, "number": N, "width": W, "height": H, "world_frame": "hand"|"body",
 //!  "hands": [{"side": "left"|"right", "score": P, "landmarks": [[x, y, z] x 21],
 //!             "world": [[x, y, z] x 21], "filled": BOOL}]}
 //! ```
 
 use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The frame numbers in the names of frame files (listed in name order): the last run of
+/// digits in each file stem (`frame_000300.png` 300, `cam2_0300.jpg` 300,
+/// `video_000000000300_rendered.png` 300), where every name has one and they increase; else
+/// `None` (the files are numbered by position).
+pub fn numbers_in_names<P: AsRef<Path>>(files: &[P]) -> Option<Vec<u64>> {
+    let mut out: Vec<u64> = Vec::with_capacity(files.len());
+    for f in files {
+        let stem = f.as_ref().file_stem()?.to_string_lossy().into_owned();
+        let end = stem.rfind(|c: char| c.is_ascii_digit())? + 1;
+        let start = stem[..end].rfind(|c: char| !c.is_ascii_digit()).map_or(0, |i| i + 1);
+        let n: u64 = stem[start..end].parse().ok()?;
+        if out.last().is_some_and(|&last| n <= last) {
+            return None;
+        }
+        out.push(n);
+    }
+    Some(out)
+}
 
 /// Which of the person's hands (anatomical side).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
@@ -50,6 +70,11 @@ pub struct Hand {
 pub struct FrameHands {
     /// The frame's file name (or `frame_000123.png` for video frames).
     pub frame: String,
+    /// The frame's number as its recording's tools number it: a video's frame index from 0,
+    /// the number in a frame file's name ([`numbers_in_names`]), else the file's position.
+    /// Importers attach hands by it (by line position in files without it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub number: Option<u64>,
     /// Frame size in pixels (0 where unknown).
     #[serde(default)]
     pub width: u32,
@@ -58,4 +83,20 @@ pub struct FrameHands {
     #[serde(default)]
     pub world_frame: WorldFrame,
     pub hands: Vec<Hand>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_numbers_come_from_the_last_digits_of_the_names() {
+        assert_eq!(numbers_in_names(&["a/frame_000300.png", "a/frame_000302.png"]), Some(vec![300, 302]));
+        assert_eq!(numbers_in_names(&["cam2_0007.jpg", "cam2_0010.jpg"]), Some(vec![7, 10]));
+        assert_eq!(numbers_in_names(&["video_000000000300_rendered.png"]), Some(vec![300]));
+        // A name without a number, or numbers that do not increase in name order: positions.
+        assert_eq!(numbers_in_names(&["frame_1.png", "last.png"]), None);
+        assert_eq!(numbers_in_names(&["b_9.png", "c_2.png"]), None);
+        assert_eq!(numbers_in_names(&["x_5.png", "y_5.png"]), None);
+    }
 }

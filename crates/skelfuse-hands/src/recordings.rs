@@ -58,6 +58,16 @@ impl Source {
         }
     }
 
+    /// The numbers of frame files as the recording's tools number them (the numbers in their
+    /// names, [`skelfuse_core::hands_file::numbers_in_names`]); `None` where the names carry none
+    /// and for a video, whose frames are numbered by position from 0.
+    pub fn file_numbers(&self) -> Option<Vec<u64>> {
+        match self {
+            Source::Files(f) => skelfuse_core::hands_file::numbers_in_names(f),
+            Source::Video(_) => None,
+        }
+    }
+
     /// Frame `t`'s name in the output: its file name; in a video `frame_NNNNNN.png`, its
     /// 1-based number as ffmpeg numbers the images it extracts.
     pub fn frame_name(&self, t: usize) -> String {

@@ -142,7 +142,7 @@ mod tests {
 
     #[test]
     fn missing_frames_take_the_most_recent_earlier_hand() {
-        let f = |name: &str, hands: Vec<Hand>| FrameHands { frame: name.into(), width: 0, height: 0, world_frame: WorldFrame::Hand, hands };
+        let f = |name: &str, hands: Vec<Hand>| FrameHands { frame: name.into(), number: None, width: 0, height: 0, world_frame: WorldFrame::Hand, hands };
         let mut frames = vec![
             f("0", vec![]),
             f("1", vec![hand(HandSide::Left, [1.0, 0.0], 0.9)]),

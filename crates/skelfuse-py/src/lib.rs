@@ -234,10 +234,21 @@ struct NativeHands {
     est: Estimator,
 }
 
+/// Numbers the frames of a recording as `skelfuse hands` does: frame files by the numbers in
+/// their names where every one has one and they increase, else (and for arrays and a video's
+/// frames, `by_name` false) by position from 0.
+fn number_frames(frames: &mut [FrameHands], by_name: bool) {
+    let names: Vec<&str> = frames.iter().map(|f| f.frame.as_str()).collect();
+    let numbers = if by_name && names.iter().all(|n| !n.is_empty()) { skelfuse_core::hands_file::numbers_in_names(&names) } else { None };
+    for (t, f) in frames.iter_mut().enumerate() {
+        f.number = Some(numbers.as_ref().map_or(t as u64, |n| n[t]));
+    }
+}
+
 /// A frame's line: the hands, in the body's frame where 3D wrists are given.
 fn frame_record(img: &image::RgbImage, name: String, hands: Vec<Hand>, wrists: Option<&BodyWrists>) -> Result<FrameHands, HandsError> {
     let (world_frame, hands) = place_in_body(hands, wrists).map_err(|msg| HandsError::Input { path: PathBuf::from(&name), msg })?;
-    Ok(FrameHands { frame: name, width: img.width(), height: img.height(), world_frame, hands })
+    Ok(FrameHands { frame: name, number: None, width: img.width(), height: img.height(), world_frame, hands })
 }
 
 #[pymethods]
@@ -282,7 +293,12 @@ impl NativeHands {
             .detach(|| -> Result<FrameHands, HandsError> {
                 let (img, name) = frame.decode()?;
                 let hands = est.hands(&img, None, wrists.as_ref(), None)?;
-                frame_record(&img, name, hands, wrists.as_ref())
+                let mut rec = frame_record(&img, name, hands, wrists.as_ref())?;
+                // A file is numbered as in a folder of its own (arrays are not numbered).
+                if !rec.frame.is_empty() {
+                    number_frames(std::slice::from_mut(&mut rec), true);
+                }
+                Ok(rec)
             })
             .map_err(hands_err)?;
         serde_json::to_string(&rec).map_err(|e| PyValueError::new_err(e.to_string()))
@@ -301,7 +317,8 @@ impl NativeHands {
             }
         }
         let est = &self.est;
-        let out = py.detach(|| tracked(est, frames.into_iter().map(Frame::decode), wrists.as_deref(), fill)).map_err(hands_err)?;
+        let mut out = py.detach(|| tracked(est, frames.into_iter().map(Frame::decode), wrists.as_deref(), fill)).map_err(hands_err)?;
+        number_frames(&mut out, true);
         lines(&out)
     }
 
@@ -321,7 +338,8 @@ impl NativeHands {
                     },
                     Err(msg) => Err(at(t, msg)),
                 });
-                let out = tracked(est, frames, wrists.as_deref(), fill)?;
+                let mut out = tracked(est, frames, wrists.as_deref(), fill)?;
+                number_frames(&mut out, false);
                 match &wrists {
                     Some(w) if w.len() != out.len() => {
                         Err(HandsError::Input { path: path.clone(), msg: format!("{} frames but {} body wrists", out.len(), w.len()) })

@@ -230,6 +230,110 @@ fn hand_models() -> Option<PathBuf> {
 }
 
 #[test]
+fn hands_follow_the_frame_numbers_in_file_names_from_a_dataset_body_to_the_import() {
+    let Some(models) = hand_models() else { return };
+    let d = common::scratch("hands-numbers");
+    // Frames 300-307 of a recording, named with their numbers as the tool that wrote them
+    // numbers them; the photo's hand in each.
+    let frames = d.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    let photo = image::open(models.join("photos/zidane.png")).unwrap().to_rgb8();
+    let hand = image::imageops::crop_imm(&photo, 900, 300, 300, 300).to_image();
+    let frame = |k: i64| {
+        let mut f = image::RgbImage::from_pixel(640, 480, image::Rgb([90, 90, 90]));
+        image::imageops::replace(&mut f, &hand, 200 + k, 100);
+        f
+    };
+    for n in 300..308 {
+        frame(n - 300).save(frames.join(format!("rec_{n:06}.png"))).unwrap();
+    }
+    let lines = |p: &Path| -> Vec<Value> { std::fs::read_to_string(p).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect() };
+    let probe = d.join("probe.jsonl");
+    ok(&["hands", "--frames", frames.to_str().unwrap(), "--out", probe.to_str().unwrap(), "--quiet"]);
+    let probed = lines(&probe);
+    let numbers: Vec<u64> = probed.iter().map(|l| l["number"].as_u64().unwrap()).collect();
+    assert_eq!(numbers, (300..308).collect::<Vec<u64>>());
+    let wrist = &probed[0]["hands"][0]["landmarks"][0];
+    let (wx, wy) = (wrist[0].as_f64().unwrap(), wrist[1].as_f64().unwrap());
+    // OpenPose BODY_25 files in the same numbers: the left wrist (joint 7) 20 px from the hand's
+    // wrist, the right one (4) far from it; clips in those numbers.
+    let op = d.join("op/rec");
+    std::fs::create_dir_all(&op).unwrap();
+    for n in 300..308 {
+        let k = (n - 300) as f64;
+        let mut joints = [320.0, 240.0, 0.9].repeat(25);
+        joints[7 * 3..7 * 3 + 2].copy_from_slice(&[wx + k, wy + 20.0]);
+        joints[4 * 3..4 * 3 + 2].copy_from_slice(&[600.0, 50.0]);
+        let file = json!({"version": 1.3, "people": [{"pose_keypoints_2d": joints}]});
+        std::fs::write(op.join(format!("rec_{n:012}_keypoints.json")), file.to_string()).unwrap();
+    }
+    std::fs::write(d.join("clips.csv"), "rec,300,301,rest,p0\nrec,302,305,reach,p1\n").unwrap();
+    let import = |out: &Path, hands: Option<&Path>| {
+        let mut args = vec!["import", "--format", "openpose", "--input", op.parent().unwrap().to_str().unwrap(), "--image-size", "640x480"];
+        let list = d.join("clips.csv");
+        args.extend(["--clip-list", list.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        if let Some(h) = hands {
+            args.extend(["--hands", h.to_str().unwrap()]);
+        }
+        let _ = std::fs::remove_dir_all(out);
+        ok(&args);
+    };
+    let body = d.join("body");
+    import(&body, None);
+    // The clip's wrists reach the files numbered 302-305, wherever they sit in the folder; the
+    // other frames are not searched.
+    let hands_dir = d.join("hands");
+    std::fs::create_dir_all(&hands_dir).unwrap();
+    let out = hands_dir.join("rec.jsonl");
+    let spec = format!("{}#rec_302-305", body.display());
+    ok(&[
+        "hands",
+        "--frames",
+        frames.to_str().unwrap(),
+        "--body",
+        &spec,
+        "--out",
+        out.to_str().unwrap(),
+        "--max-dist",
+        "60",
+        "--crop",
+        "400",
+        "--no-fill",
+        "--quiet",
+    ]);
+    let got = lines(&out);
+    assert_eq!(got.len(), 8);
+    for l in &got {
+        let n = l["number"].as_u64().unwrap();
+        let hands = l["hands"].as_array().unwrap();
+        if (302..=305).contains(&n) {
+            assert!(hands.len() == 1 && hands[0]["side"] == "left", "frame {n}: {l}");
+        } else {
+            assert!(hands.is_empty(), "frame {n} is outside the clip: {l}");
+        }
+    }
+    // import --hands attaches line `number` 302 to the clip's first frame (line 302 of a
+    // position-numbered reading does not exist).
+    let data = d.join("data");
+    import(&data, Some(&hands_dir));
+    let ds = skelfuse_data::Dataset::open(&data).unwrap();
+    let clip = ds.clip_data(ds.find_clip("rec_302-305").unwrap()).unwrap();
+    let left = &clip.views[&skelfuse_data::dataset::ViewKey::new(skelfuse_core::Part::LeftHand, 2)];
+    for t in 0..4 {
+        let want = &got[2 + t]["hands"][0]["landmarks"][5];
+        assert_eq!(left.joint(t, 5), &[want[0].as_f64().unwrap() as f32, want[1].as_f64().unwrap() as f32], "clip frame {t}");
+    }
+    // A folder none of whose numbers is in the clip: refused, naming the numbers.
+    let early = d.join("early");
+    std::fs::create_dir_all(&early).unwrap();
+    for n in 0..3 {
+        frame(n).save(early.join(format!("rec_{n:06}.png"))).unwrap();
+    }
+    let err = fails(&["hands", "--frames", early.to_str().unwrap(), "--body", &spec, "--out", d.join("never.jsonl").to_str().unwrap(), "--quiet"]);
+    assert!(err.contains("0-2") && err.contains("302-305") && !d.join("never.jsonl").exists(), "{err}");
+}
+
+#[test]
 fn hands_around_body_wrists_are_kept_filled_and_attach_to_clips() {
     let Some(models) = hand_models() else { return };
     let d = common::scratch("hands");
@@ -545,10 +649,24 @@ fn a_video_is_estimated_as_the_frames_ffmpeg_extracts_from_it() {
         let msg = ok(&["hands", "--frames", v, "--out", streamed.to_str().unwrap(), mode, "--quiet"]);
         assert!(msg.contains("8 frames"), "{msg}");
         ok(&["hands", "--frames", cut.to_str().unwrap(), "--out", from_files.to_str().unwrap(), mode, "--quiet"]);
-        let text = std::fs::read_to_string(&streamed).unwrap();
-        assert_eq!(text, std::fs::read_to_string(&from_files).unwrap(), "{mode}: the video streamed and its frames as files");
+        // The same lines but for the numbers: a video's frames count from 0 (as OpenPose numbers
+        // a video's), ffmpeg's files from the 1 in their names.
+        let numbered = |p: &Path| -> (String, Vec<u64>) {
+            let mut numbers = Vec::new();
+            let mut text = String::new();
+            for l in std::fs::read_to_string(p).unwrap().lines() {
+                let mut v: Value = serde_json::from_str(l).unwrap();
+                numbers.push(v.as_object_mut().unwrap().remove("number").unwrap().as_u64().unwrap());
+                text += &v.to_string();
+                text.push('\n');
+            }
+            (text, numbers)
+        };
+        let ((text, from_video), (files_text, from_names)) = (numbered(&streamed), numbered(&from_files));
+        assert_eq!(text, files_text, "{mode}: the video streamed and its frames as files");
+        assert_eq!((from_video, from_names), ((0..8).collect(), (1..9).collect()));
         assert!(text.lines().all(|l| l.contains("\"side\"")), "{mode}: a hand in every frame");
-        assert!(text.lines().next().unwrap().starts_with("{\"frame\":\"frame_000001.png\""), "{text}");
+        assert!(std::fs::read_to_string(&streamed).unwrap().starts_with("{\"frame\":\"frame_000001.png\",\"number\":0,"), "{text}");
     }
     // A body file one line short: the frame without a skeleton is named, and nothing written.
     let body = d.join("body.jsonl");

@@ -18,7 +18,9 @@
 //! Also read: what `skelfuse hands` writes, JSON lines with one object per frame
 //! (`{"frame": NAME, "width": W, "height": H, "world_frame": "hand"|"body", "hands": [{"side":
 //! "left"|"right", "score", "landmarks": [[x, y, z] x 21], "world": [[x, y, z] x 21], "filled"}]}`),
-//! one file per recording named `<recording>.jsonl` (or a folder of them); line k is frame k.
+//! one file per recording named `<recording>.jsonl` (or a folder of them); a line is the frame
+//! its `number` says (the recording's frame number: a video's from 0, the number in a frame
+//! file's name), or, in files without numbers, the frame of its position (line k, frame k).
 //! World landmarks in the body's frame (`world_frame` "body") become a camera-frame view in
 //! metres instead of a hand-centred one. Attaching adds
 //! `left_hand_2d`, `right_hand_2d` and, where any hand has `world` landmarks,
@@ -133,7 +135,7 @@ fn check_frame(path: &Path, at: &str, f: &FrameHands, layout: LayoutId) -> Resul
 }
 
 /// Reads a `skelfuse hands` JSON-lines file line by line (never whole): `each(frame, place,
-/// line)` for every non-empty line, `frame` its position among them.
+/// line)` for every non-empty line, `frame` its `number`, else its position among them.
 fn read_lines(path: &Path, mut each: impl FnMut(usize, &str, LineFrame) -> Result<()>) -> Result<()> {
     use std::io::BufRead;
     let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
@@ -145,7 +147,8 @@ fn read_lines(path: &Path, mut each: impl FnMut(usize, &str, LineFrame) -> Resul
             continue;
         }
         let f: LineFrame = serde_json::from_str(&line).map_err(|e| parse_error(path, &at, e))?;
-        each(frame, &at, f)?;
+        let number = f.number.map_or(Ok(frame), |n| usize::try_from(n).map_err(|_| parse_error(path, &at, format!("frame number {n} is too large"))))?;
+        each(number, &at, f)?;
         frame += 1;
     }
     Ok(())
@@ -157,7 +160,9 @@ fn load_lines(path: &Path, layout: LayoutId) -> Result<BTreeMap<usize, FrameHand
     read_lines(path, |t, at, f| {
         let fh = line_hands(path, at, t, f)?;
         check_frame(path, at, &fh, layout)?;
-        frames.insert(t, fh);
+        if frames.insert(t, fh).is_some() {
+            return Err(parse_error(path, at, format!("frame {t} listed twice")));
+        }
         Ok(())
     })?;
     Ok(frames)
@@ -175,7 +180,8 @@ fn from_lines(files: &[(String, std::path::PathBuf, Vec<u8>)]) -> Result<(HandFi
             let at = format!("line {}", k + 1);
             let f: LineFrame = serde_json::from_str(line).map_err(|e| parse_error(path, &at, e))?;
             info.add(path, &at, &f)?;
-            frames.push(line_hands(path, &at, frames.len(), f)?);
+            let number = f.number.map_or(frames.len(), |n| n as usize);
+            frames.push(line_hands(path, &at, number, f)?);
         }
         recordings.insert(rec.clone(), frames);
     }
@@ -338,16 +344,18 @@ impl HandAttacher {
     }
 
     /// `clip` with its hand views added; `None` (the reason pushed to `errors`) where its
-    /// recording is not in the hand file. A clip that already has hands, or no recording
-    /// frames, is an error.
+    /// recording is not in the hand file. Hand views the format gave without any joint (OpenPose
+    /// run without `--hand`: empty hand arrays) are replaced; a clip that already has hand
+    /// joints, or no recording frames, is an error.
     pub fn attach(&mut self, mut clip: RawClip, errors: &mut Vec<Skipped>) -> Result<Option<RawClip>> {
         let path = self.path.clone();
         let path = path.as_path();
         let layout = self.layout;
         let j_n = layout.num_joints();
-        if clip.views.keys().any(|k| k.part != Part::Body) {
-            return Err(parse_error(path, format!("clip {}", clip.id), "the import already has hand views"));
+        if clip.views.iter().any(|(k, v)| k.part != Part::Body && v.conf().iter().any(|&c| c > 0.0)) {
+            return Err(parse_error(path, format!("clip {}", clip.id), "the import already has hand joints"));
         }
+        clip.views.retain(|k, _| k.part == Part::Body);
         let Some(origin) = clip.origin.clone() else {
             return Err(parse_error(path, format!("clip {}", clip.id), "this format gives no recording frames to attach hands by"));
         };

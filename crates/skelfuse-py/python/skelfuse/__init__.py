@@ -296,6 +296,9 @@ class FrameHands:
     world_frame: str
     hands: List[Hand] = field(default_factory=list)
     raw: Dict[str, Any] = field(default_factory=dict, repr=False)
+    #: The frame's number in its recording: a video's frame index from 0, a frame file's number
+    #: in its name (else its position); None for an image array on its own.
+    number: Optional[int] = None
 
     def hand(self, side: str) -> Optional[Hand]:
         """The hand of ``side`` ("left" or "right"), if found."""
@@ -314,7 +317,7 @@ def _frame(line: str) -> FrameHands:
         )
         for h in d["hands"]
     ]
-    return FrameHands(frame=d["frame"], width=d["width"], height=d["height"], world_frame=d.get("world_frame", "hand"), hands=hands, raw=d)
+    return FrameHands(frame=d["frame"], width=d["width"], height=d["height"], world_frame=d.get("world_frame", "hand"), hands=hands, raw=d, number=d.get("number"))
 
 
 Wrists = Mapping[str, Sequence[float]]

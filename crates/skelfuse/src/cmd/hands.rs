@@ -63,10 +63,12 @@ pub struct HandsArgs {
     /// Body skeletons, one JSON object per line and frame:
     /// {"left": [x, y], "right": [x, y], "left_3d": [x, y, z], "right_3d": [x, y, z], "unit": "mm"}
     /// (wrists in pixels of the frame; optional 3D wrists, unit "m" or "mm", to move the world
-    /// landmarks into the body's frame; null for a missing joint). Or DATASET_DIR#CLIP_ID: the
-    /// wrists of a dataset clip's body_2d (and body_3d) view. With --videos: a folder of
-    /// <name>.jsonl body files, or a dataset directory (the wrists of its clips, by recording
-    /// and frame; frames no clip covers are not searched). Without it, every whole frame is
+    /// landmarks into the body's frame; null for a missing joint), line k for frame k. Or
+    /// DATASET_DIR#CLIP_ID: the wrists of a dataset clip's body_2d (and body_3d) view, by the
+    /// recording's frame numbers (a video's from 0, frame files' those in their names; frame
+    /// files without numbers are the clip's own frames). With --videos: a folder of <name>.jsonl
+    /// body files, or a dataset directory (the wrists of its clips, by recording and frame
+    /// number). Frames no clip covers are not searched. Without it, every whole frame is
     /// searched and the model's handedness gives the side.
     #[arg(long)]
     pub body: Option<String>,
@@ -180,12 +182,23 @@ fn read_body_lines(path: &Path) -> Result<Vec<BodyWrists>> {
 }
 
 /// The wrists of a dataset clip `DATASET_DIR#CLIP_ID`: body_2d in pixels, body_3d (if
-/// stored) in metres.
-fn body_from_clip(spec: &str) -> Result<Vec<BodyWrists>> {
+/// stored) in metres. A video, and frame files with numbers in their names, are the
+/// recording: frame number n has the clip's frame n - start_frame (frames outside the clip are
+/// not searched). Frame files without numbers are the clip's own frames, one per clip frame.
+fn body_from_clip(spec: &str, source: &Source) -> Result<Body> {
     let (dir, clip) = spec.split_once('#').context("--body DATASET_DIR#CLIP_ID")?;
     let ds = skelfuse_data::Dataset::open(Path::new(dir))?;
     let i = ds.find_clip(clip)?;
-    wrists_of_clip(&ds, i, spec)
+    let wrists = wrists_of_clip(&ds, i, spec)?;
+    let numbers = source.file_numbers();
+    if source.known_len().is_some() && numbers.is_none() {
+        return Ok(Body::positional(wrists, spec));
+    }
+    let start = ds.manifest.clips[i].start_frame.unwrap_or(0);
+    let span = (start, start + wrists.len().saturating_sub(1));
+    let mut at = vec![BodyWrists::default(); start];
+    at.extend(wrists);
+    Ok(Body::numbered(at, spec, numbers, Some(span)))
 }
 
 /// The wrists of clip `i` of `ds` in every frame (`spec` names it in errors).
@@ -218,32 +231,61 @@ struct Body {
     wrists: Vec<BodyWrists>,
     /// Where they come from (errors name it).
     from: String,
-    /// Frames past the end have no wrists (a dataset's clips cover some frames of a recording);
-    /// else there is one per frame.
-    open_ended: bool,
+    index: Index,
     none: BodyWrists,
 }
 
+/// How a recording's frames find their wrists.
+enum Index {
+    /// Frame t (in file or video order) has `wrists[t]`, one per frame (body lines).
+    Position,
+    /// `wrists` is indexed by the recording's frame numbers (a dataset's clips): frame t's
+    /// number is `numbers[t]` (frame files named with numbers) or t (a video; files without
+    /// numbers). Frames without wrists are not searched; `span`: the one clip's frames, at
+    /// least one of which the recording must have.
+    Number { numbers: Option<Vec<u64>>, span: Option<(usize, usize)> },
+}
+
 impl Body {
-    fn new(wrists: Vec<BodyWrists>, from: impl Into<String>, open_ended: bool) -> Self {
-        Self { wrists, from: from.into(), open_ended, none: BodyWrists::default() }
+    fn positional(wrists: Vec<BodyWrists>, from: impl Into<String>) -> Self {
+        Self { wrists, from: from.into(), index: Index::Position, none: BodyWrists::default() }
+    }
+
+    fn numbered(wrists: Vec<BodyWrists>, from: impl Into<String>, numbers: Option<Vec<u64>>, span: Option<(usize, usize)>) -> Self {
+        Self { wrists, from: from.into(), index: Index::Number { numbers, span }, none: BodyWrists::default() }
+    }
+
+    /// Frame `t`'s number in the recording.
+    fn number(&self, t: usize) -> usize {
+        match &self.index {
+            Index::Number { numbers: Some(n), .. } => n.get(t).map_or(t, |&n| n as usize),
+            _ => t,
+        }
     }
 
     /// Frame `t`'s wrists.
     fn at(&self, t: usize) -> std::result::Result<&BodyWrists, String> {
-        match self.wrists.get(t) {
-            Some(w) => Ok(w),
-            None if self.open_ended => Ok(&self.none),
-            None => Err(format!("no body skeleton for it ({} has {})", self.from, self.wrists.len())),
+        match &self.index {
+            Index::Position => self.wrists.get(t).ok_or_else(|| format!("no body skeleton for it ({} has {})", self.from, self.wrists.len())),
+            Index::Number { .. } => Ok(self.wrists.get(self.number(t)).unwrap_or(&self.none)),
         }
     }
 
-    /// That a recording of `n` frames has a body skeleton for each, and no more.
+    /// That a recording of `n` frames has a body skeleton for each, and no more (body lines),
+    /// or at least one frame of the clip (one dataset clip).
     fn check(&self, recording: &str, n: usize) -> Result<()> {
-        if !self.open_ended && self.wrists.len() != n {
-            bail!("{recording}: {n} frames but {} body skeletons in {}", self.wrists.len(), self.from);
+        match &self.index {
+            Index::Position if self.wrists.len() != n => bail!("{recording}: {n} frames but {} body skeletons in {}", self.wrists.len(), self.from),
+            Index::Number { span: Some((first, last)), numbers } => {
+                if !(0..n).any(|t| (*first..=*last).contains(&self.number(t))) {
+                    let (a, b) = (self.number(0), self.number(n.saturating_sub(1)));
+                    let how = if numbers.is_some() { "by the numbers in their names" } else { "from 0, as a video's are" };
+                    bail!("{recording}: none of its {n} frames (numbered {how}: {a}-{b}) is in {}'s frames {first}-{last}", self.from);
+                }
+                Ok(())
+            }
+            _ => Ok(()),
         }
-        Ok(())
     }
 }
 
@@ -268,9 +310,19 @@ enum Mode {
 
 impl Estimator {
     /// Frame `t`'s record: the hands, in the body's frame where 3D wrists are given.
-    fn record(recording: &str, t: usize, source: &Source, img: &RgbImage, hands: Vec<Hand>, wrists: Option<&BodyWrists>) -> Result<FrameHands> {
+    /// `numbers`: the frame files' numbers ([`Source::file_numbers`]), else t is the number.
+    fn record(
+        recording: &str,
+        t: usize,
+        source: &Source,
+        numbers: &Option<Vec<u64>>,
+        img: &RgbImage,
+        hands: Vec<Hand>,
+        wrists: Option<&BodyWrists>,
+    ) -> Result<FrameHands> {
         let (world_frame, hands) = place_in_body(hands, wrists).map_err(|e| frame_error(recording, t, source.place(t), e))?;
-        Ok(FrameHands { frame: source.frame_name(t), width: img.width(), height: img.height(), world_frame, hands })
+        let number = Some(numbers.as_ref().map_or(t as u64, |n| n[t]));
+        Ok(FrameHands { frame: source.frame_name(t), number, width: img.width(), height: img.height(), world_frame, hands })
     }
 
     /// Every frame of a recording, in frame order; the first bad frame (in frame order) ends it
@@ -279,9 +331,10 @@ impl Estimator {
     /// before, with the next ones decoded ahead (frame files on `threads - 1` threads, at least
     /// one; a video by ffmpeg).
     fn recording(&self, recording: &str, source: &Source, body: Option<&Body>, mode: Mode, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
+        let numbers = source.file_numbers();
         let mut frames = match mode {
-            Mode::Static => self.parallel(recording, source, body, bar)?,
-            Mode::Tracking => self.tracked(recording, source, body, bar)?,
+            Mode::Static => self.parallel(recording, source, &numbers, body, bar)?,
+            Mode::Tracking => self.tracked(recording, source, &numbers, body, bar)?,
         };
         if frames.is_empty() {
             bail!("{recording}: no frames in {}", source.place(0).display());
@@ -295,17 +348,31 @@ impl Estimator {
         Ok(frames)
     }
 
-    fn parallel(&self, recording: &str, source: &Source, body: Option<&Body>, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
+    fn parallel(
+        &self,
+        recording: &str,
+        source: &Source,
+        numbers: &Option<Vec<u64>>,
+        body: Option<&Body>,
+        bar: &indicatif::ProgressBar,
+    ) -> Result<Vec<FrameHands>> {
         map_frames(recording, source, self.threads, |t, img| -> Result<FrameHands> {
             let wrists = wrists_at(body, recording, t, source.place(t))?;
             let hands = self.est.hands(&img, None, wrists, None)?;
-            let r = Self::record(recording, t, source, &img, hands, wrists);
+            let r = Self::record(recording, t, source, numbers, &img, hands, wrists);
             bar.inc(1);
             r
         })
     }
 
-    fn tracked(&self, recording: &str, source: &Source, body: Option<&Body>, bar: &indicatif::ProgressBar) -> Result<Vec<FrameHands>> {
+    fn tracked(
+        &self,
+        recording: &str,
+        source: &Source,
+        numbers: &Option<Vec<u64>>,
+        body: Option<&Body>,
+        bar: &indicatif::ProgressBar,
+    ) -> Result<Vec<FrameHands>> {
         std::thread::scope(|scope| -> Result<Vec<FrameHands>> {
             // Frame files decoded ahead on `threads - 1` threads (at least one), a video by ffmpeg.
             let decoded = decoded(scope, recording, source, self.threads.saturating_sub(1))?;
@@ -319,7 +386,7 @@ impl Estimator {
             let mut frames = Vec::new();
             // A bad frame t + 1 is reported after frame t (see `track`).
             self.est.track(frames_in, wrists, |t, img, (), hands| {
-                frames.push(Self::record(recording, t, source, &img, hands, wrists(t))?);
+                frames.push(Self::record(recording, t, source, numbers, &img, hands, wrists(t))?);
                 bar.inc(1);
                 Ok(())
             })?;
@@ -379,8 +446,8 @@ pub fn run(a: HandsArgs) -> Result<()> {
     let source = Source::of(frames_in)?;
     let body = match &a.body {
         None => None,
-        Some(spec) if spec.contains('#') && !Path::new(spec).exists() => Some(Body::new(body_from_clip(spec)?, spec, false)),
-        Some(path) => Some(Body::new(read_body_lines(Path::new(path))?, path, false)),
+        Some(spec) if spec.contains('#') && !Path::new(spec).exists() => Some(body_from_clip(spec, &source)?),
+        Some(path) => Some(Body::positional(read_body_lines(Path::new(path))?, path)),
     };
     let name = frames_in.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     if let (Some(b), Some(n)) = (&body, source.known_len()) {
@@ -427,10 +494,12 @@ impl Bodies {
         })
     }
 
-    /// The wrists of every frame of `recording`; from a dataset, frames no clip covers have
-    /// none (no hands are searched there). Where `frames` is known, a body file is checked
-    /// against it here (else once the recording is decoded).
-    fn of(&self, recording: &str, frames: Option<usize>) -> Result<Option<Body>> {
+    /// The wrists of every frame of `recording`; from a dataset, by the recording's frame
+    /// numbers (frame files': the numbers in their names; a video's: positions from 0), frames
+    /// no clip covers have none (no hands are searched there). Where the frame count is known, a
+    /// body file is checked against it here (else once the recording is decoded).
+    fn of(&self, recording: &str, source: &Source) -> Result<Option<Body>> {
+        let frames = source.known_len();
         match self {
             Bodies::None => Ok(None),
             Bodies::Folder(dir) => {
@@ -438,7 +507,7 @@ impl Bodies {
                 if !path.is_file() {
                     bail!("{recording}: no body file {}", path.display());
                 }
-                let b = Body::new(read_body_lines(&path)?, path.display().to_string(), false);
+                let b = Body::positional(read_body_lines(&path)?, path.display().to_string());
                 if let Some(n) = frames {
                     b.check(recording, n)?;
                 }
@@ -464,7 +533,7 @@ impl Bodies {
                 if !any {
                     bail!("{recording}: the dataset has no clip of this recording");
                 }
-                Ok(Some(Body::new(out, format!("the dataset's clips of {recording}"), true)))
+                Ok(Some(Body::numbered(out, format!("the dataset's clips of {recording}"), source.file_numbers(), None)))
             }
         }
     }
@@ -501,7 +570,7 @@ fn run_many(a: &HandsArgs) -> Result<()> {
     }
     let done = set.run(plan, in_flight, |name, path, bar| {
         let source = Source::of(path).with_context(|| format!("{name}: reading its frames"))?;
-        let body = bodies.of(name, source.known_len())?;
+        let body = bodies.of(name, &source)?;
         let frames = est.recording(name, &source, body.as_ref(), mode(a, path), bar)?;
         // Complete or absent: the file appears whole, under its final name.
         super::write_atomic(&set.output(name), super::json_lines(&frames)?.as_bytes())?;
