@@ -134,6 +134,12 @@ fn check_frame(path: &Path, at: &str, f: &FrameHands, layout: LayoutId) -> Resul
     Ok(world)
 }
 
+/// The recording frame of a `skelfuse hands` line: its `number`, else `position` (the line's
+/// place among the file's lines, in files written without numbers).
+fn line_frame(path: &Path, at: &str, f: &LineFrame, position: usize) -> Result<usize> {
+    f.number.map_or(Ok(position), |n| usize::try_from(n).map_err(|_| parse_error(path, at, format!("frame number {n} is too large"))))
+}
+
 /// Reads a `skelfuse hands` JSON-lines file line by line (never whole): `each(frame, place,
 /// line)` for every non-empty line, `frame` its `number`, else its position among them.
 fn read_lines(path: &Path, mut each: impl FnMut(usize, &str, LineFrame) -> Result<()>) -> Result<()> {
@@ -147,8 +153,7 @@ fn read_lines(path: &Path, mut each: impl FnMut(usize, &str, LineFrame) -> Resul
             continue;
         }
         let f: LineFrame = serde_json::from_str(&line).map_err(|e| parse_error(path, &at, e))?;
-        let number = f.number.map_or(Ok(frame), |n| usize::try_from(n).map_err(|_| parse_error(path, &at, format!("frame number {n} is too large"))))?;
-        each(number, &at, f)?;
+        each(line_frame(path, &at, &f, frame)?, &at, f)?;
         frame += 1;
     }
     Ok(())
@@ -180,7 +185,7 @@ fn from_lines(files: &[(String, std::path::PathBuf, Vec<u8>)]) -> Result<(HandFi
             let at = format!("line {}", k + 1);
             let f: LineFrame = serde_json::from_str(line).map_err(|e| parse_error(path, &at, e))?;
             info.add(path, &at, &f)?;
-            let number = f.number.map_or(frames.len(), |n| n as usize);
+            let number = line_frame(path, &at, &f, frames.len())?;
             frames.push(line_hands(path, &at, number, f)?);
         }
         recordings.insert(rec.clone(), frames);
