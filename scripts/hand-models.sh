@@ -11,7 +11,10 @@
 #   mediapipe/modules/holistic_landmark/hand_recrop.tflite (Holistic's hand regions), checked
 #   against the sha256 sums below.
 # - Conversion: tf2onnx 1.17.0 (`--tflite`, opset 17) in a throw-away venv with tensorflow-cpu,
-#   removed afterwards; pose_detection's sparse weights made dense first (densify-tflite.py). tf2onnx's output is not byte-reproducible; the tests check numbers.
+#   removed afterwards; pose_detection's sparse weights made dense first (densify-tflite.py);
+#   pose_landmark_full's segmentation-mask output, which skelfuse does not read, removed with
+#   the nodes only it needs (drop-onnx-outputs.py: about a third of the model's time; the other
+#   outputs unchanged). tf2onnx's output is not byte-reproducible; the tests check numbers.
 # - Destination: $SKELFUSE_HAND_MODELS (default ~/.cache/skelfuse/hand-models): the seven .onnx
 #   files, the .tflite originals, and SOURCE.txt saying where they came from.
 # - Test photos: photos/bus.jpg and photos/zidane.jpg from the PyPI wheel ultralytics==8.4.190
@@ -68,10 +71,14 @@ photos() {
   rm -rf "$tmp"
 }
 
+# The line SOURCE.txt ends with since the segmentation output is removed: models converted
+# before then are converted again.
+MARK="pose_landmark_full.onnx without its segmentation output (1x256x256x1)."
 done_already=1
 for m in $MODELS; do
   [ -s "$DEST/$m.onnx" ] || done_already=0
 done
+grep -qxF "$MARK" "$DEST/SOURCE.txt" 2>/dev/null || done_already=0
 mkdir -p "$DEST"
 photos
 if [ "$done_already" = 1 ]; then
@@ -109,6 +116,10 @@ for m in $MODELS; do
   "$WORK/venv/bin/python" -m tf2onnx.convert --tflite "$src" --output "$WORK/$m.onnx" --opset 17 >"$WORK/$m.log" 2>&1 \
     || { tail -20 "$WORK/$m.log" >&2; echo "hand-models: converting $m failed" >&2; exit 1; }
 done
+mv "$WORK/pose_landmark_full.onnx" "$WORK/pose_landmark_full.with-segmentation.onnx"
+"$WORK/venv/bin/python" "$(dirname "$0")/drop-onnx-outputs.py" "$WORK/pose_landmark_full.with-segmentation.onnx" \
+  "$WORK/pose_landmark_full.onnx" 1x256x256x1 >"$WORK/drop.log" 2>&1 \
+  || { tail -20 "$WORK/drop.log" >&2; echo "hand-models: removing pose_landmark_full's segmentation output failed" >&2; exit 1; }
 # Each file copied beside its place, then renamed into it; a failed copy ends the script
 # (one command per line: `set -e` does not stop inside an && list).
 for m in $MODELS; do
@@ -120,6 +131,7 @@ done
 cat > "$DEST/SOURCE.txt" <<EOF
 MediaPipe hand and pose models (Apache-2.0) from the PyPI wheel mediapipe==0.10.21
 ($(basename "$WHEEL")), mediapipe/modules/{palm_detection,hand_landmark,pose_detection,pose_landmark,holistic_landmark}/*.tflite,
-converted with tf2onnx 1.17.0 --opset 17 on $(date -u +%Y-%m-%d) by skelfuse's scripts/hand-models.sh.
+converted with tf2onnx 1.17.0 --opset 17 on $(date -u +%Y-%m-%d) by skelfuse's scripts/hand-models.sh,
+$MARK
 EOF
 echo "MediaPipe hand and pose models ready in $DEST"

@@ -32,6 +32,8 @@ use std::f32::consts::PI;
 use std::path::Path;
 
 const RECROP_SIDE: usize = 256;
+/// In [`Holistic::track`], how many frames the poses may run ahead of the hands.
+pub const AHEAD: usize = 8;
 /// The pose landmarks of each side's wrist, pinky and index finger.
 const LEFT: [usize; 3] = [15, 17, 19];
 const RIGHT: [usize; 3] = [16, 18, 20];
@@ -41,9 +43,9 @@ pub struct Holistic {
     pub pose: PosePipeline,
     pub hands: Pipeline,
     recrop: Plan,
-    /// In [`Self::track`], the next frame's pose runs beside this frame's hands (a thread of its
-    /// own). Off, every model runs on the calling thread: what a caller keeping other
-    /// recordings in flight on every core wants. The output is the same either way.
+    /// In [`Self::track`], the poses, the left hands and the right hands run side by side, a
+    /// thread each. Off, every model runs on the calling thread: what a caller keeping
+    /// other recordings in flight on every core wants. The output is the same either way.
     pub overlap: bool,
 }
 
@@ -189,72 +191,138 @@ impl Holistic {
     /// The hands of an image whose pose is `pose`; `previous` carries each side's landmarks
     /// from image to image.
     fn hands_of(&self, img: &RgbImage, pose: Option<&Pose>, previous: &mut [Option<Vec<[f32; 3]>>; 2]) -> Result<Vec<Hand>> {
-        let Some(p) = pose else {
-            *previous = [None, None];
-            return Ok(Vec::new());
-        };
         let [left, right] = previous;
-        let mut hands = Vec::new();
-        hands.extend(self.hand(img, p, HandSide::Left, left)?);
-        hands.extend(self.hand(img, p, HandSide::Right, right)?);
-        Ok(hands)
+        let l = self.side_of(img, pose, HandSide::Left, left)?;
+        Ok(l.into_iter().chain(self.side_of(img, pose, HandSide::Right, right)?).collect())
+    }
+
+    /// One side's hand of an image whose pose is `pose` (none without a pose, which also
+    /// forgets the side's previous landmarks).
+    fn side_of(&self, img: &RgbImage, pose: Option<&Pose>, side: HandSide, previous: &mut Option<Vec<[f32; 3]>>) -> Result<Option<Hand>> {
+        match pose {
+            Some(p) => self.hand(img, p, side, previous),
+            None => {
+                *previous = None;
+                Ok(None)
+            }
+        }
     }
 
     /// The consecutive frames of one video in video mode ([`Self::estimate`] frame after frame
-    /// with one [`HolisticTracking`]), with the next frame's pose estimated beside this frame's
-    /// hands where [`Self::overlap`] is on (the pose depends only on the poses before it, the
-    /// hands on this frame's pose and the hands before): the frames are those of
-    /// [`Self::estimate`] either way. `frames` gives each decoded frame in order with what the
-    /// caller keeps of it (`T`); `each(t, frame, kept, found)` gets every frame, in order. The
-    /// first error (a bad frame, a model or `each`) ends the run with it, after the frames
+    /// with one [`HolisticTracking`]); `frames` gives each decoded frame in order with what the
+    /// caller keeps of it (`T`), and `each(t, frame, kept, found)` gets every frame, in order.
+    /// The first error (a bad frame, a model or `each`) ends the run with it, after the frames
     /// before it.
+    ///
+    /// With [`Self::overlap`] on, the work runs as three chains, a thread each, at most
+    /// [`AHEAD`] frames ahead of the caller: the poses (a pose depends only on the poses before
+    /// it), the left hands and the right hands (a hand depends on its frame's pose and on the
+    /// same side's hand before). [`StageTimes::hands`] is then the longer of the two sides. The
+    /// frames are those of [`Self::estimate`] either way. Off, every model runs on the calling
+    /// thread.
     pub fn track<T, E: From<HandsError>>(
         &self,
         frames: impl IntoIterator<Item = std::result::Result<(RgbImage, T), E>>,
         mut each: impl FnMut(usize, RgbImage, T, HolisticFrame) -> std::result::Result<(), E>,
     ) -> std::result::Result<(), E> {
+        use std::sync::mpsc::sync_channel;
+        use std::sync::Arc;
+        use std::time::Duration;
         let mut frames = frames.into_iter();
-        let mut pose_state = PoseTracking::default();
-        let mut previous: [Option<Vec<[f32; 3]>>; 2] = [None, None];
-        let Some(first) = frames.next() else { return Ok(()) };
-        let (mut img, mut kept) = first?;
-        let (pose, mut pose_time) = timed(|| self.pose.track(&img, &mut pose_state));
-        let mut pose = pose?;
-        let mut t = 0;
-        loop {
-            let next = frames.next();
-            let next_img = match &next {
-                Some(Ok((n, _))) => Some(n),
-                _ => None,
-            };
-            let state = &mut pose_state;
-            let ((hands, hands_time), next_pose) = std::thread::scope(|scope| match next_img {
-                Some(n) if self.overlap => {
-                    let ahead = scope.spawn(move || timed(|| self.pose.track(n, state)));
-                    let hands = timed(|| self.hands_of(&img, pose.as_ref(), &mut previous));
-                    (hands, Some(ahead.join().expect("a pose thread panicked")))
-                }
-                _ => {
-                    let hands = timed(|| self.hands_of(&img, pose.as_ref(), &mut previous));
-                    let next_pose = match next_img {
-                        Some(n) if hands.0.is_ok() => Some(timed(|| self.pose.track(n, state))),
-                        _ => None,
-                    };
-                    (hands, next_pose)
+        if !self.overlap {
+            let mut pose_state = PoseTracking::default();
+            let mut previous: [Option<Vec<[f32; 3]>>; 2] = [None, None];
+            for (t, frame) in frames.by_ref().enumerate() {
+                let (img, kept) = frame?;
+                let (pose, pose_time) = timed(|| self.pose.track(&img, &mut pose_state));
+                let pose = pose?;
+                let (hands, hands_time) = timed(|| self.hands_of(&img, pose.as_ref(), &mut previous));
+                each(t, img, kept, HolisticFrame { pose, hands: hands?, times: StageTimes { pose: pose_time, hands: hands_time } })?;
+            }
+            return Ok(());
+        }
+        /// A frame and its pose, shared by the two hand threads and the caller's.
+        type Posed = Arc<(RgbImage, Option<Pose>)>;
+        type SideOut = (Result<Option<Hand>>, Duration);
+        std::thread::scope(|scope| {
+            let (to_pose, pose_in) = sync_channel::<RgbImage>(AHEAD);
+            let (pose_out, posed) = sync_channel::<(Result<Posed>, Duration)>(AHEAD);
+            let mut to_sides = Vec::with_capacity(2);
+            let mut from_sides = Vec::with_capacity(2);
+            for side in [HandSide::Left, HandSide::Right] {
+                let (to_side, side_in) = sync_channel::<Posed>(AHEAD);
+                let (side_out, from_side) = sync_channel::<SideOut>(AHEAD);
+                to_sides.push(to_side);
+                from_sides.push(from_side);
+                scope.spawn(move || {
+                    let mut previous = None;
+                    for frame in side_in {
+                        let (hand, took) = timed(|| self.side_of(&frame.0, frame.1.as_ref(), side, &mut previous));
+                        // The caller takes the frame back once both sides let go of it.
+                        drop(frame);
+                        let failed = hand.is_err();
+                        if side_out.send((hand, took)).is_err() || failed {
+                            break;
+                        }
+                    }
+                });
+            }
+            scope.spawn(move || {
+                let mut state = PoseTracking::default();
+                for img in pose_in {
+                    let (pose, took) = timed(|| self.pose.track(&img, &mut state));
+                    let failed = pose.is_err();
+                    let posed = pose.map(|p| Arc::new((img, p)));
+                    if let Ok(frame) = &posed {
+                        for to_side in &to_sides {
+                            // A side stops only after an error the caller sees first.
+                            let _ = to_side.send(Arc::clone(frame));
+                        }
+                    }
+                    // Ends where the caller stopped listening, or after the first error.
+                    if pose_out.send((posed, took)).is_err() || failed {
+                        break;
+                    }
                 }
             });
-            each(t, img, kept, HolisticFrame { pose, hands: hands?, times: StageTimes { pose: pose_time, hands: hands_time } })?;
-            t += 1;
-            match next {
-                None => return Ok(()),
-                Some(Err(e)) => return Err(e),
-                Some(Ok(n)) => {
-                    (img, kept) = n;
-                    let (p, took) = next_pose.expect("the next frame's pose was estimated");
-                    (pose, pose_time) = (p?, took);
+            // What the caller keeps of each frame in flight, in order; at most AHEAD, so that
+            // no channel is ever full.
+            let mut kept = std::collections::VecDeque::with_capacity(AHEAD);
+            let mut feed = Some(to_pose);
+            // The frames' first error, returned after the frames before it.
+            let mut bad: Option<E> = None;
+            for t in 0.. {
+                while kept.len() < AHEAD {
+                    let Some(tx) = &feed else { break };
+                    match frames.next() {
+                        Some(Ok((img, k))) => match tx.send(img) {
+                            Ok(()) => kept.push_back(k),
+                            // The pose thread stopped at an error, which comes before this frame.
+                            Err(_) => feed = None,
+                        },
+                        None => feed = None,
+                        Some(Err(e)) => {
+                            bad = Some(e);
+                            feed = None;
+                        }
+                    }
                 }
+                let Some(k) = kept.pop_front() else { break };
+                let (frame, pose_time) = posed.recv().expect("the pose thread answers every frame it takes until an error");
+                let frame = frame?;
+                let mut hands = Vec::with_capacity(2);
+                let mut hands_time = Duration::ZERO;
+                for from_side in &from_sides {
+                    let (hand, took) = from_side.recv().expect("a hand thread answers every frame it is given until an error");
+                    hands.extend(hand?);
+                    hands_time = hands_time.max(took);
+                }
+                // Both sides have let go of the frame by now.
+                let (img, pose) = Arc::try_unwrap(frame).unwrap_or_else(|shared| (*shared).clone());
+                each(t, img, k, HolisticFrame { pose, hands, times: StageTimes { pose: pose_time, hands: hands_time } })?;
             }
-        }
+            bad.map_or(Ok(()), Err)
+        })
     }
 }
 

@@ -263,3 +263,56 @@ fn holistic_on_onnx_runtime_too() {
     let Some((h, photos)) = holistic_setup(RuntimeChoice::Ort) else { return };
     holistic_checks(h, &photos);
 }
+
+/// `Holistic::track` over the golden video gives the frames `estimate` gives one after the
+/// other, with its threads (poses ahead, the two sides side by side) and without; a bad frame
+/// ends it with that frame's error after every frame before it.
+#[test]
+fn holistic_track_gives_the_frames_of_estimate_and_stops_at_a_bad_frame() {
+    #[cfg(feature = "ort")]
+    let runtime = if std::env::var_os("ORT_DYLIB_PATH").is_some() { RuntimeChoice::Ort } else { RuntimeChoice::Tract };
+    #[cfg(not(feature = "ort"))]
+    let runtime = RuntimeChoice::Tract;
+    let Some((mut h, photos)) = holistic_setup(runtime) else { return };
+    let golden: Value = serde_json::from_str(HOLISTIC_GOLDEN).unwrap();
+    let images: Vec<RgbImage> = golden["video"].as_array().unwrap().iter().map(|c| image_of(c, &photos)).collect();
+    let mut state = HolisticTracking::default();
+    let want: Vec<String> = images
+        .iter()
+        .map(|img| {
+            let f = h.estimate(img, &mut state, true, None).unwrap();
+            format!("{:?} {:?}", f.pose, f.hands)
+        })
+        .collect();
+    assert!(want.iter().any(|f| f.contains("landmarks")), "the video has poses and hands");
+    for overlap in [true, false] {
+        h.overlap = overlap;
+        let mut got = Vec::new();
+        let frames = images.iter().enumerate().map(|(k, img)| Ok::<_, skelfuse_hands::HandsError>((img.clone(), k)));
+        h.track(frames, |t, img, k, f| {
+            assert_eq!((t, img.dimensions()), (k, images[k].dimensions()), "frame {t} in order, with its image");
+            got.push(format!("{:?} {:?}", f.pose, f.hands));
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(got.len(), want.len(), "overlap {overlap}");
+        for (t, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert_eq!(g, w, "overlap {overlap}: frame {t}");
+        }
+        // Frame 7 is bad: frames 0-6 come out, then its error.
+        let frames =
+            images
+                .iter()
+                .enumerate()
+                .map(|(k, img)| if k == 7 { Err(skelfuse_hands::HandsError::Inference("frame 7 is bad".into())) } else { Ok((img.clone(), k)) });
+        let mut seen = Vec::new();
+        let err = h
+            .track(frames, |t, _, k, _| {
+                seen.push((t, k));
+                Ok(())
+            })
+            .unwrap_err();
+        assert!(err.to_string().contains("frame 7 is bad"), "{err}");
+        assert_eq!(seen, (0..7).map(|k| (k, k)).collect::<Vec<_>>(), "overlap {overlap}");
+    }
+}

@@ -186,8 +186,8 @@ impl Estimator {
         Ok(Self { model, threads, tracking })
     }
 
-    /// The ONNX Runtime sessions video mode wants: the next frame's pose runs beside this
-    /// frame's hands for holistic, each on a session of one thread.
+    /// The ONNX Runtime sessions video mode wants: for holistic, the poses and each side's
+    /// hands run side by side, each on sessions of one thread.
     pub fn video_sessions(kind: Kind) -> usize {
         match kind {
             Kind::Holistic => 2,
@@ -332,9 +332,15 @@ fn run_many(a: &PoseArgs, kind: Kind, videos: &Path) -> Result<()> {
         n => n,
     }
     .clamp(1, plan.todo.len().max(1));
-    if in_flight > 1 && !est.tracking {
-        // Recordings in flight share the frames' threads.
-        est.threads = (est.threads / in_flight).max(1);
+    if in_flight > 1 {
+        // Recordings in flight share the cores: a static recording's frames its share of the
+        // threads, a tracked holistic recording's models the calling thread alone.
+        if !est.tracking {
+            est.threads = (est.threads / in_flight).max(1);
+        }
+        if let Model::Holistic(h) = &mut est.model {
+            h.overlap = false;
+        }
     }
     let done = set.run(plan, in_flight, |name, path, bar| {
         let source = Source::of(path).with_context(|| format!("{name}: reading its frames"))?;
