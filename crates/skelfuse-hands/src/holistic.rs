@@ -291,9 +291,14 @@ impl Holistic {
             let mut feed = Some(to_pose);
             // The frames' first error, returned after the frames before it.
             let mut bad: Option<E> = None;
-            for t in 0.. {
-                while kept.len() < AHEAD {
-                    let Some(tx) = &feed else { break };
+            // What has come of the oldest frame in flight: its pose, then each side's hand.
+            let mut head: Option<(Result<Posed>, Duration)> = None;
+            let mut head_sides: [Option<SideOut>; 2] = [None, None];
+            let mut t = 0;
+            loop {
+                // One more frame in flight, where there is room: this waits for the frame (a
+                // camera's next), so the frames done are handed on after each.
+                if let Some(tx) = feed.as_ref().filter(|_| kept.len() < AHEAD) {
                     match frames.next() {
                         Some(Ok((img, k))) => match tx.send(img) {
                             Ok(()) => kept.push_back(k),
@@ -307,19 +312,50 @@ impl Holistic {
                         }
                     }
                 }
-                let Some(k) = kept.pop_front() else { break };
-                let (frame, pose_time) = posed.recv().expect("the pose thread answers every frame it takes until an error");
-                let frame = frame?;
-                let mut hands = Vec::with_capacity(2);
-                let mut hands_time = Duration::ZERO;
-                for from_side in &from_sides {
-                    let (hand, took) = from_side.recv().expect("a hand thread answers every frame it is given until an error");
-                    hands.extend(hand?);
-                    hands_time = hands_time.max(took);
+                // The oldest frames, while they are done; waiting for them where no frame can be
+                // added.
+                while !kept.is_empty() {
+                    let wait = feed.is_none() || kept.len() >= AHEAD;
+                    if head.is_none() {
+                        head =
+                            if wait { Some(posed.recv().expect("the pose thread answers every frame it takes until an error")) } else { posed.try_recv().ok() };
+                    }
+                    match &head {
+                        None => break,
+                        Some((Err(_), _)) => {}
+                        Some((Ok(_), _)) => {
+                            for (slot, from_side) in head_sides.iter_mut().zip(&from_sides) {
+                                if slot.is_none() {
+                                    *slot = if wait {
+                                        Some(from_side.recv().expect("a hand thread answers every frame it is given until an error"))
+                                    } else {
+                                        from_side.try_recv().ok()
+                                    };
+                                }
+                            }
+                            if head_sides.iter().any(Option::is_none) {
+                                break;
+                            }
+                        }
+                    }
+                    let k = kept.pop_front().expect("a frame in flight");
+                    let (frame, pose_time) = head.take().expect("the oldest frame's pose");
+                    let frame = frame?;
+                    let mut hands = Vec::with_capacity(2);
+                    let mut hands_time = Duration::ZERO;
+                    for slot in &mut head_sides {
+                        let (hand, took) = slot.take().expect("each side's hand");
+                        hands.extend(hand?);
+                        hands_time = hands_time.max(took);
+                    }
+                    // Both sides have let go of the frame by now.
+                    let (img, pose) = Arc::try_unwrap(frame).unwrap_or_else(|shared| (*shared).clone());
+                    each(t, img, k, HolisticFrame { pose, hands, times: StageTimes { pose: pose_time, hands: hands_time } })?;
+                    t += 1;
                 }
-                // Both sides have let go of the frame by now.
-                let (img, pose) = Arc::try_unwrap(frame).unwrap_or_else(|shared| (*shared).clone());
-                each(t, img, k, HolisticFrame { pose, hands, times: StageTimes { pose: pose_time, hands: hands_time } })?;
+                if feed.is_none() && kept.is_empty() {
+                    break;
+                }
             }
             bad.map_or(Ok(()), Err)
         })
