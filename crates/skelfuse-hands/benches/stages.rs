@@ -7,7 +7,7 @@
 //! bus.png, two hands). Needs `scripts/hand-models.sh`; ONNX Runtime where built with the
 //! `ort` feature and ORT_DYLIB_PATH is set.
 //! `pose_stages` does the same for `skelfuse pose`.
-//!   scripts/dev cargo bench -p skelfuse-hands --features ort --bench stages
+//!   scripts/dev cargo bench -p skelfuse-hands --features ort,tract --bench stages
 //!   python3 bench/criterion_json.py target/criterion/hands_stages > bench/results/hands_stages.json
 //!   python3 bench/criterion_json.py target/criterion/pose_stages > bench/results/pose_stages.json
 

@@ -78,7 +78,7 @@ impl PoseModels {
         let out = Models::run(&landmark, &vec![0.5; LANDMARK_SIDE * LANDMARK_SIDE * 3], LANDMARK_SIDE)
             .map_err(|msg| HandsError::Model { path: lm_path.clone(), msg })?;
         // Outputs by size: landmarks 39 x 5, flag 1, heatmap 64 x 64 x 39, world 39 x 3 (the
-        // segmentation mask, 256 x 256, is not used).
+        // segmentation mask, 256 x 256, is not used; scripts/hand-models.sh removes it).
         let find = |n: usize| out.iter().position(|t| t.len() == n);
         let sizes: Vec<usize> = out.iter().map(|t| t.len()).collect();
         let outputs = match (find(ALL_LANDMARKS * 5), find(1), find(HEATMAP_SIDE * HEATMAP_SIDE * ALL_LANDMARKS), find(ALL_LANDMARKS * 3)) {

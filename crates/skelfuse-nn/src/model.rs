@@ -149,7 +149,11 @@ impl Model {
 
     /// Loads a torchvision / timm state dict (see [`crate::weights`]).
     pub fn load(&mut self, path: &Path) -> Result<LoadReport> {
-        let mut w = weights::read(path)?;
+        self.load_read(path, weights::read(path)?)
+    }
+
+    /// [`Model::load`] of the tensors `w` already read from `path` (named in errors).
+    pub fn load_read(&mut self, path: &Path, mut w: std::collections::BTreeMap<String, Tensor>) -> Result<LoadReport> {
         if let Net::Swin(s) = &self.net {
             split_patch_embed(&mut w, &s.config.embed_split());
         }
@@ -174,7 +178,11 @@ impl Model {
 
 /// The class count of a checkpoint (the first dimension of its classifier weight).
 pub fn classes_in(path: &Path, arch: Arch) -> Result<i64> {
-    let w = weights::read(path)?;
+    classes_of(&weights::read(path)?, path, arch)
+}
+
+/// [`classes_in`] of the tensors `w` already read from `path` (named in errors).
+pub fn classes_of(w: &std::collections::BTreeMap<String, Tensor>, path: &Path, arch: Arch) -> Result<i64> {
     let head = w.get(arch.head_weight()).ok_or_else(|| NnError::File { path: path.to_path_buf(), msg: format!("no {} tensor", arch.head_weight()) })?;
     Ok(head.size()[0])
 }

@@ -433,7 +433,7 @@ impl NativePose {
         let runtime: RuntimeChoice = runtime.parse().map_err(PyValueError::new_err)?;
         let dir = models.unwrap_or_else(default_dir);
         let options = skelfuse_hands::pose::PoseOptions { min_detection, min_presence: min_tracking, smoothing };
-        // Two sessions: in video mode the next frame's pose runs beside this frame's hands.
+        // Two sessions: in video mode the poses and each side's hands run side by side.
         if holistic {
             let h = skelfuse_hands::holistic::Holistic::load(&dir, runtime, 2, options).map_err(hands_err)?;
             Ok(Self { pose: None, holistic: Some(h) })

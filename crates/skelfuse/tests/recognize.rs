@@ -335,11 +335,10 @@ fn the_live_view_of_a_playing_video_shows_the_frame_the_skeleton_and_the_class()
     let profile = dir.join("profile");
     let browse = |extra: &[&str]| common::browse(&chromium, &profile, &url, 5000, extra);
     let dom = browse(&["--dump-dom"]);
-    let body = dom.split("<body").nth(1).and_then(|b| b.split('>').next()).unwrap_or_default().to_string();
-    let attr = |name: &str| body.split(&format!("{name}=\"")).nth(1).and_then(|v| v.split('"').next()).unwrap_or_default().to_string();
-    assert_eq!(attr("data-image-loaded"), "1", "the frame is shown: <body{body}>");
-    assert!(classes.contains(&attr("data-top-class")), "the top class: <body{body}>");
-    assert!(attr("data-joints-drawn").parse::<u32>().unwrap_or(0) > 0, "<body{body}>");
+    let body = common::BodyTag::of(&dom);
+    assert_eq!(body.attr("data-image-loaded"), "1", "the frame is shown: {body}");
+    assert!(classes.contains(&body.attr("data-top-class")), "the top class: {body}");
+    assert!(body.attr("data-joints-drawn").parse::<u32>().unwrap_or(0) > 0, "{body}");
     assert!(dom.contains("frames/s") && dom.contains("pose ") && dom.contains("hands "), "the frame rate and stage latencies");
     let shot = dir.join("live.png");
     browse(&["--window-size=1300,800", &format!("--screenshot={}", shot.display())]);

@@ -288,11 +288,10 @@ fn the_live_view_shows_the_skeleton_and_the_classes_in_a_browser() {
     let profile = dir.join("profile");
     let browse = |extra: &[&str]| common::browse(&chromium, &profile, &url, 5000, extra);
     let dom = browse(&["--dump-dom"]);
-    let body = dom.split("<body").nth(1).and_then(|b| b.split('>').next()).unwrap_or_default().to_string();
-    let attr = |name: &str| body.split(&format!("{name}=\"")).nth(1).and_then(|v| v.split('"').next()).unwrap_or_default().to_string();
-    assert!(attr("data-events").parse::<u32>().unwrap_or(0) >= 1, "no prediction reached the page: <body{body}>");
-    assert_eq!(attr("data-joints-drawn"), "32", "the body's 32 joints drawn: <body{body}>");
-    assert!(classes.contains(&attr("data-top-class")), "<body{body}>");
+    let body = common::BodyTag::of(&dom);
+    assert!(body.attr("data-events").parse::<u32>().unwrap_or(0) >= 1, "no prediction reached the page: {body}");
+    assert_eq!(body.attr("data-joints-drawn"), "32", "the body's 32 joints drawn: {body}");
+    assert!(classes.contains(&body.attr("data-top-class")), "{body}");
     let shown = classes.iter().filter(|c| dom.contains(&format!("<span class=\"name\">{c}</span>"))).count();
     assert_eq!(shown, 3, "the top 3 classes as bars");
     let shot = dir.join("live.png");

@@ -5,7 +5,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use skelfuse_core::encode::Fusion;
 use skelfuse_nn::model::Arch;
-use skelfuse_nn::model::{classes_in, Model};
+use skelfuse_nn::model::{classes_of, Model};
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -47,9 +47,11 @@ pub fn run(a: ForwardArgs) -> Result<()> {
         inputs.push(t.to_kind(tch::Kind::Float));
     }
     let weights = skelfuse_nn::hub::resolve(&a.weights, arch)?;
-    let classes = classes_in(&weights, arch)?;
+    // Read once: the head gives the class count, then the model takes the tensors.
+    let tensors = skelfuse_nn::weights::read(&weights)?;
+    let classes = classes_of(&tensors, &weights, arch)?;
     let mut model = Model::new(arch, inputs[0].size()[1], classes, n_images, tch::Device::Cpu)?;
-    let report = model.load(&weights)?;
+    let report = model.load_read(&weights, tensors)?;
     let logits = tch::no_grad(|| model.forward_t(&inputs, false))?;
     tch::Tensor::write_safetensors(&[("logits", &logits)], &a.output).with_context(|| format!("writing {}", a.output.display()))?;
     println!(

@@ -265,8 +265,8 @@ impl Estimator {
         std::thread::scope(|scope| -> Result<()> {
             let frames = decoded(scope, name, source, self.threads)?.map(|img| -> Result<(image::RgbImage, ())> { Ok((img?, ())) });
             let mut done = 0;
-            // A model's error names the frame it failed on (holistic estimates the next frame's
-            // pose beside this frame's hands, so it may be frame t + 1).
+            // A model's error comes after the frames before the one it failed on (holistic
+            // estimates ahead, but hands on its results in order), so it names that frame.
             self.track(frames, |t, img, (), e| {
                 done = t + 1;
                 each(t, img, e)

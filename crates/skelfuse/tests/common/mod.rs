@@ -71,6 +71,27 @@ pub fn browse(chromium: &Path, profile: &Path, url: &str, budget_ms: u32, extra:
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
+/// The attributes of the `<body>` tag of a page's DOM (as `browse(.., &["--dump-dom"])` gives
+/// it): the live pages report what they show there (`data-top-class`, `data-joints-drawn`...).
+pub struct BodyTag(pub String);
+
+impl BodyTag {
+    pub fn of(dom: &str) -> Self {
+        Self(dom.split("<body").nth(1).and_then(|b| b.split('>').next()).unwrap_or_default().to_string())
+    }
+
+    /// The attribute's value, empty where the tag has none.
+    pub fn attr(&self, name: &str) -> String {
+        self.0.split(&format!("{name}=\"")).nth(1).and_then(|v| v.split('"').next()).unwrap_or_default().to_string()
+    }
+}
+
+impl std::fmt::Display for BodyTag {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "<body{}>", self.0)
+    }
+}
+
 /// Renders `page` in headless Chromium and checks that it shows `images` images, all loaded;
 /// saves a screenshot beside the page. Skips with a message where no Chromium is installed,
 /// except under CI, where its absence fails.
