@@ -32,7 +32,8 @@ use std::f32::consts::PI;
 use std::path::Path;
 
 const RECROP_SIDE: usize = 256;
-/// In [`Holistic::track`], how many frames the poses may run ahead of the hands.
+/// [`Holistic::ahead`] by default: enough for the three chains of [`Holistic::track`] to keep
+/// two cores busy through the frames whose hands take longer than their pose.
 pub const AHEAD: usize = 8;
 /// The pose landmarks of each side's wrist, pinky and index finger.
 const LEFT: [usize; 3] = [15, 17, 19];
@@ -47,6 +48,10 @@ pub struct Holistic {
     /// thread each. Off, every model runs on the calling thread: what a caller keeping
     /// other recordings in flight on every core wants. The output is the same either way.
     pub overlap: bool,
+    /// In [`Self::track`] with [`Self::overlap`], the frames in flight at most (at least 1):
+    /// taken from the caller's frames and not yet handed back. Fewer keep a live camera's
+    /// frames newer where estimation falls behind; more keep the cores busier.
+    pub ahead: usize,
 }
 
 /// Video-mode state: the pose's, and each side's hand landmarks of the previous frame.
@@ -131,7 +136,7 @@ impl Holistic {
         let recrop = load(&dir.join("hand_recrop.onnx"), [1, RECROP_SIDE, RECROP_SIDE, 3], rt, if rt == Runtime::Ort { sessions.max(1) } else { 1 })?;
         let mut hands = Pipeline::new(hands, Options::default());
         hands.overlap = false;
-        Ok(Self { pose: PosePipeline::new(pose_models, pose), hands, recrop, overlap: true })
+        Ok(Self { pose: PosePipeline::new(pose_models, pose), hands, recrop, overlap: true, ahead: AHEAD })
     }
 
     /// The region `hand_recrop` refines `roi` to.
@@ -215,7 +220,7 @@ impl Holistic {
     /// before it.
     ///
     /// With [`Self::overlap`] on, the work runs as three chains, a thread each, at most
-    /// [`AHEAD`] frames ahead of the caller: the poses (a pose depends only on the poses before
+    /// [`Self::ahead`] frames ahead of the caller: the poses (a pose depends only on the poses before
     /// it), the left hands and the right hands (a hand depends on its frame's pose and on the
     /// same side's hand before). [`StageTimes::hands`] is then the longer of the two sides. The
     /// frames are those of [`Self::estimate`] either way. Off, every model runs on the calling
@@ -244,14 +249,15 @@ impl Holistic {
         /// A frame and its pose, shared by the two hand threads and the caller's.
         type Posed = Arc<(RgbImage, Option<Pose>)>;
         type SideOut = (Result<Option<Hand>>, Duration);
+        let ahead = self.ahead.max(1);
         std::thread::scope(|scope| {
-            let (to_pose, pose_in) = sync_channel::<RgbImage>(AHEAD);
-            let (pose_out, posed) = sync_channel::<(Result<Posed>, Duration)>(AHEAD);
+            let (to_pose, pose_in) = sync_channel::<RgbImage>(ahead);
+            let (pose_out, posed) = sync_channel::<(Result<Posed>, Duration)>(ahead);
             let mut to_sides = Vec::with_capacity(2);
             let mut from_sides = Vec::with_capacity(2);
             for side in [HandSide::Left, HandSide::Right] {
-                let (to_side, side_in) = sync_channel::<Posed>(AHEAD);
-                let (side_out, from_side) = sync_channel::<SideOut>(AHEAD);
+                let (to_side, side_in) = sync_channel::<Posed>(ahead);
+                let (side_out, from_side) = sync_channel::<SideOut>(ahead);
                 to_sides.push(to_side);
                 from_sides.push(from_side);
                 scope.spawn(move || {
@@ -285,9 +291,9 @@ impl Holistic {
                     }
                 }
             });
-            // What the caller keeps of each frame in flight, in order; at most AHEAD, so that
+            // What the caller keeps of each frame in flight, in order; at most `ahead`, so that
             // no channel is ever full.
-            let mut kept = std::collections::VecDeque::with_capacity(AHEAD);
+            let mut kept = std::collections::VecDeque::with_capacity(ahead);
             let mut feed = Some(to_pose);
             // The frames' first error, returned after the frames before it.
             let mut bad: Option<E> = None;
@@ -298,7 +304,7 @@ impl Holistic {
             loop {
                 // One more frame in flight, where there is room: this waits for the frame (a
                 // camera's next), so the frames done are handed on after each.
-                if let Some(tx) = feed.as_ref().filter(|_| kept.len() < AHEAD) {
+                if let Some(tx) = feed.as_ref().filter(|_| kept.len() < ahead) {
                     match frames.next() {
                         Some(Ok((img, k))) => match tx.send(img) {
                             Ok(()) => kept.push_back(k),
@@ -315,7 +321,7 @@ impl Holistic {
                 // The oldest frames, while they are done; waiting for them where no frame can be
                 // added.
                 while !kept.is_empty() {
-                    let wait = feed.is_none() || kept.len() >= AHEAD;
+                    let wait = feed.is_none() || kept.len() >= ahead;
                     if head.is_none() {
                         head =
                             if wait { Some(posed.recv().expect("the pose thread answers every frame it takes until an error")) } else { posed.try_recv().ok() };

@@ -265,8 +265,8 @@ fn holistic_on_onnx_runtime_too() {
 }
 
 /// `Holistic::track` over the golden video gives the frames `estimate` gives one after the
-/// other, with its threads (poses ahead, the two sides side by side) and without; a bad frame
-/// ends it with that frame's error after every frame before it.
+/// other, with its threads (poses ahead, the two sides side by side; 8 frames in flight or 1)
+/// and without; a bad frame ends it with that frame's error after every frame before it.
 #[test]
 fn holistic_track_gives_the_frames_of_estimate_and_stops_at_a_bad_frame() {
     #[cfg(feature = "ort")]
@@ -285,8 +285,9 @@ fn holistic_track_gives_the_frames_of_estimate_and_stops_at_a_bad_frame() {
         })
         .collect();
     assert!(want.iter().any(|f| f.contains("landmarks")), "the video has poses and hands");
-    for overlap in [true, false] {
-        h.overlap = overlap;
+    // Three chains with the default frames in flight and with one; one thread.
+    for (overlap, ahead) in [(true, skelfuse_hands::holistic::AHEAD), (true, 1), (false, 1)] {
+        (h.overlap, h.ahead) = (overlap, ahead);
         let mut got = Vec::new();
         let frames = images.iter().enumerate().map(|(k, img)| Ok::<_, skelfuse_hands::HandsError>((img.clone(), k)));
         h.track(frames, |t, img, k, f| {
@@ -295,9 +296,9 @@ fn holistic_track_gives_the_frames_of_estimate_and_stops_at_a_bad_frame() {
             Ok(())
         })
         .unwrap();
-        assert_eq!(got.len(), want.len(), "overlap {overlap}");
+        assert_eq!(got.len(), want.len(), "overlap {overlap}, ahead {ahead}");
         for (t, (g, w)) in got.iter().zip(&want).enumerate() {
-            assert_eq!(g, w, "overlap {overlap}: frame {t}");
+            assert_eq!(g, w, "overlap {overlap}, ahead {ahead}: frame {t}");
         }
         // Frame 7 is bad: frames 0-6 come out, then its error.
         let frames =
@@ -313,6 +314,6 @@ fn holistic_track_gives_the_frames_of_estimate_and_stops_at_a_bad_frame() {
             })
             .unwrap_err();
         assert!(err.to_string().contains("frame 7 is bad"), "{err}");
-        assert_eq!(seen, (0..7).map(|k| (k, k)).collect::<Vec<_>>(), "overlap {overlap}");
+        assert_eq!(seen, (0..7).map(|k| (k, k)).collect::<Vec<_>>(), "overlap {overlap}, ahead {ahead}");
     }
 }

@@ -195,6 +195,13 @@ impl Estimator {
         }
     }
 
+    /// Holistic's frames in flight in video mode ([`Holistic::ahead`]); pose has none.
+    pub fn set_ahead(&mut self, frames: usize) {
+        if let Model::Holistic(h) = &mut self.model {
+            h.ahead = frames;
+        }
+    }
+
     pub fn is_holistic(&self) -> bool {
         matches!(self.model, Model::Holistic(_))
     }

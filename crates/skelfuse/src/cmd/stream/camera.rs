@@ -250,6 +250,9 @@ fn input(a: &StreamArgs) -> Result<(VideoFrames, Option<f64>, String)> {
     Ok((VideoFrames::input(video, opts, video.as_os_str())?, Some(fps), format!("video {}", video.display())))
 }
 
+/// Holistic's frames in flight live (see `Holistic::ahead`).
+pub const LIVE_AHEAD: usize = 2;
+
 pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &skelfuse_nn::model::Model, live: Option<Live>) -> Result<()> {
     let views = VideoViews::of(enc).with_context(|| format!("run {}", a.run.display()))?;
     let mut streamer = Streamer::new(enc.clone(), a.window, a.stride)?;
@@ -258,12 +261,18 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
         Estimation::Pose => Kind::Pose,
         Estimation::Holistic => Kind::Holistic,
     };
-    let est = Estimator::load(&a.estimation, kind, 1, true, Estimator::video_sessions(kind))?;
+    let mut est = Estimator::load(&a.estimation, kind, 1, true, Estimator::video_sessions(kind))?;
+    let lossless = a.video.is_some() && !a.realtime;
+    if !lossless {
+        // Live, the frames held in the estimation beside the queue stay few, so that where it
+        // falls behind the queue drops frames rather than the labels lagging.
+        est.set_ahead(LIVE_AHEAD);
+    }
     // The estimation keeps the cores busy; libtorch's own thread pool beside it would
     // oversubscribe them.
     tch::set_num_threads(1);
     let (frames, fps, source) = input(a)?;
-    let queue = Arc::new(FrameQueue { state: Default::default(), cv: Condvar::new(), capacity: a.frame_queue, lossless: a.video.is_some() && !a.realtime });
+    let queue = Arc::new(FrameQueue { state: Default::default(), cv: Condvar::new(), capacity: a.frame_queue, lossless });
     let stages = Arc::new(Mutex::new(Stages::default()));
     let mailbox = Mailbox::default();
     let view = Arc::new(ViewSlot::default());

@@ -77,7 +77,7 @@ pub struct StreamArgs {
     #[arg(long, requires = "video")]
     pub realtime: bool,
     /// With --camera or --video: decoded frames waiting for estimation; when it falls behind, the
-    /// oldest is dropped.
+    /// oldest is dropped. Live, holistic estimation holds at most 2 more frames in its work.
     #[arg(long, default_value_t = 2, value_name = "N")]
     pub frame_queue: usize,
     #[command(flatten)]
