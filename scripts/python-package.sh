@@ -14,7 +14,9 @@ fi
 # The release profile and target folder of the workspace build: the crates the tests built
 # are reused.
 echo "== building the Python package into $venv (maturin develop --release)"
+built=$(date +%s)
 ( cd crates/skelfuse-py && VIRTUAL_ENV="$venv" "$venv/bin/maturin" develop --release --locked -q )
+echo "== built in $(($(date +%s) - built)) s"
 echo "== pytest crates/skelfuse-py/tests"
 cd crates/skelfuse-py
 exec "$venv/bin/python" -m pytest -q tests "$@"
