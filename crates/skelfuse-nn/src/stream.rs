@@ -11,8 +11,9 @@
 //!  "right_hand": ..., "right_hand_conf": ...}
 //! ```
 //! in the views the run was trained on (`normalization.json` lists them; `skelfuse replay`
-//! writes this format). Every `stride` accepted frames, once `window` frames are buffered, the
-//! last `window` frames become a clip: hands go through the same placement as training
+//! writes this format). Once `window` frames are buffered, and from then on every `stride`
+//! accepted frames, the last `window` frames become a clip (the windows of a stream start at
+//! its frames 0, `stride`, 2 `stride`, ..., as offline sliding windows do): hands go through the same placement as training
 //! ([`skelfuse_data::dataset::assemble`]) and missing frames are filled by the encoder as in
 //! training.
 //!
@@ -80,6 +81,8 @@ pub struct Streamer {
     stride: usize,
     ring: VecDeque<Frame>,
     last_timestamp: Option<f64>,
+    /// Frames accepted since the last window; it starts at `stride`, so that the first window
+    /// comes as soon as `window` frames are buffered.
     since_window: usize,
 }
 
@@ -93,7 +96,7 @@ impl Streamer {
         if !enc.views.keys().any(|k| k.part == Part::Body) {
             return Err(StreamError::NoViews);
         }
-        Ok(Self { enc, window, stride, ring: VecDeque::with_capacity(window), last_timestamp: None, since_window: 0 })
+        Ok(Self { enc, window, stride, ring: VecDeque::with_capacity(window), last_timestamp: None, since_window: stride })
     }
 
     fn view(&self, part: Part) -> Option<(ViewKey, skelfuse_data::ViewInfo)> {

@@ -62,6 +62,22 @@ proptest! {
     }
 }
 
+/// A stride longer than the window: the first window as soon as the window is full, then one
+/// every `stride` frames (windows ending at frames 3, 8, 13, ...: starts 0, 5, 10, ...).
+#[test]
+fn a_stride_longer_than_the_window_starts_with_the_first_full_window() {
+    let ds = dataset();
+    let enc = encoder_state(&config("body", "body3d"), ds).unwrap();
+    let keys: Vec<_> = enc.views.keys().copied().collect();
+    let data = ds.clip_data(1).unwrap();
+    let views: Vec<_> = keys.iter().map(|k| (*k, &data.views[k])).collect();
+    let frames = ds.manifest.clips[1].frames;
+    assert!(frames >= 20, "clip 1 has {frames} frames");
+    let mut s = Streamer::new(enc, 4, 5).unwrap();
+    let ends: Vec<usize> = (0..frames).filter(|&t| s.push(&frame_line(&views, t, t as f64 / 30.0)).unwrap().is_some()).collect();
+    assert_eq!(ends, (3..frames).step_by(5).collect::<Vec<_>>());
+}
+
 #[test]
 fn bad_lines_are_rejected_and_change_nothing() {
     let ds = dataset();

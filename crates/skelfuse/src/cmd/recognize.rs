@@ -33,7 +33,7 @@ pub struct RecognizeArgs {
     /// Frames per window.
     #[arg(long, default_value_t = 48)]
     pub window: usize,
-    /// Predict every K frames.
+    /// Predict every K frames, the first time once --window frames have come.
     #[arg(long, default_value_t = 8)]
     pub stride: usize,
     /// Classes per window.

@@ -20,7 +20,7 @@ pub struct StreamArgs {
     /// Frames per window.
     #[arg(long, default_value_t = 48)]
     pub window: usize,
-    /// Predict every K frames.
+    /// Predict every K frames, the first time once --window frames have come.
     #[arg(long, default_value_t = 8)]
     pub stride: usize,
     /// Listen on a TCP address (e.g. 127.0.0.1:7878) instead of reading stdin; several clients
