@@ -35,13 +35,16 @@ pub struct SynthConfig {
     /// Number of persons (at least 3, so that train, val and test each get one).
     pub persons: usize,
     pub clips_per_class: usize,
+    /// Continuous recordings per person: every class once in a shuffled order, with short
+    /// transitions (the background) between them.
+    pub recordings_per_person: usize,
     pub fps: f32,
     pub intrinsics: Intrinsics,
 }
 
 impl Default for SynthConfig {
     fn default() -> Self {
-        Self { seed: 0, persons: 8, clips_per_class: 6, fps: 30.0, intrinsics: Intrinsics::azure_kinect_color_1080p() }
+        Self { seed: 0, persons: 8, clips_per_class: 6, recordings_per_person: 2, fps: 30.0, intrinsics: Intrinsics::azure_kinect_color_1080p() }
     }
 }
 
@@ -73,10 +76,19 @@ pub struct SynthClip {
     pub right_2d: Sequence,
 }
 
+/// One synthetic continuous recording: the views as a clip's (its `label` 0) and a label per
+/// frame (`None`: a transition between actions, the background).
+#[derive(Debug, Clone)]
+pub struct SynthRecording {
+    pub seq: SynthClip,
+    pub labels: Vec<Option<usize>>,
+}
+
 #[derive(Debug, Clone)]
 pub struct SynthOutput {
     pub persons: Vec<Person>,
     pub clips: Vec<SynthClip>,
+    pub recordings: Vec<SynthRecording>,
 }
 
 /// Generates the dataset.
@@ -110,7 +122,14 @@ pub fn generate(cfg: &SynthConfig) -> Result<SynthOutput> {
             }
         }
     }
-    Ok(SynthOutput { persons, clips })
+    let mut recordings = Vec::with_capacity(cfg.persons * cfg.recordings_per_person);
+    for (pi, person) in persons.iter().enumerate() {
+        for k in 0..cfg.recordings_per_person {
+            let mut rng = ChaCha8Rng::seed_from_u64(mix(cfg.seed, 0x5245_434f_5244, pi as u64, k as u64));
+            recordings.push(make_recording(format!("{}_rec{:02}", person.id, k + 1), person, cfg, &mut rng)?);
+        }
+    }
+    Ok(SynthOutput { persons, clips, recordings })
 }
 
 /// SplitMix64-style mixing of the seed with clip coordinates.
@@ -304,8 +323,12 @@ fn hand_joints(a: V3, n: V3, s: V3, curl: &[f32; 5], scale: f32) -> [V3; 21] {
     out
 }
 
-fn make_clip(id: String, label: usize, person: &Person, cfg: &SynthConfig, rng: &mut ChaCha8Rng) -> Result<SynthClip> {
-    let gauss = |rng: &mut ChaCha8Rng, sd: f32| Normal::new(0.0f32, sd).expect("finite sd").sample(rng);
+fn gauss(rng: &mut ChaCha8Rng, sd: f32) -> f32 {
+    Normal::new(0.0f32, sd).expect("finite sd").sample(rng)
+}
+
+/// One action instance's length in frames and its motion.
+fn draw_motion(label: usize, person: &Person, rng: &mut ChaCha8Rng) -> (usize, Motion) {
     let frames = ((rng.random_range(55.0..85.0) / person.speed) as usize).max(24);
     let dominant = side_index(person.dominant);
     let outward_reach: V3 = match CLASSES[label] {
@@ -325,32 +348,122 @@ fn make_clip(id: String, label: usize, person: &Person, cfg: &SynthConfig, rng: 
         reach: outward_reach,
         dominant,
     };
-    let s = person.body_scale;
+    (frames, motion)
+}
+
+/// The poses of one action instance, frame by frame.
+fn action_poses(motion: &Motion, frames: usize, fps: f32) -> Vec<Pose> {
+    (0..frames).map(|t| pose_at(motion, t as f32 / fps, t as f32 / (frames - 1) as f32)).collect()
+}
+
+/// Where the worker stands: pelvis position (mm) and yaw.
+fn draw_stance(rng: &mut ChaCha8Rng) -> (V3, f32) {
     let pelvis0: V3 = [rng.random_range(-200.0..200.0), rng.random_range(250.0..380.0), rng.random_range(1800.0..2400.0)];
     let yaw0 = rng.random_range(-0.15..0.15f32);
-    let body_sd = 9.0;
-    let hand_sd = 0.002;
-    let pix_sd = 1.5;
+    (pelvis0, yaw0)
+}
 
-    // Occluded runs of frames per hand, [left, right].
+/// Occluded runs of frames per hand, [left, right]: up to `max_runs - 1` runs each.
+fn draw_occlusion(frames: usize, max_runs: usize, rng: &mut ChaCha8Rng) -> [Vec<bool>; 2] {
     let mut hand_present = [vec![true; frames], vec![true; frames]];
     for present in hand_present.iter_mut() {
-        for _ in 0..rng.random_range(0..4) {
+        for _ in 0..rng.random_range(0..max_runs) {
             let len = rng.random_range(3..20).min(frames);
             let at = rng.random_range(0..=frames - len);
             present[at..at + len].iter_mut().for_each(|p| *p = false);
         }
     }
+    hand_present
+}
+
+fn make_clip(id: String, label: usize, person: &Person, cfg: &SynthConfig, rng: &mut ChaCha8Rng) -> Result<SynthClip> {
+    let (frames, motion) = draw_motion(label, person, rng);
+    let (pelvis0, yaw0) = draw_stance(rng);
+    let hand_present = draw_occlusion(frames, 4, rng);
+    let poses = action_poses(&motion, frames, cfg.fps);
+    render(id, label, person, cfg, &poses, pelvis0, yaw0, &hand_present, rng)
+}
+
+/// A recording: every class once in a shuffled order, each an action instance as a clip's,
+/// joined by transitions of 8 to 24 frames (scaled by the person's speed) in which the pose
+/// blends from one action's last pose to the next one's first, held for a few frames at the
+/// start and end; the transitions and the lead-in and lead-out are the background.
+fn make_recording(id: String, person: &Person, cfg: &SynthConfig, rng: &mut ChaCha8Rng) -> Result<SynthRecording> {
+    let mut order: Vec<usize> = (0..CLASSES.len()).collect();
+    rand::seq::SliceRandom::shuffle(order.as_mut_slice(), rng);
+    let (pelvis0, yaw0) = draw_stance(rng);
+    let mut poses: Vec<Pose> = Vec::new();
+    let mut labels: Vec<Option<usize>> = Vec::new();
+    let gap = |rng: &mut ChaCha8Rng| ((rng.random_range(8.0..24.0) / person.speed) as usize).max(4);
+    for (n, &label) in order.iter().enumerate() {
+        let (frames, motion) = draw_motion(label, person, rng);
+        let action = action_poses(&motion, frames, cfg.fps);
+        let len = gap(rng);
+        match poses.last().copied() {
+            None => (0..len).for_each(|_| poses.push(action[0])),
+            Some(from) => (0..len).for_each(|t| {
+                let x = (t + 1) as f32 / (len + 1) as f32;
+                poses.push(blend(&from, &action[0], x * x * (3.0 - 2.0 * x)));
+            }),
+        }
+        labels.extend(std::iter::repeat_n(None, len));
+        poses.extend_from_slice(&action);
+        labels.extend(std::iter::repeat_n(Some(label), frames));
+        if n + 1 == order.len() {
+            let last = action[frames - 1];
+            let len = gap(rng);
+            (0..len).for_each(|_| poses.push(last));
+            labels.extend(std::iter::repeat_n(None, len));
+        }
+    }
+    let frames = poses.len();
+    let hand_present = draw_occlusion(frames, 2 + frames / 150, rng);
+    let seq = render(id, 0, person, cfg, &poses, pelvis0, yaw0, &hand_present, rng)?;
+    Ok(SynthRecording { seq, labels })
+}
+
+/// `a` and `b` mixed: `(1 - x) a + x b`, field by field.
+fn blend(a: &Pose, b: &Pose, x: f32) -> Pose {
+    let f = |p: f32, q: f32| p + (q - p) * x;
+    let mut out = *a;
+    out.pitch = f(a.pitch, b.pitch);
+    out.yaw = f(a.yaw, b.yaw);
+    out.sway = lerp(a.sway, b.sway, x);
+    for s in 0..2 {
+        out.wrist[s] = lerp(a.wrist[s], b.wrist[s], x);
+        for k in 0..5 {
+            out.curl[s][k] = f(a.curl[s][k], b.curl[s][k]);
+        }
+    }
+    out
+}
+
+/// Every view of the worker in the poses `poses`, standing at `pelvis0` turned by `yaw0`, with
+/// sensor noise and the hands missing where `hand_present` says.
+#[allow(clippy::too_many_arguments)]
+fn render(
+    id: String,
+    label: usize,
+    person: &Person,
+    cfg: &SynthConfig,
+    poses: &[Pose],
+    pelvis0: V3,
+    yaw0: f32,
+    hand_present: &[Vec<bool>; 2],
+    rng: &mut ChaCha8Rng,
+) -> Result<SynthClip> {
+    let frames = poses.len();
+    let s = person.body_scale;
+    let body_sd = 9.0;
+    let hand_sd = 0.002;
+    let pix_sd = 1.5;
 
     let mut body = Vec::with_capacity(frames * 32 * 3);
     let mut hands3 = [Vec::new(), Vec::new()];
     let mut hands2 = [Vec::new(), Vec::new()];
     let mut hconf = [Vec::new(), Vec::new()];
     let k = &cfg.intrinsics;
-    for t in 0..frames {
-        let time = t as f32 / cfg.fps;
-        let tau = t as f32 / (frames - 1) as f32;
-        let pose = pose_at(&motion, time, tau);
+    for (t, pose) in poses.iter().enumerate() {
         // Person frame in camera axes: forward toward the camera, up, and the person's left.
         let yaw = yaw0 + pose.yaw;
         let up0: V3 = [0.0, -1.0, 0.0];
@@ -485,6 +598,34 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn recordings_hold_every_class_once_between_background_transitions() {
+        let cfg = small();
+        let out = generate(&cfg).unwrap();
+        assert_eq!(out.recordings.len(), cfg.persons * cfg.recordings_per_person);
+        for r in &out.recordings {
+            assert_eq!(r.labels.len(), r.seq.body_3d.frames());
+            assert_eq!(r.seq.right_2d.frames(), r.labels.len());
+            // Runs: background, action, background, ..., action, background.
+            let mut runs: Vec<Option<usize>> = Vec::new();
+            for &l in &r.labels {
+                if runs.last() != Some(&l) {
+                    runs.push(l);
+                }
+            }
+            assert_eq!(runs.len(), 2 * CLASSES.len() + 1, "{}", r.seq.id);
+            let mut actions: Vec<usize> = runs.iter().filter_map(|l| *l).collect();
+            assert!(runs.iter().step_by(2).all(|l| l.is_none()));
+            actions.sort();
+            assert_eq!(actions, (0..CLASSES.len()).collect::<Vec<_>>());
+        }
+        // Deterministic from the seed, and the two recordings of a person differ.
+        let again = generate(&cfg).unwrap();
+        assert_eq!(out.recordings[0].seq.body_3d, again.recordings[0].seq.body_3d);
+        assert_eq!(out.recordings[0].labels, again.recordings[0].labels);
+        assert_ne!(out.recordings[0].labels, out.recordings[1].labels);
     }
 
     #[test]

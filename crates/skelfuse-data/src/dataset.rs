@@ -6,6 +6,9 @@
 //!                                    normalization, shard files)
 //! DIR/clips-<id>-<k>.safetensors     the clips' sequences as f32 tensors, in shards of at
 //!                                    most about 2 GB holding consecutive clips
+//! DIR/recordings-<id>-<k>.safetensors  version 3, where the format has them: the continuous
+//!                                    recordings the clips were cut from, whole, stored the
+//!                                    same way (their frame labels are in the manifest)
 //! ```
 //!
 //! Tensors are named `<clip index>/<view>` (`[frames, joints, dims]`) and
@@ -23,7 +26,9 @@
 
 use crate::error::{DataError, Result};
 use crate::manifest::check_clip_views;
-pub use crate::manifest::{ClipData, ClipInfo, Manifest, Normalization, Selection, ShardInfo, ViewInfo, ViewKey, FORMAT, MANIFEST, VERSION};
+pub use crate::manifest::{
+    ClipData, ClipInfo, LabelRun, Manifest, Normalization, RecordingInfo, Selection, ShardInfo, ViewInfo, ViewKey, FORMAT, MANIFEST, VERSION,
+};
 use crate::store::{MappedStore, ShardWriter, DEFAULT_SHARD_BYTES};
 use skelfuse_core::geometry::hand_into_body_frame;
 use skelfuse_core::normalize::{NormMode, NormStats, StatsAccumulator};
@@ -32,29 +37,41 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// Where a dataset's clips are: in memory (made by an import or `synth`, not yet saved) or
-/// in mapped shard files (opened).
+/// Where a dataset's clips (or recordings) are: in memory (made by an import or `synth`, not
+/// yet saved), in mapped shard files (opened), or, for clips, windows of the recordings
+/// ([`Dataset::windows`]).
 #[derive(Debug, Clone)]
-enum Store {
-    Memory(Vec<ClipData>),
+pub(crate) enum Store {
+    Memory(Arc<Vec<ClipData>>),
     Mapped(Arc<MappedStore>),
+    /// Per clip: its recording and first frame (its length is the clip's `frames`).
+    Windows(Arc<Vec<(usize, usize)>>),
 }
 
-/// A dataset: its manifest and its clips, in memory or mapped from disk.
+/// A dataset: its manifest and its clips, in memory or mapped from disk, and its recordings
+/// where it has them.
 #[derive(Debug, Clone)]
 pub struct Dataset {
     pub manifest: Manifest,
-    store: Store,
+    pub(crate) store: Store,
+    /// The recordings' data (never [`Store::Windows`]); `None` where the manifest lists none.
+    pub(crate) recordings: Option<Store>,
 }
 
 impl Dataset {
     /// A new dataset in memory; checks that every clip has every view with the declared
     /// layout and space.
-    pub fn new(mut manifest: Manifest, clips: Vec<ClipData>) -> Result<Self> {
+    pub fn new(manifest: Manifest, clips: Vec<ClipData>) -> Result<Self> {
+        Self::with_recordings(manifest, clips, Vec::new())
+    }
+
+    /// [`Dataset::new`] with the data of the manifest's recordings, checked the same way.
+    pub fn with_recordings(mut manifest: Manifest, clips: Vec<ClipData>, recordings: Vec<ClipData>) -> Result<Self> {
         manifest.format = FORMAT.to_string();
         manifest.version = VERSION;
         manifest.data_file = None;
         manifest.shards.clear();
+        manifest.recording_shards.clear();
         check_manifest(&manifest, Path::new("<memory>"))?;
         let bad = |msg: String| DataError::Format { path: PathBuf::from("<memory>"), msg };
         if manifest.clips.len() != clips.len() {
@@ -63,7 +80,14 @@ impl Dataset {
         for (info, data) in manifest.clips.iter().zip(&clips) {
             check_clip_views(info, data, &manifest.views).map_err(|e| bad(format!("clip {}: {e}", info.id)))?;
         }
-        Ok(Self { manifest, store: Store::Memory(clips) })
+        if manifest.recordings.len() != recordings.len() {
+            return Err(bad(format!("{} recordings in the manifest, {} stored", manifest.recordings.len(), recordings.len())));
+        }
+        for (info, data) in manifest.recordings.iter().zip(&recordings) {
+            check_clip_views(info, data, &manifest.views).map_err(|e| bad(format!("recording {}: {e}", info.id)))?;
+        }
+        let recordings = (!recordings.is_empty()).then(|| Store::Memory(Arc::new(recordings)));
+        Ok(Self { manifest, store: Store::Memory(Arc::new(clips)), recordings })
     }
 
     /// Opens a dataset directory: reads the manifest and maps the shards, checking their
@@ -83,7 +107,12 @@ impl Dataset {
         }
         check_manifest(&manifest, &mpath)?;
         let store = MappedStore::open(dir, &manifest.shard_list(), &manifest.clips, &manifest.views)?;
-        Ok(Self { manifest, store: Store::Mapped(Arc::new(store)) })
+        let recordings = if manifest.recordings.is_empty() {
+            None
+        } else {
+            Some(Store::Mapped(Arc::new(MappedStore::open(dir, &manifest.recording_shards, &manifest.recordings, &manifest.views)?)))
+        };
+        Ok(Self { manifest, store: Store::Mapped(Arc::new(store)), recordings })
     }
 
     /// Writes the dataset to `dir` (created if needed) in shards of at most about 2 GB.
@@ -101,7 +130,11 @@ impl Dataset {
             if !overwrite {
                 return Err(DataError::Exists(dir.to_path_buf()));
             }
-            std::fs::read_to_string(&mpath).ok().and_then(|t| serde_json::from_str::<Manifest>(&t).ok()).map(|m| m.shard_list()).unwrap_or_default()
+            std::fs::read_to_string(&mpath)
+                .ok()
+                .and_then(|t| serde_json::from_str::<Manifest>(&t).ok())
+                .map(|m| m.shard_list().into_iter().chain(m.recording_shards).collect())
+                .unwrap_or_default()
         } else {
             Vec::new()
         };
@@ -109,15 +142,33 @@ impl Dataset {
         for (i, info) in self.manifest.clips.iter().enumerate() {
             writer.push(info, &self.clip_data(i)?)?;
         }
+        let mut recordings = ShardWriter::named(dir, "recordings", self.manifest.views.clone(), shard_bytes);
+        for (r, info) in self.manifest.recordings.iter().enumerate() {
+            recordings.push(info, &self.recording_frames(r, &|_| true, 0..info.frames)?)?;
+        }
+        // A failure below drops `recordings`, which removes its files; the clips' shards are
+        // removed by hand once `finish` has handed them over.
         let shards = writer.finish()?;
+        let remove = |list: &[ShardInfo]| {
+            list.iter().for_each(|s| {
+                let _ = std::fs::remove_file(dir.join(&s.file));
+            })
+        };
+        let recording_shards = match recordings.finish() {
+            Ok(r) => r,
+            Err(e) => {
+                remove(&shards);
+                return Err(e);
+            }
+        };
         let mut manifest = self.manifest.clone();
         manifest.version = VERSION;
         manifest.data_file = None;
         manifest.shards = shards.clone();
+        manifest.recording_shards = recording_shards.clone();
+        let shards: Vec<ShardInfo> = shards.into_iter().chain(recording_shards).collect();
         if let Err(e) = write_atomic(&mpath, serde_json::to_string_pretty(&manifest).expect("manifest serializes").as_bytes()) {
-            shards.iter().for_each(|s| {
-                let _ = std::fs::remove_file(dir.join(&s.file));
-            });
+            remove(&shards);
             return Err(e);
         }
         for o in old.iter().filter(|o| !shards.iter().any(|s| s.file == o.file)) {
@@ -148,6 +199,30 @@ impl Dataset {
         match &self.store {
             Store::Memory(clips) => Ok(ClipData { views: clips[i].views.iter().filter(|(k, _)| wanted(k)).map(|(k, v)| (*k, v.clone())).collect() }),
             Store::Mapped(m) => m.read(i, &self.manifest.clips[i], &self.manifest.views, wanted),
+            Store::Windows(at) => {
+                let (r, start) = at[i];
+                self.recording_frames(r, wanted, start..start + self.manifest.clips[i].frames)
+            }
+        }
+    }
+
+    /// Frames `frames` of recording `r`'s stored views `wanted`.
+    pub(crate) fn recording_frames(&self, r: usize, wanted: &dyn Fn(&ViewKey) -> bool, frames: std::ops::Range<usize>) -> Result<ClipData> {
+        let info = self
+            .manifest
+            .recordings
+            .get(r)
+            .ok_or_else(|| DataError::NoRecordings(format!("recording #{r}: the dataset has {} recordings", self.manifest.recordings.len())))?;
+        match &self.recordings {
+            Some(Store::Memory(recs)) => {
+                let mut views = BTreeMap::new();
+                for (k, v) in recs[r].views.iter().filter(|(k, _)| wanted(k)) {
+                    views.insert(*k, v.slice(frames.start, frames.end).map_err(|e| DataError::Core { context: format!("recording {}", info.id), source: e })?);
+                }
+                Ok(ClipData { views })
+            }
+            Some(Store::Mapped(m)) => m.read_frames(r, info, &self.manifest.views, wanted, frames),
+            Some(Store::Windows(_)) | None => Err(DataError::NoRecordings(format!("recording {}: its data is not stored", info.id))),
         }
     }
 
@@ -230,23 +305,36 @@ impl Dataset {
 
     /// Clip `index` with the stored views of `sel`, before [`assemble`] (hands as stored).
     pub fn clip_raw(&self, index: usize, sel: Selection) -> Result<Clip> {
-        let mut data = self.read_views(index, &|k| sel.reads(k))?;
+        let data = self.read_views(index, &|k| sel.reads(k))?;
         let info = &self.manifest.clips[index];
-        let body = data
-            .views
-            .remove(&ViewKey::new(Part::Body, sel.body_dims))
-            .ok_or_else(|| DataError::Selection(format!("{sel}: no body_{}d view in this dataset", sel.body_dims)))?;
-        let mut hand = |side: Side| sel.hand_dims.and_then(|hd| data.views.remove(&ViewKey::new(Part::hand(side), hd)));
-        let clip = Clip {
-            id: info.id.clone(),
-            label: info.label,
-            person: info.person.clone(),
-            source: info.source.clone(),
-            body,
-            left_hand: hand(Side::Left),
-            right_hand: hand(Side::Right),
-        };
-        Ok(clip)
+        clip_of(data, sel, info.id.clone(), info.label, info.person.clone(), info.source.clone())
+    }
+
+    /// Frames `frames` of recording `r` with the stored views of `sel`, before [`assemble`]
+    /// (hands as stored), as a clip: its id is the recording's and its label 0 (a recording's
+    /// labels are per frame: [`RecordingInfo::frame_labels`]).
+    pub fn recording_raw(&self, r: usize, sel: Selection, frames: std::ops::Range<usize>) -> Result<Clip> {
+        let data = self.recording_frames(r, &|k| sel.reads(k), frames)?;
+        let info = &self.manifest.recordings[r];
+        clip_of(data, sel, info.id.clone(), 0, info.person.clone(), info.source.clone())
+    }
+
+    /// The recordings of `split`, in manifest order.
+    pub fn split_recordings(&self, split: &str) -> Vec<usize> {
+        (0..self.manifest.recordings.len()).filter(|&r| self.manifest.recordings[r].split == split).collect()
+    }
+
+    /// Refuses a dataset without recordings, naming `dir` and what `why` needs them for.
+    pub fn require_recordings(&self, dir: &Path, why: &str) -> Result<()> {
+        if self.manifest.recordings.is_empty() {
+            return Err(DataError::NoRecordings(format!(
+                "{}: the dataset has no continuous recordings, which {why} needs (it holds {} clips, version {} format); `skelfuse synth` writes recordings, and importers of continuous, frame-labelled formats keep them",
+                dir.display(),
+                self.len(),
+                self.manifest.version
+            )));
+        }
+        Ok(())
     }
 
     /// Fits normalization statistics for every selection on the clips of split `on` (the
@@ -338,10 +426,40 @@ fn check_manifest(m: &Manifest, path: &Path) -> Result<()> {
             return Err(bad(format!("clip {}: no frames", info.id)));
         }
     }
+    let mut ids = std::collections::BTreeSet::new();
+    for info in &m.recordings {
+        if !ids.insert(info.id.as_str()) {
+            return Err(bad(format!("recording id {} occurs twice", info.id)));
+        }
+        if info.frames == 0 {
+            return Err(bad(format!("recording {}: no frames", info.id)));
+        }
+        let labelled: usize = info.labels.iter().map(|r| r.frames).sum();
+        if labelled != info.frames {
+            return Err(bad(format!("recording {}: its labels cover {labelled} frames, it has {}", info.id, info.frames)));
+        }
+        if let Some(l) = info.labels.iter().filter_map(|r| r.label).find(|&l| l >= m.classes.len()) {
+            return Err(bad(format!("recording {}: label {l} but {} classes", info.id, m.classes.len())));
+        }
+    }
+    if !m.recordings.is_empty() && m.classes.iter().any(|c| c == m.background_name()) {
+        return Err(bad(format!("the background class name {:?} is also an action class", m.background_name())));
+    }
     Ok(())
 }
 
 /// [`skelfuse_core::io::write_atomic`] with the path in the error.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     skelfuse_core::io::write_atomic(path, bytes).map_err(|e| DataError::io(path, e))
+}
+
+/// The clip of stored views `data` under `sel`, with its metadata.
+fn clip_of(mut data: ClipData, sel: Selection, id: String, label: usize, person: String, source: String) -> Result<Clip> {
+    let body = data
+        .views
+        .remove(&ViewKey::new(Part::Body, sel.body_dims))
+        .ok_or_else(|| DataError::Selection(format!("{sel}: no body_{}d view in this dataset", sel.body_dims)))?;
+    let mut hand = |side: Side| sel.hand_dims.and_then(|hd| data.views.remove(&ViewKey::new(Part::hand(side), hd)));
+    let (left_hand, right_hand) = (hand(Side::Left), hand(Side::Right));
+    Ok(Clip { id, label, person, source, body, left_hand, right_hand })
 }

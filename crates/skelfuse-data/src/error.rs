@@ -39,6 +39,10 @@ pub enum DataError {
     UnnamedLayout { path: PathBuf, place: String, joints: usize },
     #[error("{context}: {source}")]
     Core { context: String, source: CoreError },
+    /// A dataset without continuous recordings where recordings are needed (window training,
+    /// segmentation).
+    #[error("{0}")]
+    NoRecordings(String),
 }
 
 impl From<crate::manifest::ParseNameError> for DataError {

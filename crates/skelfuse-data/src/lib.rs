@@ -6,6 +6,7 @@
 //! - [`store`]: the clip store: memory-mapped safetensors shards, written a clip at a time.
 //! - [`synth`]: the synthetic assembly dataset as a [`Dataset`].
 //! - [`summary`]: what `skelfuse inspect` prints.
+//! - [`windows`]: windows cut from the continuous recordings, as a dataset to train on.
 
 pub mod dataset;
 pub mod encoding;
@@ -16,6 +17,7 @@ pub mod split;
 pub mod store;
 pub mod summary;
 pub mod synth;
+pub mod windows;
 
 pub use dataset::{ClipData, ClipInfo, Dataset, Manifest, Selection, ViewInfo, ViewKey};
 pub use error::{DataError, Result};

@@ -16,8 +16,10 @@ use std::str::FromStr;
 pub struct ParseNameError(pub String);
 
 pub const FORMAT: &str = "skelfuse-dataset";
-/// The version this build writes; it reads this one and version 1.
-pub const VERSION: u32 = 2;
+/// The version this build writes; it reads every version from 1 (version 3 added recordings).
+pub const VERSION: u32 = 3;
+/// The background class's name where a dataset's recordings do not name it.
+pub const DEFAULT_BACKGROUND: &str = "background";
 pub const MANIFEST: &str = "manifest.json";
 
 /// Serializes a type as its `Display` string and deserializes it through `FromStr`, so that it
@@ -179,6 +181,79 @@ pub struct ClipInfo {
     pub start_frame: Option<usize>,
 }
 
+/// Consecutive frames of a recording with one label: a class index, or `None` for the
+/// background (frames no labelled action covers).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LabelRun {
+    pub label: Option<usize>,
+    pub frames: usize,
+}
+
+/// Per-recording entry of the manifest (version 3): a continuous recording kept whole, its
+/// frames in order with one label each.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordingInfo {
+    pub id: String,
+    pub person: String,
+    pub split: String,
+    pub frames: usize,
+    pub source: String,
+    /// The frame labels in frame order, run-length coded (the runs' lengths sum to `frames`).
+    pub labels: Vec<LabelRun>,
+}
+
+impl RecordingInfo {
+    /// One label per frame.
+    pub fn frame_labels(&self) -> Vec<Option<usize>> {
+        self.labels.iter().flat_map(|r| std::iter::repeat_n(r.label, r.frames)).collect()
+    }
+
+    /// The runs of `labels` (one per frame).
+    pub fn runs_of(labels: &[Option<usize>]) -> Vec<LabelRun> {
+        let mut out: Vec<LabelRun> = Vec::new();
+        for &l in labels {
+            match out.last_mut() {
+                Some(r) if r.label == l => r.frames += 1,
+                _ => out.push(LabelRun { label: l, frames: 1 }),
+            }
+        }
+        out
+    }
+}
+
+/// What the clip store needs of an entry it holds (a clip or a recording): its id for errors and
+/// its frame count for the tensors' shapes.
+pub trait StoredEntry {
+    /// `clip` or `recording`, for messages.
+    fn entry_kind(&self) -> &'static str;
+    fn entry_id(&self) -> &str;
+    fn entry_frames(&self) -> usize;
+}
+
+impl StoredEntry for ClipInfo {
+    fn entry_kind(&self) -> &'static str {
+        "clip"
+    }
+    fn entry_id(&self) -> &str {
+        &self.id
+    }
+    fn entry_frames(&self) -> usize {
+        self.frames
+    }
+}
+
+impl StoredEntry for RecordingInfo {
+    fn entry_kind(&self) -> &'static str {
+        "recording"
+    }
+    fn entry_id(&self) -> &str {
+        &self.id
+    }
+    fn entry_frames(&self) -> usize {
+        self.frames
+    }
+}
+
 /// Normalization statistics fitted on the training split, per selection.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Normalization {
@@ -215,6 +290,15 @@ pub struct Manifest {
     pub shards: Vec<ShardInfo>,
     #[serde(default)]
     pub normalization: Option<Normalization>,
+    /// Version 3: the continuous recordings the clips were cut from, where the format has them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub recordings: Vec<RecordingInfo>,
+    /// Version 3: the recordings' shard files, in recording order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub recording_shards: Vec<ShardInfo>,
+    /// The name of the recordings' background class (default [`DEFAULT_BACKGROUND`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub background: Option<String>,
 }
 
 impl Manifest {
@@ -229,6 +313,11 @@ impl Manifest {
         }
         out.values_mut().for_each(|v| v.sort());
         out
+    }
+
+    /// The recordings' background class name.
+    pub fn background_name(&self) -> &str {
+        self.background.as_deref().unwrap_or(DEFAULT_BACKGROUND)
     }
 
     /// The data files the manifest points to, in clip order.
@@ -255,15 +344,15 @@ pub struct ShardInfo {
 }
 
 /// Checks that `data` has exactly the declared `views`, each with its layout and space and
-/// `info.frames` frames (the one rule for clips built in memory and clips being written).
-pub(crate) fn check_clip_views(info: &ClipInfo, data: &ClipData, views: &BTreeMap<ViewKey, ViewInfo>) -> std::result::Result<(), String> {
+/// the entry's frames (the one rule for clips and recordings built in memory and being written).
+pub(crate) fn check_clip_views(info: &dyn StoredEntry, data: &ClipData, views: &BTreeMap<ViewKey, ViewInfo>) -> std::result::Result<(), String> {
     for (key, view) in views {
         let seq = data.views.get(key).ok_or_else(|| format!("view {key} missing"))?;
         if seq.layout != view.layout || seq.space != view.space {
             return Err(format!("view {key} is {} {:?}, the manifest says {} {:?}", seq.layout, seq.space, view.layout, view.space));
         }
-        if seq.frames() != info.frames {
-            return Err(format!("view {key} has {} frames, the manifest says {}", seq.frames(), info.frames));
+        if seq.frames() != info.entry_frames() {
+            return Err(format!("view {key} has {} frames, the manifest says {}", seq.frames(), info.entry_frames()));
         }
     }
     if data.views.len() != views.len() {

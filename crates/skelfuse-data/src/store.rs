@@ -10,7 +10,7 @@
 //! holds one clip at a time whatever the dataset's size.
 
 use crate::error::{DataError, Result};
-use crate::manifest::{check_clip_views, ClipData, ClipInfo, ShardInfo, ViewInfo, ViewKey, MANIFEST};
+use crate::manifest::{check_clip_views, ClipData, ShardInfo, StoredEntry, ViewInfo, ViewKey, MANIFEST};
 use memmap2::Mmap;
 #[cfg(unix)]
 use memmap2::UncheckedAdvice;
@@ -56,7 +56,8 @@ impl MappedStore {
     /// Maps the shards of a dataset directory and checks every header against the manifest's
     /// clips and views (names, dtypes, shapes, the file covered to its last byte), reading no
     /// clip data.
-    pub fn open(dir: &Path, shards: &[ShardInfo], clips: &[ClipInfo], views: &BTreeMap<ViewKey, ViewInfo>) -> Result<Self> {
+    /// `clips` are the entries the shards hold (clips, or recordings), in order.
+    pub fn open<E: StoredEntry>(dir: &Path, shards: &[ShardInfo], clips: &[E], views: &BTreeMap<ViewKey, ViewInfo>) -> Result<Self> {
         let total: usize = shards.iter().map(|s| s.clips).sum();
         if total != clips.len() {
             return Err(DataError::Format { path: dir.join(MANIFEST), msg: format!("{} clips in the manifest, its shards hold {total}", clips.len()) });
@@ -75,12 +76,12 @@ impl MappedStore {
             let base = 8 + n;
             let expect = |name: &str, shape: &[usize], i: usize| -> Result<(usize, usize)> {
                 let clip = &clips[i];
-                let t = meta.info(name).ok_or_else(|| bad(format!("clip {i} ({}): tensor {name} missing", clip.id)))?;
+                let t = meta.info(name).ok_or_else(|| bad(format!("{} {i} ({}): tensor {name} missing", clip.entry_kind(), clip.entry_id())))?;
                 if t.dtype != Dtype::F32 {
-                    return Err(bad(format!("clip {i} ({}): tensor {name} is {:?}, expected F32", clip.id, t.dtype)));
+                    return Err(bad(format!("{} {i} ({}): tensor {name} is {:?}, expected F32", clip.entry_kind(), clip.entry_id(), t.dtype)));
                 }
                 if t.shape != shape {
-                    return Err(bad(format!("clip {i} ({}): tensor {name} has shape {:?}, expected {shape:?}", clip.id, t.shape)));
+                    return Err(bad(format!("{} {i} ({}): tensor {name} has shape {:?}, expected {shape:?}", clip.entry_kind(), clip.entry_id(), t.shape)));
                 }
                 Ok((base + t.data_offsets.0, base + t.data_offsets.1))
             };
@@ -88,7 +89,7 @@ impl MappedStore {
             for i in first..first + info.clips {
                 let mut locs = Vec::with_capacity(views.len());
                 for (key, view) in views {
-                    let (t, j, d) = (clips[i].frames, view.layout.num_joints(), view.space.dims());
+                    let (t, j, d) = (clips[i].entry_frames(), view.layout.num_joints(), view.space.dims());
                     let coords = expect(&format!("{i}/{key}"), &[t, j, d], i)?;
                     let conf = expect(&format!("{i}/{key}/conf"), &[t, j], i)?;
                     locs.push((*key, ViewLoc { coords, conf }));
@@ -105,25 +106,54 @@ impl MappedStore {
         Ok(out)
     }
 
-    /// Reads the views `wanted` of clip `i` (their values checked as [`Sequence::new`] checks them; an error names
-    /// the shard file and the clip).
-    pub fn read(&self, i: usize, info: &ClipInfo, views: &BTreeMap<ViewKey, ViewInfo>, wanted: &dyn Fn(&ViewKey) -> bool) -> Result<ClipData> {
+    /// Reads the views `wanted` of entry `i` (their values checked as [`Sequence::new`] checks them; an error names
+    /// the shard file and the entry).
+    pub fn read(&self, i: usize, info: &dyn StoredEntry, views: &BTreeMap<ViewKey, ViewInfo>, wanted: &dyn Fn(&ViewKey) -> bool) -> Result<ClipData> {
+        self.read_frames(i, info, views, wanted, 0..info.entry_frames())
+    }
+
+    /// [`Self::read`] of the frames `frames` only (a window of a recording): only their bytes
+    /// are read.
+    pub fn read_frames(
+        &self,
+        i: usize,
+        info: &dyn StoredEntry,
+        views: &BTreeMap<ViewKey, ViewInfo>,
+        wanted: &dyn Fn(&ViewKey) -> bool,
+        frames: std::ops::Range<usize>,
+    ) -> Result<ClipData> {
         let (k, locs) = &self.clips[i];
         let shard = &self.shards[*k];
+        if frames.start >= frames.end || frames.end > info.entry_frames() {
+            return Err(DataError::Format {
+                path: shard.path.clone(),
+                msg: format!("{} {i} ({}): frames {}..{} of {}", info.entry_kind(), info.entry_id(), frames.start, frames.end, info.entry_frames()),
+            });
+        }
+        let n = frames.end - frames.start;
         let mut out = BTreeMap::new();
+        let mut touched: Option<(usize, usize)> = None;
         // Only the views in `views` (a dataset being rewritten without some views has more in
         // its shards).
         for (key, loc, view) in locs.iter().filter(|(k, _)| wanted(k)).filter_map(|(k, l)| views.get(k).map(|v| (k, l, v))) {
-            let coords = f32s(&shard.map[loc.coords.0..loc.coords.1]);
-            let conf = f32s(&shard.map[loc.conf.0..loc.conf.1]);
-            let seq = Sequence::new(view.layout, view.space, info.frames, coords, conf)
-                .map_err(|e| DataError::Format { path: shard.path.clone(), msg: format!("clip {i} ({}): view {key}: {e}", info.id) })?;
+            let (j, d) = (view.layout.num_joints(), view.space.dims());
+            let c = (loc.coords.0 + 4 * frames.start * j * d, loc.coords.0 + 4 * frames.end * j * d);
+            let f = (loc.conf.0 + 4 * frames.start * j, loc.conf.0 + 4 * frames.end * j);
+            let coords = f32s(&shard.map[c.0..c.1]);
+            let conf = f32s(&shard.map[f.0..f.1]);
+            for (lo, hi) in [c, f] {
+                touched = Some(touched.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
+            }
+            let seq = Sequence::new(view.layout, view.space, n, coords, conf).map_err(|e| DataError::Format {
+                path: shard.path.clone(),
+                msg: format!("{} {i} ({}): view {key}: {e}", info.entry_kind(), info.entry_id()),
+            })?;
             out.insert(*key, seq);
         }
         // The clip's bytes are copied out: let its pages leave this process's resident set
         // (they stay in the page cache), so resident memory does not grow with the clips read.
         #[cfg(unix)]
-        if let (Some(lo), Some(hi)) = (locs.iter().map(|(_, l)| l.coords.0.min(l.conf.0)).min(), locs.iter().map(|(_, l)| l.coords.1.max(l.conf.1)).max()) {
+        if let Some((lo, hi)) = touched {
             // SAFETY: the map is a read-only shared file mapping, for which MADV_DONTNEED only
             // drops page-table entries; a later read faults the same file bytes back in.
             let _ = unsafe { shard.map.unchecked_advise_range(UncheckedAdvice::DontNeed, lo, hi - lo) };
@@ -161,10 +191,15 @@ pub struct ShardWriter {
 impl ShardWriter {
     /// A writer into `dir` (which must exist) for clips with exactly these views.
     pub fn new(dir: &Path, views: BTreeMap<ViewKey, ViewInfo>, shard_bytes: u64) -> Self {
+        Self::named(dir, "clips", views, shard_bytes)
+    }
+
+    /// A writer whose files are named `KIND-<id>-<k>.safetensors` (`clips`, `recordings`).
+    pub fn named(dir: &Path, kind: &'static str, views: BTreeMap<ViewKey, ViewInfo>, shard_bytes: u64) -> Self {
         let nonce = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
         Self {
             dir: dir.to_path_buf(),
-            stem: format!("clips-{:x}-{:x}", nonce, std::process::id()),
+            stem: format!("{kind}-{:x}-{:x}", nonce, std::process::id()),
             shard_bytes: shard_bytes.max(1),
             views,
             done: Vec::new(),
@@ -188,10 +223,12 @@ impl ShardWriter {
 
     /// Appends the next clip (index [`Self::len`]); its views must be the writer's views, with
     /// `info.frames` frames each.
-    pub fn push(&mut self, info: &ClipInfo, data: &ClipData) -> Result<()> {
+    pub fn push(&mut self, info: &dyn StoredEntry, data: &ClipData) -> Result<()> {
         let i = self.clips;
-        check_clip_views(info, data, &self.views)
-            .map_err(|msg| DataError::Format { path: PathBuf::from("<clip>"), msg: format!("clip {i} ({}): {msg}", info.id) })?;
+        check_clip_views(info, data, &self.views).map_err(|msg| DataError::Format {
+            path: PathBuf::from(format!("<{}>", info.entry_kind())),
+            msg: format!("{} {i} ({}): {msg}", info.entry_kind(), info.entry_id()),
+        })?;
         let size: usize = data.views.values().map(|seq| 4 * (seq.coords().len() + seq.conf().len())).sum();
         if let Some(open) = &self.open {
             if open.clips > 0 && (open.bytes + size) as u64 > self.shard_bytes {

@@ -39,6 +39,21 @@ pub struct Summary {
     pub views: Vec<ViewSummary>,
     pub selections: Vec<String>,
     pub normalization: Option<String>,
+    /// The continuous recordings, where the dataset has them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recordings: Option<RecordingsSummary>,
+}
+
+/// What a dataset's recordings hold.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingsSummary {
+    pub count: usize,
+    pub frames: usize,
+    /// The background class's name and its share of the frames.
+    pub background: String,
+    pub background_fraction: f64,
+    /// Split name -> number of recordings.
+    pub split_recordings: BTreeMap<String, usize>,
 }
 
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -87,5 +102,20 @@ pub fn summarize(ds: &Dataset) -> Summary {
             .collect(),
         selections: ds.selections().iter().map(|s| s.to_string()).collect(),
         normalization: m.normalization.as_ref().map(|n| format!("{:?} min/max per selection, fitted on {}", n.mode, n.fitted_on)),
+        recordings: (!m.recordings.is_empty()).then(|| {
+            let frames: usize = m.recordings.iter().map(|r| r.frames).sum();
+            let background: usize = m.recordings.iter().flat_map(|r| &r.labels).filter(|l| l.label.is_none()).map(|l| l.frames).sum();
+            let mut split_recordings = BTreeMap::new();
+            for r in &m.recordings {
+                *split_recordings.entry(r.split.clone()).or_insert(0) += 1;
+            }
+            RecordingsSummary {
+                count: m.recordings.len(),
+                frames,
+                background: m.background_name().to_string(),
+                background_fraction: background as f64 / frames.max(1) as f64,
+                split_recordings,
+            }
+        }),
     }
 }

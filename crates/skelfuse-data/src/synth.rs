@@ -1,7 +1,7 @@
 //! Turns the core's synthetic assembly clips into a dataset with a person-disjoint split and
 //! fitted normalization statistics.
 
-use crate::dataset::{ClipData, ClipInfo, Dataset, Manifest, ViewInfo, ViewKey};
+use crate::dataset::{ClipData, ClipInfo, Dataset, Manifest, RecordingInfo, ViewInfo, ViewKey};
 use crate::error::{DataError, Result};
 use crate::split::{person_split, SplitFractions};
 use skelfuse_core::normalize::NormMode;
@@ -49,22 +49,30 @@ pub fn synthetic_dataset(cfg: &SynthConfig) -> Result<Dataset> {
             recording: None,
             start_frame: None,
         });
-        let mut v = BTreeMap::new();
-        v.insert(ViewKey::new(Part::Body, 3), c.body_3d);
-        v.insert(ViewKey::new(Part::Body, 2), c.body_2d);
-        v.insert(ViewKey::new(Part::LeftHand, 3), c.left_3d);
-        v.insert(ViewKey::new(Part::LeftHand, 2), c.left_2d);
-        v.insert(ViewKey::new(Part::RightHand, 3), c.right_3d);
-        v.insert(ViewKey::new(Part::RightHand, 2), c.right_2d);
+        let v = views_of(c.body_3d, c.body_2d, c.left_3d, c.left_2d, c.right_3d, c.right_2d);
         data.push(ClipData { views: v });
+    }
+    let mut recordings = Vec::with_capacity(out.recordings.len());
+    let mut recording_data = Vec::with_capacity(out.recordings.len());
+    for r in out.recordings {
+        let c = r.seq;
+        recordings.push(RecordingInfo {
+            id: c.id,
+            split: split[&c.person].clone(),
+            person: c.person,
+            frames: c.body_3d.frames(),
+            source: format!("synth:seed={}", cfg.seed),
+            labels: RecordingInfo::runs_of(&r.labels),
+        });
+        recording_data.push(ClipData { views: views_of(c.body_3d, c.body_2d, c.left_3d, c.left_2d, c.right_3d, c.right_2d) });
     }
     let manifest = Manifest {
         format: String::new(),
         version: 0,
         name: "synthetic-assembly".into(),
         description: format!(
-            "skelfuse synthetic assembly dataset: Azure Kinect 32-joint bodies (3D mm and 2D pixels), MediaPipe 21-joint hands (3D hand-centred m and 2D pixels); seed {}, {} persons, {} clips per class and person",
-            cfg.seed, cfg.persons, cfg.clips_per_class
+            "skelfuse synthetic assembly dataset: Azure Kinect 32-joint bodies (3D mm and 2D pixels), MediaPipe 21-joint hands (3D hand-centred m and 2D pixels); seed {}, {} persons, {} clips per class and person, {} continuous recordings per person",
+            cfg.seed, cfg.persons, cfg.clips_per_class, cfg.recordings_per_person
         ),
         fps: cfg.fps,
         classes: CLASSES.iter().map(|s| s.to_string()).collect(),
@@ -75,8 +83,30 @@ pub fn synthetic_dataset(cfg: &SynthConfig) -> Result<Dataset> {
         data_file: None,
         shards: Vec::new(),
         normalization: None,
+        recordings,
+        recording_shards: Vec::new(),
+        background: None,
     };
-    let mut ds = Dataset::new(manifest, data)?;
+    let mut ds = Dataset::with_recordings(manifest, data, recording_data)?;
     ds.fit_normalization(NormMode::PerChannel, "train")?;
     Ok(ds)
+}
+
+/// The six stored views of a synthetic clip or recording.
+fn views_of(
+    body_3d: skelfuse_core::Sequence,
+    body_2d: skelfuse_core::Sequence,
+    left_3d: skelfuse_core::Sequence,
+    left_2d: skelfuse_core::Sequence,
+    right_3d: skelfuse_core::Sequence,
+    right_2d: skelfuse_core::Sequence,
+) -> BTreeMap<ViewKey, skelfuse_core::Sequence> {
+    let mut v = BTreeMap::new();
+    v.insert(ViewKey::new(Part::Body, 3), body_3d);
+    v.insert(ViewKey::new(Part::Body, 2), body_2d);
+    v.insert(ViewKey::new(Part::LeftHand, 3), left_3d);
+    v.insert(ViewKey::new(Part::LeftHand, 2), left_2d);
+    v.insert(ViewKey::new(Part::RightHand, 3), right_3d);
+    v.insert(ViewKey::new(Part::RightHand, 2), right_2d);
+    v
 }

@@ -27,8 +27,113 @@ fn a_saved_dataset_reads_back_identically() {
     let back = Dataset::open(&dir).unwrap();
     let mut expected = ds.manifest.clone();
     expected.shards = back.manifest.shards.clone();
+    expected.recording_shards = back.manifest.recording_shards.clone();
     assert_eq!(back.manifest, expected);
     assert_eq!(back.load_all().unwrap(), ds.load_all().unwrap());
+    assert!(!ds.manifest.recordings.is_empty());
+    let sel: Selection = "body3d+hands3d".parse().unwrap();
+    for (r, info) in ds.manifest.recordings.iter().enumerate() {
+        let whole = |d: &Dataset| d.recording_raw(r, sel, 0..info.frames).unwrap();
+        let (a, b) = (whole(&ds), whole(&back));
+        assert_eq!((&a.body, &a.left_hand, &a.right_hand), (&b.body, &b.left_hand, &b.right_hand), "{}", info.id);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn recordings_keep_every_frame_labelled_and_read_by_frames() {
+    let ds = small(5);
+    let dir = temp_dir("recording-frames");
+    ds.save_sharded(&dir, false, 400_000).unwrap();
+    let back = Dataset::open(&dir).unwrap();
+    assert!(back.manifest.recording_shards.len() >= 2, "small shards split the recordings too: {:?}", back.manifest.recording_shards);
+    let sel: Selection = "body2d+hands2d".parse().unwrap();
+    for (r, info) in back.manifest.recordings.iter().enumerate() {
+        assert_eq!(info.frame_labels().len(), info.frames);
+        assert_eq!(info.split, ds.manifest.clips.iter().find(|c| c.person == info.person).unwrap().split, "a recording's split is its person's");
+        let whole = back.recording_raw(r, sel, 0..info.frames).unwrap();
+        let part = back.recording_raw(r, sel, 10..40).unwrap();
+        assert_eq!(part.body, whole.body.slice(10, 40).unwrap());
+        assert_eq!(part.right_hand, whole.right_hand.as_ref().map(|h| h.slice(10, 40).unwrap()));
+        assert!(back.recording_raw(r, sel, info.frames - 1..info.frames + 1).is_err());
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn windows_are_clips_cut_from_the_recordings_with_the_background_last() {
+    use skelfuse_data::windows::{WindowLabel, WindowSpec};
+    let ds = small(6);
+    let dir = temp_dir("windows");
+    ds.save(&dir, false).unwrap();
+    let back = Dataset::open(&dir).unwrap();
+    for label in [WindowLabel::Last, WindowLabel::Centre] {
+        let spec = WindowSpec { length: 24, stride: 8, label, balanced: false };
+        let w = back.windows(&spec, &dir).unwrap();
+        let n = ds.manifest.classes.len();
+        assert_eq!(w.manifest.classes.len(), n + 1);
+        assert_eq!(w.manifest.classes[n], "background");
+        let expected: usize = ds.manifest.recordings.iter().map(|r| (r.frames - 24) / 8 + 1).sum();
+        assert_eq!(w.len(), expected);
+        assert!(w.manifest.clips.iter().any(|c| c.label == n) && w.manifest.clips.iter().any(|c| c.label < n));
+        let sel: Selection = "body3d+hands3d".parse().unwrap();
+        for i in [0, 7, w.len() - 1] {
+            let c = &w.manifest.clips[i];
+            let r = ds.manifest.recordings.iter().position(|r| Some(&r.id) == c.recording.as_ref()).unwrap();
+            let start = c.start_frame.unwrap();
+            let want = ds.manifest.recordings[r].frame_labels()[label.frame(start, 24)].unwrap_or(n);
+            assert_eq!(c.label, want, "{}", c.id);
+            assert_eq!(c.split, ds.manifest.recordings[r].split);
+            let clip = w.clip(i, sel).unwrap();
+            let direct = skelfuse_data::dataset::assemble(ds.recording_raw(r, sel, start..start + 24).unwrap(), sel).unwrap();
+            assert_eq!((clip.body, clip.left_hand), (direct.body, direct.left_hand), "{}", c.id);
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn windows_of_a_dataset_without_recordings_are_refused_naming_it() {
+    use skelfuse_data::windows::{WindowLabel, WindowSpec};
+    let ds = small(7);
+    let mut m = ds.manifest.clone();
+    m.recordings.clear();
+    let clips_only = Dataset::new(m, ds.load_all().unwrap()).unwrap();
+    let spec = WindowSpec { length: 24, stride: 8, label: WindowLabel::Last, balanced: false };
+    let err = clips_only.windows(&spec, std::path::Path::new("some/dataset")).unwrap_err();
+    assert!(matches!(err, skelfuse_data::DataError::NoRecordings(_)), "{err}");
+    assert!(err.to_string().contains("some/dataset") && err.to_string().contains("no continuous recordings"), "{err}");
+    let long = WindowSpec { length: 100_000, ..spec };
+    let err = ds.windows(&long, std::path::Path::new("d")).unwrap_err().to_string();
+    assert!(err.contains("no recording is as long as a window"), "{err}");
+}
+
+#[test]
+fn recording_labels_that_miss_frames_or_name_no_class_are_refused_naming_the_recording() {
+    let ds = small(8);
+    let dir = temp_dir("bad-labels");
+    ds.save(&dir, false).unwrap();
+    let mpath = dir.join("manifest.json");
+    let good = std::fs::read_to_string(&mpath).unwrap();
+    let id = ds.manifest.recordings[1].id.clone();
+    let edit = |f: &dyn Fn(&mut serde_json::Value)| {
+        let mut v: serde_json::Value = serde_json::from_str(&good).unwrap();
+        f(&mut v["recordings"][1]);
+        std::fs::write(&mpath, serde_json::to_string(&v).unwrap()).unwrap();
+        Dataset::open(&dir).unwrap_err().to_string()
+    };
+    let err = edit(&|r| {
+        let n = r["labels"][0]["frames"].as_u64().unwrap();
+        r["labels"][0]["frames"] = (n + 1).into();
+    });
+    assert!(err.contains("manifest.json") && err.contains(&id) && err.contains("labels cover"), "{err}");
+    let err = edit(&|r| r["labels"][1]["label"] = 99.into());
+    assert!(err.contains(&id) && err.contains("label 99"), "{err}");
+    let err = edit(&|r| {
+        let n = r["frames"].as_u64().unwrap();
+        r["frames"] = (n + 5).into();
+    });
+    assert!(err.contains(&id), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -57,8 +162,9 @@ fn saving_over_a_dataset_needs_overwrite_and_keeps_only_its_shards() {
     assert_eq!(Dataset::open(&dir).unwrap().load_all().unwrap(), small(1).load_all().unwrap());
     small(2).save(&dir, true).unwrap();
     assert_eq!(Dataset::open(&dir).unwrap().load_all().unwrap(), small(2).load_all().unwrap());
-    let data_files = std::fs::read_dir(&dir).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".safetensors")).count();
-    assert_eq!(data_files, 1);
+    let names = data_files(&dir);
+    assert_eq!(names.len(), 2, "one clip shard and one recording shard: {names:?}");
+    assert!(names[0].starts_with("clips-") && names[1].starts_with("recordings-"), "{names:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -133,7 +239,8 @@ fn small_shards_hold_consecutive_clips_and_read_back_identically() {
     let shards = &back.manifest.shards;
     assert!(shards.len() >= 4, "{shards:?}");
     assert_eq!(shards.iter().map(|s| s.clips).sum::<usize>(), ds.len());
-    assert_eq!(data_files(&dir), shards.iter().map(|s| s.file.clone()).collect::<Vec<_>>(), "no temporary file is left");
+    let all_shards = |d: &Dataset| d.manifest.shards.iter().chain(&d.manifest.recording_shards).map(|s| s.file.clone()).collect::<Vec<_>>();
+    assert_eq!(data_files(&dir), all_shards(&back), "no temporary file is left");
     for s in shards {
         assert!(std::fs::metadata(dir.join(&s.file)).unwrap().len() < 150_000 + 60_000, "{s:?}");
     }
@@ -146,7 +253,7 @@ fn small_shards_hold_consecutive_clips_and_read_back_identically() {
     small(5).save_sharded(&dir, true, 150_000).unwrap();
     let again = Dataset::open(&dir).unwrap();
     assert_eq!(again.load_all().unwrap(), small(5).load_all().unwrap());
-    assert_eq!(data_files(&dir), again.manifest.shards.iter().map(|s| s.file.clone()).collect::<Vec<_>>());
+    assert_eq!(data_files(&dir), all_shards(&again));
     // A mapped dataset saves again (re-sharded), one clip at a time.
     let dir2 = temp_dir("shards-resave");
     again.save(&dir2, false).unwrap();
@@ -168,10 +275,15 @@ fn a_version_1_single_file_dataset_still_opens() {
     m["version"] = 1.into();
     m["data_file"] = "clips-old.safetensors".into();
     m.as_object_mut().unwrap().remove("shards");
+    // Version 1 had no recordings.
+    std::fs::remove_file(dir.join(m["recording_shards"][0]["file"].as_str().unwrap())).unwrap();
+    m.as_object_mut().unwrap().remove("recordings");
+    m.as_object_mut().unwrap().remove("recording_shards");
     std::fs::write(&mpath, serde_json::to_string(&m).unwrap()).unwrap();
     let back = Dataset::open(&dir).unwrap();
     assert_eq!(back.load_all().unwrap(), ds.load_all().unwrap());
-    // Saving over it writes version 2 and removes the old data file.
+    assert!(back.manifest.recordings.is_empty());
+    // Saving over it writes the current version and removes the old data file.
     back.save(&dir, true).unwrap();
     let names = data_files(&dir);
     assert!(names.len() == 1 && names[0] != "clips-old.safetensors", "{names:?}");
@@ -256,7 +368,9 @@ fn perturb_non_training(ds: &mut Dataset, offset: f32) {
         }
     }
     let normalization = ds.manifest.normalization.clone();
-    *ds = Dataset::new(ds.manifest.clone(), clips).unwrap();
+    let mut m = ds.manifest.clone();
+    m.recordings.clear();
+    *ds = Dataset::new(m, clips).unwrap();
     ds.manifest.normalization = normalization;
 }
 

@@ -340,6 +340,9 @@ fn new_manifest(
         data_file: None,
         shards: Vec::new(),
         normalization: None,
+        recordings: Vec::new(),
+        recording_shards: Vec::new(),
+        background: None,
     }
 }
 

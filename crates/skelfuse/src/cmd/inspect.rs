@@ -38,5 +38,20 @@ pub fn run(a: InspectArgs) -> Result<()> {
     }
     println!("selections: {}", s.selections.join(", "));
     println!("normalization: {}", s.normalization.as_deref().unwrap_or("not fitted"));
+    match &s.recordings {
+        Some(r) => {
+            let splits: Vec<String> = r.split_recordings.iter().map(|(k, n)| format!("{k} {n}")).collect();
+            println!(
+                "recordings: {} ({} frames, {:.1} min; {:.1}% {}), per split: {}",
+                r.count,
+                r.frames,
+                r.frames as f64 / s.fps.max(1e-6) as f64 / 60.0,
+                100.0 * r.background_fraction,
+                r.background,
+                splits.join(", ")
+            );
+        }
+        None => println!("recordings: none (clips only)"),
+    }
     Ok(())
 }

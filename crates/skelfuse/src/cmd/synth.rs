@@ -50,7 +50,7 @@ pub fn make(out: &Path, cfg: &SynthConfig, force: bool) -> Result<Dataset> {
     eprintln!("generating the synthetic assembly dataset: seed {}, {} persons, {} clips per class and person", cfg.seed, cfg.persons, cfg.clips_per_class);
     let t0 = Instant::now();
     let ds = synthetic_dataset(cfg)?;
-    eprintln!("  {} clips in {:.2}s; writing {}", ds.len(), t0.elapsed().as_secs_f64(), out.display());
+    eprintln!("  {} clips and {} recordings in {:.2}s; writing {}", ds.len(), ds.manifest.recordings.len(), t0.elapsed().as_secs_f64(), out.display());
     ds.save(out, force)?;
     Ok(ds)
 }
@@ -59,7 +59,14 @@ pub fn run(a: SynthArgs) -> Result<()> {
     let cfg = config(&a.params)?;
     let ds = make(&a.out, &cfg, a.force)?;
     let s = summarize(&ds);
-    println!("wrote {} clips, {} classes, {} persons to {}", s.clips, s.classes.len(), s.persons.len(), a.out.display());
+    println!(
+        "wrote {} clips, {} recordings, {} classes, {} persons to {}",
+        s.clips,
+        s.recordings.as_ref().map_or(0, |r| r.count),
+        s.classes.len(),
+        s.persons.len(),
+        a.out.display()
+    );
     for (split, persons) in &s.splits {
         println!("  {split:5} {:4} clips  persons {}", s.split_clips[split], persons.join(" "));
     }
