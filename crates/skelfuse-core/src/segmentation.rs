@@ -60,6 +60,54 @@ pub fn segments(labels: &[usize]) -> Vec<Segment> {
     out
 }
 
+/// Offline smoothing: while some segment is shorter than `min` frames (and there is more than
+/// one), the shortest (the first of equal ones) takes the class of its longer neighbour (the
+/// earlier one on a tie), merging with it.
+pub fn remove_short_segments(labels: &[usize], min: usize) -> Vec<usize> {
+    let mut segs = segments(labels);
+    while segs.len() > 1 {
+        let Some((i, _)) = segs.iter().enumerate().filter(|(_, s)| s.len() < min).min_by_key(|(i, s)| (s.len(), *i)) else { break };
+        let left = i.checked_sub(1).map(|j| segs[j].len());
+        let right = segs.get(i + 1).map(Segment::len);
+        let to = match (left, right) {
+            (Some(l), Some(r)) if r > l => i + 1,
+            (Some(_), _) => i - 1,
+            (None, _) => i + 1,
+        };
+        segs[i].class = segs[to].class;
+        // Merge runs of one class again.
+        let mut merged: Vec<Segment> = Vec::with_capacity(segs.len());
+        for s in segs {
+            match merged.last_mut() {
+                Some(m) if m.class == s.class => m.end = s.end,
+                _ => merged.push(s),
+            }
+        }
+        segs = merged;
+    }
+    let mut out = Vec::with_capacity(labels.len());
+    for s in &segs {
+        out.extend(std::iter::repeat_n(s.class, s.len()));
+    }
+    out
+}
+
+/// Online (causal) smoothing: the output keeps its class until another class has been the
+/// input for `min` consecutive frames, and switches at that frame (so a switch is decided
+/// `min - 1` frames after the input changed; nothing later is looked at).
+pub fn debounce(labels: &[usize], min: usize) -> Vec<usize> {
+    let mut out = Vec::with_capacity(labels.len());
+    let (mut current, mut streak) = (labels.first().copied().unwrap_or(0), 0usize);
+    for (t, &c) in labels.iter().enumerate() {
+        streak = if t > 0 && c == labels[t - 1] { streak + 1 } else { 1 };
+        if c != current && streak >= min.max(1) {
+            current = c;
+        }
+        out.push(current);
+    }
+    out
+}
+
 /// The overlaps F1 is reported at, in percent.
 pub const F1_OVERLAPS: [u32; 3] = [10, 25, 50];
 
@@ -263,6 +311,34 @@ pub fn combine(scores: &[RecordingScore], fps: f64) -> Result<SegmentationMetric
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn short_segments_join_their_longer_neighbour() {
+        // 3x0, 1x1, 5x2: the single 1 joins the 2s.
+        assert_eq!(remove_short_segments(&[0, 0, 0, 1, 2, 2, 2, 2, 2], 2), [0, 0, 0, 2, 2, 2, 2, 2, 2]);
+        // A tie goes to the earlier neighbour; merged runs count as one.
+        assert_eq!(remove_short_segments(&[0, 0, 1, 0, 0], 2), [0, 0, 0, 0, 0]);
+        assert_eq!(remove_short_segments(&[0, 0, 1, 2, 2], 2), [0, 0, 0, 2, 2]);
+        // The shortest goes first: the 1 joins the 0s (3 frames against 2), then the 3s sit between
+        // 4 and 4 frames and join the earlier.
+        assert_eq!(remove_short_segments(&[0, 0, 0, 1, 3, 3, 4, 4, 4, 4], 3), [0, 0, 0, 0, 0, 0, 4, 4, 4, 4]);
+        // A lone short segment stays; min 0 or 1 changes nothing.
+        assert_eq!(remove_short_segments(&[5, 5], 10), [5, 5]);
+        assert_eq!(remove_short_segments(&[0, 1, 0, 1], 1), [0, 1, 0, 1]);
+        assert_eq!(remove_short_segments(&[], 3), Vec::<usize>::new());
+    }
+
+    #[test]
+    fn debounce_switches_after_min_frames_of_the_new_class() {
+        assert_eq!(debounce(&[0, 0, 1, 1, 1, 1, 0, 1, 1], 3), [0, 0, 0, 0, 1, 1, 1, 1, 1]);
+        assert_eq!(debounce(&[0, 1, 0, 1, 0], 2), [0, 0, 0, 0, 0]);
+        assert_eq!(debounce(&[2, 1, 1], 1), [2, 1, 1]);
+        // Causal: a prefix's output does not depend on what follows.
+        let x = [0, 0, 1, 1, 2, 2, 2, 0, 0, 0, 0];
+        for n in 1..x.len() {
+            assert_eq!(debounce(&x[..n], 3), debounce(&x, 3)[..n]);
+        }
+    }
 
     #[test]
     fn segments_of_labels() {

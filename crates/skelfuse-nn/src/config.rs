@@ -10,6 +10,7 @@ use crate::model::Arch;
 use crate::schedule::OneCycle;
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::{Fusion, ValueRange};
+use skelfuse_data::windows::WindowSpec;
 use skelfuse_data::Selection;
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -25,6 +26,13 @@ pub struct DataConfig {
     /// the fusion.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub select: Option<Selection>,
+    /// Train on windows cut from the dataset's continuous recordings instead of on its clips:
+    /// `{ length = 48, stride = 8, label = "last" }` (`label`: the window's `last` frame's, what
+    /// an online model must say, or its `centre` frame's, for offline labelling; `balanced =
+    /// true` draws every class, the background included, about equally often). The background
+    /// becomes the run's last class.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub windows: Option<WindowSpec>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -199,6 +207,9 @@ impl TrainConfig {
             if fusion.uses_hands() && sel.hand_dims.is_none() {
                 return Err(NnError::Config(format!("fusion {fusion} encodes hands; data.select = {sel} has none")));
             }
+        }
+        if let Some(w) = &self.data.windows {
+            w.check()?;
         }
         let o = &self.optim;
         if o.max_steps == Some(0) {

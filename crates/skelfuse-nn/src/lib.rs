@@ -14,6 +14,7 @@
 //! - [`loader`]: the streaming input pipeline (batches encoded ahead on worker threads).
 //! - [`train`]: the training loop, evaluation, resume, loading a run.
 //! - [`stream`]: live frames, ring buffer, windows encoded as in training.
+//! - [`segment`]: every frame of a continuous recording labelled from its windows, smoothed.
 //! - [`sweep`]: grids of runs and their Table-1-style summary.
 
 pub mod adam;
@@ -31,6 +32,7 @@ pub mod pth;
 pub mod resnet;
 pub mod run_dir;
 pub mod schedule;
+pub mod segment;
 pub mod stream;
 pub mod sweep;
 pub mod swin;

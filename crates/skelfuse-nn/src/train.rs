@@ -20,7 +20,7 @@ use crate::metrics::Metrics;
 use crate::model::Model;
 use crate::run_dir::{read_json, save_tensors, write_json, EpochRecord, Results, RunDir, RunState, RunStatus, SplitResult};
 use rand::seq::SliceRandom;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use skelfuse_core::io::write_atomic;
 use skelfuse_data::Dataset;
@@ -115,7 +115,7 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
         return Err(NnError::RunExists(run.to_path_buf()));
     }
     std::fs::create_dir_all(run).map_err(|e| NnError::Io { path: run.to_path_buf(), source: e })?;
-    let ds = Dataset::open(&cfg.data.dir)?;
+    let ds = open_data(&cfg.data, &cfg.data.dir)?;
     if !ds.manifest.clips.iter().any(|c| c.split == "train") {
         let splits: std::collections::BTreeSet<&str> = ds.manifest.clips.iter().map(|c| c.split.as_str()).collect();
         return Err(NnError::NoTrainingSplit { dataset: cfg.data.dir.clone(), splits: splits.into_iter().map(str::to_string).collect() });
@@ -157,6 +157,14 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
         let _ = std::fs::remove_file(rd.metrics());
     }
     let n = train_clips.len();
+    // Balanced sampling: the positions in `train_clips` of each class present.
+    let balanced: Option<Vec<Vec<usize>>> = cfg.data.windows.filter(|w| w.balanced).map(|_| {
+        let mut by_class: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+        for (k, &i) in train_clips.iter().enumerate() {
+            by_class.entry(ds.manifest.clips[i].label).or_default().push(k);
+        }
+        by_class.into_values().collect()
+    });
     let bs = cfg.optim.batch_size.min(n);
     // A last batch of one sample is dropped (batch norm needs two).
     let steps = n / bs + usize::from(n % bs >= 2);
@@ -171,8 +179,21 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
             break;
         }
         let t0 = Instant::now();
-        let mut order: Vec<usize> = (0..n).collect();
-        order.shuffle(&mut ChaCha8Rng::seed_from_u64(cfg.seed ^ ((epoch as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15))));
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ ((epoch as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15)));
+        let order: Vec<usize> = match &balanced {
+            // A class drawn uniformly, then one of its windows: every class about equally often.
+            Some(members) => (0..n)
+                .map(|_| {
+                    let m = &members[rng.random_range(0..members.len())];
+                    m[rng.random_range(0..m.len())]
+                })
+                .collect(),
+            None => {
+                let mut order: Vec<usize> = (0..n).collect();
+                order.shuffle(&mut rng);
+                order
+            }
+        };
         // This epoch's batches; with max_steps, only the steps left.
         let mut this_epoch = steps;
         if let Some(m) = cfg.optim.max_steps {
@@ -287,6 +308,16 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
     };
     write_json(&rd.results(), &results)?;
     Ok(results)
+}
+
+/// The dataset in `dir` as the run config `data` reads it: as it is, or the windows of its
+/// recordings where the config trains on windows.
+pub fn open_data(data: &crate::config::DataConfig, dir: &Path) -> Result<Dataset> {
+    let ds = Dataset::open(dir)?;
+    match &data.windows {
+        Some(w) => Ok(ds.windows(w, dir)?),
+        None => Ok(ds),
+    }
 }
 
 /// Loads a run's config, encoder and best model (computing in the run's precision and memory

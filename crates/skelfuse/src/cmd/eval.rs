@@ -1,6 +1,6 @@
 //! `skelfuse eval`: a run's best model on a split.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 use skelfuse_nn::run_dir::RunDir;
 use std::path::PathBuf;
@@ -28,7 +28,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let cfg = rd.read_config()?;
     let classes = rd.read_encoder()?.classes;
     let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
-    let ds = super::open(&data)?;
+    let ds = skelfuse_nn::train::open_data(&cfg.data, &data).with_context(|| format!("cannot read the dataset in {}", data.display()))?;
     let m = skelfuse_nn::train::evaluate_run_split(&a.run, &ds, &a.split, None)?;
     if a.json {
         println!(

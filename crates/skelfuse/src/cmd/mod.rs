@@ -17,6 +17,7 @@ pub mod recognize;
 pub mod recordings;
 pub mod replay;
 pub mod report;
+pub mod segment;
 pub mod stream;
 pub mod sweep;
 pub mod synth;

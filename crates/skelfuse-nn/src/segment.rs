@@ -1,0 +1,245 @@
+//! Labelling every frame of a continuous recording with a run: windows of `window` frames every
+//! `stride` frames are encoded (on worker threads) and classified in batches; a frame then takes
+//!
+//! - offline, the mean probabilities of every window that speaks for it: a window speaks for
+//!   `window` frames centred on its label frame (the window itself for windows labelled by
+//!   their centre frame; for windows labelled by their last frame, as an online model is
+//!   trained, the frames around that last frame), and a frame no window speaks for takes the
+//!   nearest frame that one does;
+//! - online (causal), the probabilities of the latest window that ends at or before it (a
+//!   frame before the first window's end has none and takes the fallback class);
+//!
+//! its label is the most probable class, and smoothing removes segments shorter than
+//! `min_segment` frames ([`skelfuse_core::segmentation::remove_short_segments`] offline,
+//! [`skelfuse_core::segmentation::debounce`] online, which looks at no later frame).
+
+use crate::encoder::EncoderState;
+use crate::error::{NnError, Result};
+use crate::model::Model;
+use serde::Serialize;
+use skelfuse_core::encode::{encode, EncodedImage};
+use skelfuse_core::segmentation::{debounce, remove_short_segments};
+use skelfuse_core::{Clip, Sequence};
+use skelfuse_data::windows::WindowLabel;
+use std::time::Instant;
+use tch::{Kind, Tensor};
+
+/// How a recording is labelled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct SegmentOptions {
+    /// Frames per window (what the run was trained on).
+    pub window: usize,
+    /// Frames between window starts.
+    pub stride: usize,
+    /// Causal labelling (see the module's documentation).
+    pub online: bool,
+    /// Which frame of a window its label is about (what the run was trained on; a run trained
+    /// on clips speaks for the whole window, as [`WindowLabel::Centre`]).
+    pub label: WindowLabel,
+    /// Segments shorter than this are removed (0 or 1: no smoothing).
+    pub min_segment: usize,
+    /// Windows per forward pass.
+    pub batch: usize,
+    /// Encoding threads (0: one per core).
+    pub threads: usize,
+}
+
+/// Where the time of a labelling went.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct SegmentTiming {
+    pub windows: usize,
+    pub encode_s: f64,
+    pub model_s: f64,
+}
+
+impl SegmentTiming {
+    pub fn add(&mut self, o: &SegmentTiming) {
+        self.windows += o.windows;
+        self.encode_s += o.encode_s;
+        self.model_s += o.model_s;
+    }
+}
+
+/// One recording's labels: per frame the smoothed class, the class before smoothing and the
+/// probability of the smoothed class (0 where no window gave the frame probabilities).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameLabels {
+    pub labels: Vec<usize>,
+    pub raw: Vec<usize>,
+    pub confidence: Vec<f32>,
+}
+
+/// The first frames of the windows over `frames` frames: every `stride` frames, and offline
+/// also the last whole window, so that every frame is covered. Errors where the recording is
+/// shorter than a window.
+pub fn window_starts(frames: usize, opts: &SegmentOptions) -> Result<Vec<usize>> {
+    if opts.window == 0 || opts.stride == 0 {
+        return Err(NnError::Config(format!("window {} and stride {} must be at least 1", opts.window, opts.stride)));
+    }
+    let Some(last) = frames.checked_sub(opts.window) else {
+        return Err(NnError::Config(format!("{frames} frames are fewer than one window of {}", opts.window)));
+    };
+    let mut starts: Vec<usize> = (0..=last).step_by(opts.stride).collect();
+    if !opts.online && starts.last() != Some(&last) {
+        starts.push(last);
+    }
+    Ok(starts)
+}
+
+/// `clip`'s frames `start..start + len` (every view cut alike).
+fn cut(clip: &Clip, start: usize, len: usize) -> Result<Clip> {
+    let c = |s: &Sequence| s.slice(start, start + len);
+    Ok(Clip {
+        id: clip.id.clone(),
+        label: clip.label,
+        person: clip.person.clone(),
+        source: clip.source.clone(),
+        body: c(&clip.body)?,
+        left_hand: clip.left_hand.as_ref().map(c).transpose()?,
+        right_hand: clip.right_hand.as_ref().map(c).transpose()?,
+    })
+}
+
+/// The softmax probabilities `[windows][classes]` of the windows at `starts` of `clip` (a
+/// whole recording, assembled under the run's selection).
+pub fn window_probabilities(model: &Model, enc: &EncoderState, clip: &Clip, starts: &[usize], opts: &SegmentOptions) -> Result<(Vec<Vec<f32>>, SegmentTiming)> {
+    let mut timing = SegmentTiming { windows: starts.len(), ..SegmentTiming::default() };
+    let mut out = Vec::with_capacity(starts.len());
+    let threads = crate::encoder::encoding_threads(opts.threads).max(1);
+    let device = model.vs.device();
+    for batch in starts.chunks(opts.batch.max(1)) {
+        let t0 = Instant::now();
+        let per = batch.len().div_ceil(threads);
+        let encoded: Vec<Result<Vec<Vec<EncodedImage>>>> = std::thread::scope(|scope| {
+            let jobs: Vec<_> = batch
+                .chunks(per.max(1))
+                .map(|part| {
+                    scope.spawn(move || -> Result<Vec<Vec<EncodedImage>>> {
+                        part.iter().map(|&s| Ok(encode(&cut(clip, s, opts.window)?, &enc.stats, &enc.encode)?)).collect()
+                    })
+                })
+                .collect();
+            jobs.into_iter().map(|j| j.join().unwrap_or_else(|_| Err(NnError::Config("an encoding thread panicked".into())))).collect()
+        });
+        let mut windows: Vec<Vec<EncodedImage>> = Vec::with_capacity(batch.len());
+        for part in encoded {
+            windows.extend(part?);
+        }
+        let images = windows[0].len();
+        let xs: Vec<Tensor> = (0..images)
+            .map(|k| {
+                let (c, h, w) = (windows[0][k].channels, windows[0][k].height, windows[0][k].width);
+                let data: Vec<f32> = windows.iter().flat_map(|im| im[k].data.iter().copied()).collect();
+                crate::compute::to_device(&Tensor::from_slice(&data).view([batch.len() as i64, c as i64, h as i64, w as i64]), device)
+            })
+            .collect();
+        timing.encode_s += t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let probs = tch::no_grad(|| model.forward_t(&xs, false))?.softmax(-1, Kind::Float).to_device(tch::Device::Cpu);
+        let classes = probs.size()[1] as usize;
+        let flat: Vec<f32> = Vec::<f32>::try_from(probs.contiguous().view([-1]))?;
+        out.extend(flat.chunks(classes).map(<[f32]>::to_vec));
+        timing.model_s += t1.elapsed().as_secs_f64();
+    }
+    Ok((out, timing))
+}
+
+/// Per-frame labels of a recording of `frames` frames from its windows' probabilities (see
+/// the module's documentation); `fallback` is the class of frames no window speaks for.
+pub fn label_frames(frames: usize, starts: &[usize], probs: &[Vec<f32>], fallback: usize, opts: &SegmentOptions) -> FrameLabels {
+    let classes = probs.first().map_or(0, Vec::len);
+    let mut frame_probs: Vec<Option<Vec<f32>>> = vec![None; frames];
+    if opts.online {
+        // Windows in start order end in that order: each speaks from its last frame on.
+        for (k, &s) in starts.iter().enumerate() {
+            let from = s + opts.window - 1;
+            let to = starts.get(k + 1).map_or(frames, |&n| n + opts.window - 1).min(frames);
+            for p in frame_probs.iter_mut().take(to).skip(from) {
+                *p = Some(probs[k].clone());
+            }
+        }
+    } else {
+        let mut sums = vec![vec![0f32; classes]; frames];
+        let mut counts = vec![0u32; frames];
+        for (&s, p) in starts.iter().zip(probs) {
+            // The `window` frames centred on the label frame.
+            let from = (opts.label.frame(s, opts.window) + 1).saturating_sub(opts.window.div_ceil(2));
+            for t in from..(from + opts.window).min(frames) {
+                sums[t].iter_mut().zip(p).for_each(|(a, b)| *a += b);
+                counts[t] += 1;
+            }
+        }
+        let spoken: Vec<usize> = (0..frames).filter(|&t| counts[t] > 0).collect();
+        for (t, fp) in frame_probs.iter_mut().enumerate() {
+            // The frame itself, or the nearest one a window speaks for.
+            let k = spoken.partition_point(|&u| u < t);
+            let near = match (k.checked_sub(1).map(|j| spoken[j]), spoken.get(k).copied()) {
+                (_, Some(u)) if u == t => Some(u),
+                (Some(a), Some(b)) => Some(if t - a <= b - t { a } else { b }),
+                (a, b) => a.or(b),
+            };
+            if let Some(u) = near {
+                *fp = Some(sums[u].iter().map(|v| v / counts[u] as f32).collect());
+            }
+        }
+    }
+    let raw: Vec<usize> = frame_probs
+        .iter()
+        .map(|p| p.as_ref().map_or(fallback, |p| p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(&a.0))).map_or(fallback, |(k, _)| k)))
+        .collect();
+    let labels = if opts.min_segment <= 1 {
+        raw.clone()
+    } else if opts.online {
+        debounce(&raw, opts.min_segment)
+    } else {
+        remove_short_segments(&raw, opts.min_segment)
+    };
+    let confidence = labels.iter().zip(&frame_probs).map(|(&l, p)| p.as_ref().map_or(0.0, |p| p[l])).collect();
+    FrameLabels { labels, raw, confidence }
+}
+
+/// Labels every frame of `clip` (a whole recording, assembled under the run's selection).
+pub fn segment_clip(model: &Model, enc: &EncoderState, clip: &Clip, fallback: usize, opts: &SegmentOptions) -> Result<(FrameLabels, SegmentTiming)> {
+    let frames = clip.body.frames();
+    let starts = window_starts(frames, opts).map_err(|e| NnError::Config(format!("{}: {e}", clip.id)))?;
+    let (probs, timing) = window_probabilities(model, enc, clip, &starts, opts)?;
+    Ok((label_frames(frames, &starts, &probs, fallback, opts), timing))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn opts(window: usize, stride: usize, online: bool) -> SegmentOptions {
+        SegmentOptions { window, stride, online, label: WindowLabel::Centre, min_segment: 0, batch: 8, threads: 1 }
+    }
+
+    #[test]
+    fn windows_cover_every_frame_offline() {
+        assert_eq!(window_starts(10, &opts(4, 3, false)).unwrap(), [0, 3, 6]);
+        assert_eq!(window_starts(11, &opts(4, 3, false)).unwrap(), [0, 3, 6, 7]);
+        assert_eq!(window_starts(11, &opts(4, 3, true)).unwrap(), [0, 3, 6]);
+        assert!(window_starts(3, &opts(4, 1, false)).is_err());
+    }
+
+    #[test]
+    fn offline_frames_average_their_windows_and_online_frames_take_the_last_ended_window() {
+        // Windows of 4 at 0 and 2 over 6 frames; two classes.
+        let probs = vec![vec![0.9, 0.1], vec![0.2, 0.8]];
+        let off = label_frames(6, &[0, 2], &probs, 0, &opts(4, 2, false));
+        // Frames 2 and 3 average (0.55, 0.45).
+        assert_eq!(off.labels, [0, 0, 0, 0, 1, 1]);
+        assert!((off.confidence[2] - 0.55).abs() < 1e-6 && (off.confidence[5] - 0.8).abs() < 1e-6);
+        // Labelled by their last frames (3 and 5), the windows speak for frames 2-5 and 4-7: frames
+        // 0 and 1 take frame 2's, frames 4 and 5 average.
+        let last = SegmentOptions { label: WindowLabel::Last, ..opts(4, 2, false) };
+        let shifted = label_frames(6, &[0, 2], &probs, 1, &last);
+        assert_eq!(shifted.labels, [0, 0, 0, 0, 0, 0]);
+        assert!((shifted.confidence[0] - 0.9).abs() < 1e-6 && (shifted.confidence[4] - 0.55).abs() < 1e-6);
+        let on = label_frames(6, &[0, 2], &probs, 1, &opts(4, 2, true));
+        // Frames 0-2: no window has ended (fallback 1); 3-4: window 0; 5: window 1.
+        assert_eq!(on.labels, [1, 1, 1, 0, 0, 1]);
+        assert_eq!(on.confidence[..3], [0.0, 0.0, 0.0]);
+        assert!((on.confidence[3] - 0.9).abs() < 1e-6);
+    }
+}

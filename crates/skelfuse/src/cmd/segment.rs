@@ -1,0 +1,317 @@
+//! `skelfuse segment`: every frame of each continuous recording of a split labelled with a run
+//! ([`skelfuse_nn::segment`]), scored against the recordings' own frame labels as temporal
+//! action segmentation is scored ([`skelfuse_core::segmentation`]), with a timeline per
+//! recording. Everything is computed before anything is written, so bad input writes nothing;
+//! each file is written to a temporary name and renamed.
+
+use crate::cli::device;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use serde_json::{json, Map, Value};
+use skelfuse_core::segmentation::{combine, score, segments, SegmentationMetrics, F1_OVERLAPS};
+use skelfuse_data::Dataset;
+use skelfuse_nn::config::DeviceChoice;
+use skelfuse_nn::segment::{segment_clip, FrameLabels, SegmentOptions, SegmentTiming};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, Args)]
+pub struct SegmentArgs {
+    /// Run directory (one trained on windows, `[data] windows`, knows its window length and has
+    /// a background class; a run trained on clips needs --window).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Dataset directory with continuous recordings (default: the run's data.dir).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Split whose recordings are labelled.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Output directory: RECORDING.frames.txt, RECORDING.png, segments.jsonl, metrics.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Causal labelling: a frame takes only the latest window that ends at or before it, and
+    /// smoothing looks at no later frame (detection delay and false starts are reported).
+    #[arg(long)]
+    pub online: bool,
+    /// Frames between window starts (default: the run's window stride, else 4).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub stride: Option<u64>,
+    /// Frames per window (default: the run's window length).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub window: Option<u64>,
+    /// Remove segments shorter than N frames (0: no smoothing).
+    #[arg(long, value_name = "N", default_value_t = 8)]
+    pub min_segment: usize,
+    /// Windows per forward pass.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u64).range(1..))]
+    pub batch: u64,
+    /// Device of the model.
+    #[arg(long, value_parser = device(), default_value = "cpu")]
+    pub device: DeviceChoice,
+    /// Replace the outputs of an earlier segmentation in --out.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// One labelled recording: its id, true and predicted class per frame (run class indices; a
+/// background frame of a run without a background class gets the index after its classes).
+struct Labelled {
+    id: String,
+    truth: Vec<usize>,
+    pred: FrameLabels,
+}
+
+pub fn run(a: SegmentArgs) -> Result<()> {
+    let t_all = Instant::now();
+    let rd = skelfuse_nn::run_dir::RunDir::new(&a.run);
+    let cfg = rd.read_config()?;
+    let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
+    let ds = super::open(&data)?;
+    ds.require_recordings(&data, "segment")?;
+    let device = a.device.resolve()?;
+    let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, device)?;
+    skelfuse_nn::train::check_views(&ds, &enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), data.display()))?;
+    let trained = cfg.data.windows;
+    let window = match (a.window, trained) {
+        (Some(w), _) => w as usize,
+        (None, Some(w)) => w.length,
+        (None, None) => bail!("the run {} was trained on clips, not on windows of recordings: give --window N (frames per window)", a.run.display()),
+    };
+    let opts = SegmentOptions {
+        window,
+        stride: a.stride.map(|s| s as usize).or(trained.map(|w| w.stride)).unwrap_or(4),
+        online: a.online,
+        label: trained.map_or(skelfuse_data::windows::WindowLabel::Centre, |w| w.label),
+        min_segment: a.min_segment,
+        batch: a.batch as usize,
+        threads: 0,
+    };
+    let recs = ds.split_recordings(&a.split);
+    if recs.is_empty() {
+        let splits: std::collections::BTreeSet<&str> = ds.manifest.recordings.iter().map(|r| r.split.as_str()).collect();
+        bail!("{}: no recording in split {:?} (the recordings' splits: {})", data.display(), a.split, splits.into_iter().collect::<Vec<_>>().join(", "));
+    }
+    let background = ds.manifest.background_name().to_string();
+    // The classes scored: the run's, and the background after them where the run lacks it.
+    let mut classes = enc.classes.clone();
+    if !classes.contains(&background) {
+        classes.push(background.clone());
+    }
+    let bg = classes.iter().position(|c| *c == background).expect("pushed above");
+    let fallback = bg.min(enc.classes.len() - 1);
+    check_out(&a.out, a.force)?;
+
+    eprintln!(
+        "segmenting {} recordings of split {} ({} frames) with {}: windows of {} frames every {}, {}, segments under {} frames removed",
+        recs.len(),
+        a.split,
+        recs.iter().map(|&r| ds.manifest.recordings[r].frames).sum::<usize>(),
+        a.run.display(),
+        opts.window,
+        opts.stride,
+        if opts.online { "online (causal)" } else { "offline" },
+        opts.min_segment
+    );
+    let mut timing = SegmentTiming::default();
+    let mut done = Vec::with_capacity(recs.len());
+    for (n, &r) in recs.iter().enumerate() {
+        let info = &ds.manifest.recordings[r];
+        let truth = truth_labels(&ds, r, &classes, &data)?;
+        let clip = skelfuse_data::dataset::assemble(ds.recording_raw(r, enc.selection, 0..info.frames)?, enc.selection)?;
+        let (pred, t) = segment_clip(&model, &enc, &clip, fallback, &opts).with_context(|| format!("recording {}", info.id))?;
+        timing.add(&t);
+        eprintln!("  [{}/{}] {}: {} frames, {} windows", n + 1, recs.len(), info.id, info.frames, t.windows);
+        done.push(Labelled { id: info.id.clone(), truth, pred });
+    }
+    let fps = ds.manifest.fps as f64;
+    let mut scores = Vec::with_capacity(done.len());
+    let mut per_recording = Map::new();
+    for l in &done {
+        let s = score(&l.truth, &l.pred.labels, classes.len(), Some(bg)).with_context(|| format!("scoring recording {}", l.id))?;
+        per_recording.insert(l.id.clone(), metrics_json(&combine(std::slice::from_ref(&s), fps)?, &classes, opts.online));
+        scores.push(s);
+    }
+    let overall = combine(&scores, fps)?;
+    let mut metrics = metrics_json(&overall, &classes, opts.online);
+    let seconds = t_all.elapsed().as_secs_f64();
+    let frames: usize = done.iter().map(|l| l.truth.len()).sum();
+    let obj = metrics.as_object_mut().expect("an object");
+    obj.insert("recordings".into(), Value::Object(per_recording));
+    obj.insert(
+        "settings".into(),
+        json!({"run": a.run, "data": data, "split": a.split, "window": opts.window, "stride": opts.stride, "online": opts.online, "window_label": opts.label.name(),
+               "min_segment": opts.min_segment, "background": background, "classes": classes, "fps": fps}),
+    );
+    obj.insert(
+        "timing".into(),
+        json!({"windows": timing.windows, "encode_s": timing.encode_s, "model_s": timing.model_s, "total_s": seconds,
+               "real_time_factor": frames as f64 / fps / seconds.max(1e-9)}),
+    );
+
+    // Everything is known: write.
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut lines = String::new();
+    for l in &done {
+        let names: String = l.pred.labels.iter().map(|&c| format!("{}\n", classes[c])).collect();
+        super::write_atomic(&a.out.join(format!("{}.frames.txt", l.id)), names.as_bytes())?;
+        for s in segments(&l.pred.labels) {
+            let conf = l.pred.confidence[s.start..=s.end].iter().map(|&v| v as f64).sum::<f64>() / s.len() as f64;
+            lines +=
+                &serde_json::to_string(&json!({"recording": l.id, "class": classes[s.class], "start_frame": s.start, "end_frame": s.end, "confidence": conf}))?;
+            lines.push('\n');
+        }
+        let png = crate::report::svg_to_png(&timeline_svg(&l.id, &l.truth, &l.pred.labels, &classes, bg))?;
+        super::write_atomic(&a.out.join(format!("{}.png", l.id)), &png)?;
+    }
+    super::write_atomic(&a.out.join("segments.jsonl"), lines.as_bytes())?;
+    super::write_atomic(&a.out.join("metrics.json"), serde_json::to_string_pretty(&metrics)?.as_bytes())?;
+
+    println!(
+        "{} on {} recordings ({} frames){}: MoF {:.1}  edit {:.1}  F1@10 {:.1}  F1@25 {:.1}  F1@50 {:.1}",
+        a.split,
+        done.len(),
+        frames,
+        if opts.online { ", online" } else { "" },
+        overall.mof,
+        overall.edit,
+        overall.f1[0],
+        overall.f1[1],
+        overall.f1[2]
+    );
+    if opts.online {
+        println!(
+            "  detection delay: mean {} frames, median {} ({} of {} segments missed); false starts {:.2} per minute",
+            overall.delay_mean.map_or("-".into(), |v| format!("{v:.1}")),
+            overall.delay_median.map_or("-".into(), |v| format!("{v:.1}")),
+            overall.missed,
+            overall.true_segments,
+            overall.false_starts_per_minute
+        );
+    }
+    println!(
+        "  {} windows in {:.1}s (encoding {:.1}s, model {:.1}s): {:.0}x real time; wrote {}",
+        timing.windows,
+        seconds,
+        timing.encode_s,
+        timing.model_s,
+        frames as f64 / fps / seconds.max(1e-9),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Refuses to mix with an earlier segmentation's outputs unless `force`.
+fn check_out(out: &Path, force: bool) -> Result<()> {
+    if out.join("metrics.json").exists() && !force {
+        bail!("{} already holds a segmentation (metrics.json); pass --force to replace it", out.display());
+    }
+    Ok(())
+}
+
+/// Recording `r`'s frame labels as indices into `classes` (the background by name).
+fn truth_labels(ds: &Dataset, r: usize, classes: &[String], dir: &Path) -> Result<Vec<usize>> {
+    let info = &ds.manifest.recordings[r];
+    let bg = ds.manifest.background_name();
+    let mut out = Vec::with_capacity(info.frames);
+    for (t, l) in info.frame_labels().into_iter().enumerate() {
+        let name = l.map_or(bg, |c| ds.manifest.classes[c].as_str());
+        let k = classes.iter().position(|c| c == name).with_context(|| {
+            format!("{}: recording {} frame {t}: class {name:?} is not one of the run's classes ({})", dir.display(), info.id, classes.join(", "))
+        })?;
+        out.push(k);
+    }
+    Ok(out)
+}
+
+/// The metrics as `metrics.json` spells them (percent; F1 under `f1@K`).
+fn metrics_json(m: &SegmentationMetrics, classes: &[String], online: bool) -> Value {
+    let mut o = Map::new();
+    o.insert("mof".into(), json!(m.mof));
+    o.insert("edit".into(), json!(m.edit));
+    for (k, v) in F1_OVERLAPS.iter().zip(m.f1) {
+        o.insert(format!("f1@{k}"), json!(v));
+    }
+    o.insert("frames".into(), json!(m.frames));
+    o.insert("class_recall".into(), Value::Object(classes.iter().zip(&m.class_recall).map(|(c, r)| (c.clone(), json!(r))).collect()));
+    if online {
+        o.insert("delay_mean_frames".into(), json!(m.delay_mean));
+        o.insert("delay_median_frames".into(), json!(m.delay_median));
+        o.insert("missed".into(), json!(m.missed));
+        o.insert("true_segments".into(), json!(m.true_segments));
+        o.insert("false_starts_per_minute".into(), json!(m.false_starts_per_minute));
+    }
+    Value::Object(o)
+}
+
+/// A colour per class (the background light grey).
+fn colour(class: usize, background: usize) -> String {
+    const PALETTE: [&str; 12] =
+        ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f", "#aec7e8", "#ffbb78"];
+    if class == background {
+        "#e6e6e6".into()
+    } else {
+        PALETTE[class % PALETTE.len()].into()
+    }
+}
+
+/// The timeline of one recording: ground truth above, prediction below, one colour per class,
+/// a legend of the classes that occur.
+pub fn timeline_svg(id: &str, truth: &[usize], pred: &[usize], classes: &[String], background: usize) -> String {
+    let (w, left, bar) = (1000.0f64, 110.0f64, 28.0f64);
+    let frames = truth.len().max(1) as f64;
+    let x = |t: usize| left + (w - left - 10.0) * t as f64 / frames;
+    let used: Vec<usize> = truth.iter().chain(pred).copied().collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    let rows = used.len().div_ceil(4);
+    let h = 60.0 + 2.0 * (bar + 8.0) + 20.0 * rows as f64 + 10.0;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"13\">\
+         <text x=\"10\" y=\"20\" font-size=\"15\">{} ({} frames)</text>",
+        esc(id),
+        truth.len()
+    );
+    for (row, (name, labels)) in [("truth", truth), ("predicted", pred)].into_iter().enumerate() {
+        let y = 35.0 + row as f64 * (bar + 8.0);
+        s += &format!("<text x=\"10\" y=\"{:.1}\">{name}</text>", y + bar * 0.65);
+        for seg in segments(labels) {
+            s += &format!(
+                "<rect x=\"{:.2}\" y=\"{y:.1}\" width=\"{:.2}\" height=\"{bar}\" fill=\"{}\"/>",
+                x(seg.start),
+                (x(seg.end + 1) - x(seg.start)).max(0.5),
+                colour(seg.class, background)
+            );
+        }
+    }
+    let ly = 35.0 + 2.0 * (bar + 8.0) + 12.0;
+    for (k, &c) in used.iter().enumerate() {
+        let (lx, yy) = (10.0 + 245.0 * (k % 4) as f64, ly + 20.0 * (k / 4) as f64);
+        s += &format!(
+            "<rect x=\"{lx:.1}\" y=\"{:.1}\" width=\"14\" height=\"14\" fill=\"{}\" stroke=\"#999\"/><text x=\"{:.1}\" y=\"{:.1}\">{}</text>",
+            yy - 11.0,
+            colour(c, background),
+            lx + 20.0,
+            yy,
+            esc(&classes[c])
+        );
+    }
+    s += "</svg>";
+    s
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_timeline_renders_with_a_legend() {
+        let classes: Vec<String> = ["a", "b<c", "background"].iter().map(|s| s.to_string()).collect();
+        let svg = timeline_svg("rec", &[2, 0, 0, 1, 2], &[2, 0, 1, 1, 2], &classes, 2);
+        assert!(svg.contains("b&lt;c") && svg.contains("#e6e6e6"));
+        let png = crate::report::svg_to_png(&svg).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+    }
+}
