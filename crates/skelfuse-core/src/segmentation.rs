@@ -149,6 +149,11 @@ pub struct RecordingScore {
     pub missed: usize,
     /// Predicted segments (not background) that overlap no true segment of their class.
     pub false_starts: usize,
+    /// Per class, the matching counts of its segments alone at each of [`F1_OVERLAPS`]
+    /// (segments match only within their class, so these sum to `matches`; zero for the
+    /// background).
+    #[serde(default)]
+    pub class_matches: Vec<[MatchCounts; 3]>,
 }
 
 /// Scores one recording: `truth` and `pred` are per-frame class indices below `classes`;
@@ -183,7 +188,14 @@ pub fn score(truth: &[usize], pred: &[usize], classes: usize, background: Option
         }
     }
     let false_starts = ps.iter().filter(|p| !ts.iter().any(|t| t.class == p.class && t.start <= p.end && p.start <= t.end)).count();
-    Ok(RecordingScore { frames: truth.len(), correct, edit, matches, class_frames, delays, missed, false_starts })
+    let class_matches = (0..classes)
+        .map(|c| {
+            let of = |v: &[Segment]| v.iter().filter(|s| s.class == c).copied().collect::<Vec<_>>();
+            let (tc, pc) = (of(&ts), of(&ps));
+            F1_OVERLAPS.map(|k| match_segments(&tc, &pc, k as f64 / 100.0))
+        })
+        .collect();
+    Ok(RecordingScore { frames: truth.len(), correct, edit, matches, class_frames, delays, missed, false_starts, class_matches })
 }
 
 /// `(1 - L / max(n, m)) * 100` for class sequences of `n` and `m` segments (100 where both
@@ -243,6 +255,9 @@ pub struct SegmentationMetrics {
     /// Per class, the share of its true frames predicted right (percent); None for a class
     /// without true frames.
     pub class_recall: Vec<Option<f64>>,
+    /// Per class, F1 at 10, 25 and 50 percent overlap of its segments alone (percent); None
+    /// for the background and for a class with neither true nor predicted segments.
+    pub class_f1: Vec<Option<[f64; 3]>>,
     /// Mean and median detection delay in frames (None where no segment was found).
     pub delay_mean: Option<f64>,
     pub delay_median: Option<f64>,
@@ -280,6 +295,18 @@ pub fn combine(scores: &[RecordingScore], fps: f64) -> Result<SegmentationMetric
             (n > 0).then(|| 100.0 * ok as f64 / n as f64)
         })
         .collect();
+    let class_f1 = (0..classes)
+        .map(|c| {
+            let sum = [0, 1, 2].map(|k| {
+                scores.iter().filter_map(|s| s.class_matches.get(c)).fold(MatchCounts::default(), |a, m| MatchCounts {
+                    tp: a.tp + m[k].tp,
+                    fp: a.fp + m[k].fp,
+                    fn_: a.fn_ + m[k].fn_,
+                })
+            });
+            (sum[0].tp + sum[0].fp + sum[0].fn_ > 0).then(|| sum.map(|c| c.f1()))
+        })
+        .collect();
     let mut delays: Vec<usize> = scores.iter().flat_map(|s| s.delays.iter().copied()).collect();
     delays.sort_unstable();
     let delay_mean = (!delays.is_empty()).then(|| delays.iter().sum::<usize>() as f64 / delays.len() as f64);
@@ -300,6 +327,7 @@ pub fn combine(scores: &[RecordingScore], fps: f64) -> Result<SegmentationMetric
         edit: scores.iter().map(|s| s.edit).sum::<f64>() / scores.len() as f64,
         f1,
         class_recall,
+        class_f1,
         delay_mean,
         delay_median,
         missed,

@@ -203,6 +203,12 @@ fn segmentation_metrics_equal_the_python_reference() {
                 None => assert!(e["class_recall"][i].is_null(), "{name}: class {i}"),
             }
         }
+        for (i, cf) in m.class_f1.iter().enumerate() {
+            match cf {
+                Some(v) => (0..3).for_each(|k| close(v[k], &e["class_f1"][i][k], "class F1", name)),
+                None => assert!(e["class_f1"][i].is_null(), "{name}: class {i} F1 is {}", e["class_f1"][i]),
+            }
+        }
         match (m.delay_mean, m.delay_median) {
             (Some(a), Some(b)) => {
                 close(a, &e["delay_mean"], "mean delay", name);

@@ -558,6 +558,9 @@ fn segment_metrics(
         d.set_item(format!("f1@{k}"), f)?;
     }
     d.set_item("class_recall", m.class_recall)?;
+    for (k, overlap) in skelfuse_core::segmentation::F1_OVERLAPS.iter().enumerate() {
+        d.set_item(format!("class_f1@{overlap}"), m.class_f1.iter().map(|f| f.map(|f| f[k])).collect::<Vec<_>>())?;
+    }
     d.set_item("delay_mean", m.delay_mean)?;
     d.set_item("delay_median", m.delay_median)?;
     d.set_item("missed", m.missed)?;

@@ -23,6 +23,12 @@ def test_metrics_equal_the_reference_with_integer_labels():
         for c, v in enumerate(want["class_recall"]):
             if v is not None:
                 assert m["class_recall"][c] == pytest.approx(v, abs=1e-9), (case["name"], c)
+        for c, v in enumerate(want["class_f1"]):
+            for j, k in enumerate((10, 25, 50)):
+                if v is None:
+                    assert c not in m[f"class_f1@{k}"], (case["name"], c)
+                else:
+                    assert m[f"class_f1@{k}"][c] == pytest.approx(v[j], abs=1e-9), (case["name"], c, k)
 
 
 def test_class_names_and_one_recording():
@@ -34,6 +40,7 @@ def test_class_names_and_one_recording():
     assert m["edit"] == 100.0 and m["f1@25"] == 100.0 and m["f1@50"] == 100.0
     assert m["delay_mean"] == 2 and m["missed"] == 0
     assert m["class_recall"] == {"idle": 100.0, "screw": 50.0}
+    assert m["class_f1@25"] == {"screw": 100.0}
 
 
 def test_bad_input_names_the_recording():

@@ -554,7 +554,8 @@ def segment_metrics(truth: Sequence[Any], prediction: Sequence[Any], background:
     Returns percentages ``mof`` (frame-wise accuracy over all frames), ``edit`` (segmental edit
     score, averaged over recordings), ``f1@10``, ``f1@25``, ``f1@50`` (from true/false
     positives summed over recordings), ``class_recall`` ({label: percent of its true frames
-    predicted right}), the online figures ``delay_mean``, ``delay_median`` (frames from a true
+    predicted right}), ``class_f1@10``, ``class_f1@25``, ``class_f1@50`` ({label: F1 of its
+    segments alone}, the background left out), the online figures ``delay_mean``, ``delay_median`` (frames from a true
     segment's start to its class's first prediction inside it; None where none was found),
     ``missed`` and ``true_segments`` (counts), ``false_starts_per_minute``, and ``recordings``,
     ``frames``.
@@ -576,4 +577,6 @@ def segment_metrics(truth: Sequence[Any], prediction: Sequence[Any], background:
     ints = lambda rs: [[index[label] for label in r] for r in rs]
     m = dict(_skelfuse.segment_metrics(ints(t), ints(p), len(names), None if bg is None else index[bg], float(fps)))
     m["class_recall"] = {names[i]: v for i, v in enumerate(m["class_recall"]) if v is not None}
+    for k in (10, 25, 50):
+        m[f"class_f1@{k}"] = {names[i]: v for i, v in enumerate(m[f"class_f1@{k}"]) if v is not None}
     return m

@@ -234,6 +234,10 @@ fn metrics_json(m: &SegmentationMetrics, classes: &[String], online: bool) -> Va
     }
     o.insert("frames".into(), json!(m.frames));
     o.insert("class_recall".into(), Value::Object(classes.iter().zip(&m.class_recall).map(|(c, r)| (c.clone(), json!(r))).collect()));
+    let class_f1 = |k: usize| Value::Object(classes.iter().zip(&m.class_f1).map(|(c, f)| (c.clone(), json!(f.map(|f| f[k])))).collect());
+    for (k, overlap) in F1_OVERLAPS.iter().enumerate() {
+        o.insert(format!("class_f1@{overlap}"), class_f1(k));
+    }
     if online {
         o.insert("delay_mean_frames".into(), json!(m.delay_mean));
         o.insert("delay_median_frames".into(), json!(m.delay_median));

@@ -1,0 +1,193 @@
+//! Segmentation of continuous recordings as a user runs it: synth, training on windows of the
+//! recordings, `eval` and `segment` offline and online, the files `segment` writes, and the
+//! bad inputs it refuses without writing anything.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+mod common;
+use common::{fails, ok};
+
+fn scratch() -> PathBuf {
+    common::scratch("segment-test")
+}
+
+/// A small synthetic dataset with recordings and a run trained on their windows (2 epochs).
+fn setup() -> &'static (PathBuf, PathBuf) {
+    static S: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
+    S.get_or_init(|| {
+        let d = scratch();
+        let data = d.join("data");
+        let run = d.join("run");
+        let _ = std::fs::remove_dir_all(&data);
+        let _ = std::fs::remove_dir_all(&run);
+        ok(&["synth", "--out", data.to_str().unwrap(), "--persons", "6", "--clips-per-class", "1", "--seed", "4"]);
+        let cfg = d.join("windows.toml");
+        let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-windows.toml")).unwrap();
+        let text = text.replace("epochs = 12", "epochs = 2").replace("device = \"auto\"", "device = \"cpu\"");
+        assert!(text.contains("epochs = 2") && text.contains("windows = {"), "the config's spelling changed");
+        std::fs::write(&cfg, text).unwrap();
+        ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", run.to_str().unwrap()]);
+        (data, run)
+    })
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
+}
+
+/// Copies a dataset directory (its files) to `to`.
+fn copy_dataset(from: &Path, to: &Path) {
+    let _ = std::fs::remove_dir_all(to);
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
+#[test]
+fn inspect_lists_the_recordings() {
+    let (data, _) = setup();
+    let s: Value = serde_json::from_str(&ok(&["inspect", data.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(s["recordings"]["count"], 12, "two recordings per person");
+    assert_eq!(s["recordings"]["background"], "background");
+    let text = ok(&["inspect", data.to_str().unwrap()]);
+    assert!(text.contains("recordings: 12 ("), "{text}");
+}
+
+#[test]
+fn a_window_run_is_segmented_offline_and_online_into_frames_segments_metrics_and_timelines() {
+    let (data, run) = setup();
+    let manifest = read_json(&data.join("manifest.json"));
+    let mut classes: Vec<String> = manifest["classes"].as_array().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect();
+    classes.push("background".into());
+    let results = read_json(&run.join("results.json"));
+    assert_eq!(results["classes"].as_array().unwrap().len(), classes.len(), "the background is the run's last class");
+    // eval reads the run's windows, as training did.
+    let e: Value = serde_json::from_str(&ok(&["eval", "--run", run.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(e["top1"], results["test"]["top1"]);
+
+    let test: Vec<&Value> = manifest["recordings"].as_array().unwrap().iter().filter(|r| r["split"] == "test").collect();
+    assert!(!test.is_empty());
+    for online in [false, true] {
+        let out = scratch().join(if online { "seg-online" } else { "seg-offline" });
+        let _ = std::fs::remove_dir_all(&out);
+        let mut args = vec!["segment", "--run", run.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        if online {
+            args.push("--online");
+        }
+        let printed = ok(&args);
+        assert!(printed.contains("MoF") && printed.contains("F1@25"), "{printed}");
+        let m = read_json(&out.join("metrics.json"));
+        for k in ["mof", "edit", "f1@10", "f1@25", "f1@50"] {
+            let v = m[k].as_f64().unwrap_or_else(|| panic!("metrics.json lacks {k}: {m}"));
+            assert!((0.0..=100.0).contains(&v), "{k} {v}");
+        }
+        assert_eq!(m["delay_mean_frames"].is_null(), !online, "{m}");
+        // MoF as the frames files and the recordings' labels give it.
+        let (mut right, mut frames) = (0usize, 0usize);
+        for r in &test {
+            let id = r["id"].as_str().unwrap();
+            let truth: Vec<String> = r["labels"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .flat_map(|run| {
+                    let name = run["label"].as_u64().map_or("background".to_string(), |c| classes[c as usize].clone());
+                    std::iter::repeat_n(name, run["frames"].as_u64().unwrap() as usize)
+                })
+                .collect();
+            let text = std::fs::read_to_string(out.join(format!("{id}.frames.txt"))).unwrap();
+            let pred: Vec<&str> = text.lines().collect();
+            assert_eq!(pred.len(), r["frames"].as_u64().unwrap() as usize, "one line per frame of {id}");
+            assert!(pred.iter().all(|p| classes.iter().any(|c| c == p)), "{id}: class names only");
+            right += truth.iter().zip(&pred).filter(|(t, p)| t == *p).count();
+            frames += pred.len();
+            assert!(m["recordings"][id]["mof"].is_number(), "{id} in metrics.json");
+            let png = std::fs::read(out.join(format!("{id}.png"))).unwrap();
+            assert_eq!(&png[1..4], b"PNG");
+        }
+        let mof = 100.0 * right as f64 / frames as f64;
+        assert!((m["mof"].as_f64().unwrap() - mof).abs() < 1e-9, "metrics {} vs frames files {mof}", m["mof"]);
+        // Chance is about 11 % (9 classes); two epochs learn far more than that.
+        assert!(mof > 30.0, "MoF {mof}");
+        // Segments tile each recording: 0-based, end inclusive, one after another.
+        let text = std::fs::read_to_string(out.join("segments.jsonl")).unwrap();
+        let segs: Vec<Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        for r in &test {
+            let id = r["id"].as_str().unwrap();
+            let mine: Vec<&Value> = segs.iter().filter(|s| s["recording"] == id).collect();
+            assert_eq!(mine[0]["start_frame"], 0);
+            for w in mine.windows(2) {
+                assert_eq!(w[1]["start_frame"].as_u64().unwrap(), w[0]["end_frame"].as_u64().unwrap() + 1);
+                assert_ne!(w[0]["class"], w[1]["class"]);
+            }
+            assert_eq!(mine.last().unwrap()["end_frame"].as_u64().unwrap() + 1, r["frames"].as_u64().unwrap());
+            assert!(mine.iter().all(|s| (0.0..=1.0).contains(&s["confidence"].as_f64().unwrap())));
+        }
+    }
+}
+
+#[test]
+fn segment_refuses_bad_input_and_writes_nothing() {
+    let (data, run) = setup();
+    let (d, r) = (data.to_str().unwrap(), run.to_str().unwrap());
+    let out = scratch().join("seg-refused");
+    let _ = std::fs::remove_dir_all(&out);
+    let o = out.to_str().unwrap();
+
+    // A dataset without recordings (as an older version wrote it).
+    let clips_only = scratch().join("clips-only");
+    copy_dataset(data, &clips_only);
+    let mpath = clips_only.join("manifest.json");
+    let mut m = read_json(&mpath);
+    let shard = m["recording_shards"][0]["file"].as_str().unwrap().to_string();
+    m.as_object_mut().unwrap().remove("recordings");
+    m.as_object_mut().unwrap().remove("recording_shards");
+    std::fs::remove_file(clips_only.join(shard)).unwrap();
+    std::fs::write(&mpath, serde_json::to_string(&m).unwrap()).unwrap();
+    let err = fails(&["segment", "--run", r, "--data", clips_only.to_str().unwrap(), "--out", o]);
+    assert!(err.contains("no continuous recordings") && err.contains(clips_only.to_str().unwrap()), "{err}");
+
+    // A split without recordings.
+    let err = fails(&["segment", "--run", r, "--data", d, "--split", "nope", "--out", o]);
+    assert!(err.contains("no recording in split \"nope\"") && err.contains("test"), "{err}");
+
+    // A class the run does not know.
+    let renamed = scratch().join("renamed-class");
+    copy_dataset(data, &renamed);
+    let mpath = renamed.join("manifest.json");
+    let mut m = read_json(&mpath);
+    m["classes"][0] = "unscrew".into();
+    std::fs::write(&mpath, serde_json::to_string(&m).unwrap()).unwrap();
+    let err = fails(&["segment", "--run", r, "--data", renamed.to_str().unwrap(), "--out", o]);
+    assert!(err.contains("\"unscrew\" is not one of the run's classes") && err.contains("frame"), "{err}");
+
+    // A run trained on clips does not know its window.
+    let clip_run = scratch().join("clip-run");
+    let _ = std::fs::remove_dir_all(&clip_run);
+    std::fs::create_dir_all(&clip_run).unwrap();
+    for e in std::fs::read_dir(run).unwrap() {
+        let e = e.unwrap();
+        if e.path().is_file() {
+            std::fs::copy(e.path(), clip_run.join(e.file_name())).unwrap();
+        }
+    }
+    let cpath = clip_run.join("config.toml");
+    let text = std::fs::read_to_string(&cpath).unwrap();
+    let kept: Vec<&str> =
+        text.lines().filter(|l| !l.starts_with("[data.windows]") && !l.starts_with("length") && !l.starts_with("stride") && !l.starts_with("label")).collect();
+    std::fs::write(&cpath, kept.join("\n")).unwrap();
+    let err = fails(&["segment", "--run", clip_run.to_str().unwrap(), "--data", d, "--out", o]);
+    assert!(err.contains("trained on clips") && err.contains("--window"), "{err}");
+    assert!(!out.exists(), "a refused segmentation writes nothing");
+
+    // An earlier segmentation is replaced only with --force.
+    ok(&["segment", "--run", r, "--out", o, "--min-segment", "0"]);
+    let err = fails(&["segment", "--run", r, "--out", o]);
+    assert!(err.contains("already holds a segmentation") && err.contains("--force"), "{err}");
+    ok(&["segment", "--run", r, "--out", o, "--force", "--window", "48", "--stride", "16"]);
+    assert_eq!(read_json(&out.join("metrics.json"))["settings"]["stride"], 16);
+}
