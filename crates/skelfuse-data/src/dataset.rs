@@ -206,6 +206,12 @@ impl Dataset {
         }
     }
 
+    /// Recording `r`'s stored views, whole.
+    pub fn recording_data(&self, r: usize) -> Result<ClipData> {
+        let frames = self.manifest.recordings.get(r).map_or(0, |i| i.frames);
+        self.recording_frames(r, &|_| true, 0..frames)
+    }
+
     /// Frames `frames` of recording `r`'s stored views `wanted`.
     pub(crate) fn recording_frames(&self, r: usize, wanted: &dyn Fn(&ViewKey) -> bool, frames: std::ops::Range<usize>) -> Result<ClipData> {
         let info = self
@@ -328,7 +334,7 @@ impl Dataset {
     pub fn require_recordings(&self, dir: &Path, why: &str) -> Result<()> {
         if self.manifest.recordings.is_empty() {
             return Err(DataError::NoRecordings(format!(
-                "{}: the dataset has no continuous recordings, which {why} needs (it holds {} clips, version {} format); `skelfuse synth` writes recordings, and importers of continuous, frame-labelled formats keep them",
+                "{}: the dataset has no continuous recordings, which {why} needs (it holds {} clips, version {} format); `skelfuse synth` writes recordings; the importers write clips only",
                 dir.display(),
                 self.len(),
                 self.manifest.version

@@ -78,14 +78,17 @@ impl NativeDataset {
     fn clip<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
         self.check(i)?;
         let data = self.ds.clip_data(i).map_err(data_err)?;
-        let out = PyDict::new(py);
-        for (key, seq) in &data.views {
-            let (t, j, d) = (seq.frames(), seq.joints(), seq.dims());
-            let pos = PyArray1::from_slice(py, seq.coords()).reshape([t, j, d])?;
-            let conf = PyArray1::from_slice(py, seq.conf()).reshape([t, j])?;
-            out.set_item(key.to_string(), (seq.layout.to_string(), pos, conf))?;
+        views_dict(py, &data)
+    }
+
+    /// Recording `r`'s stored views, as `clip` gives a clip's.
+    fn recording<'py>(&self, py: Python<'py>, r: usize) -> PyResult<Bound<'py, PyDict>> {
+        let n = self.ds.manifest.recordings.len();
+        if r >= n {
+            return Err(pyo3::exceptions::PyIndexError::new_err(format!("recording {r}: the dataset has {n} recordings")));
         }
-        Ok(out)
+        let data = py.detach(|| self.ds.recording_data(r)).map_err(data_err)?;
+        views_dict(py, &data)
     }
 
     /// Clip `i` encoded as `skelfuse train` encodes it: one float32 array [C, H, W] per image.
@@ -585,4 +588,16 @@ fn _skelfuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(import_help, m)?)?;
     m.add_function(wrap_pyfunction!(segment_metrics, m)?)?;
     Ok(())
+}
+
+/// Stored views as view name -> (layout, positions [T, J, D], confidences [T, J]).
+fn views_dict<'py>(py: Python<'py>, data: &skelfuse_data::ClipData) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    for (key, seq) in &data.views {
+        let (t, j, d) = (seq.frames(), seq.joints(), seq.dims());
+        let pos = PyArray1::from_slice(py, seq.coords()).reshape([t, j, d])?;
+        let conf = PyArray1::from_slice(py, seq.conf()).reshape([t, j])?;
+        out.set_item(key.to_string(), (seq.layout.to_string(), pos, conf))?;
+    }
+    Ok(out)
 }

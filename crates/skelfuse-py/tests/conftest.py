@@ -78,8 +78,12 @@ def same_dataset(a: Path, b: Path, every: int = 1) -> None:
     ma = json.loads((a / "manifest.json").read_text())
     mb = json.loads((b / "manifest.json").read_text())
     assert len(ma.pop("shards")) == len(mb.pop("shards"))
+    assert len(ma.pop("recording_shards", [])) == len(mb.pop("recording_shards", []))
     assert ma == mb
     da, db = skelfuse.Dataset(a), skelfuse.Dataset(b)
+    for r in range(len(da.recordings)):
+        ra, rb = da.recording(r), db.recording(r)
+        assert set(ra) == set(rb) and all(np.array_equal(ra[k].positions, rb[k].positions) for k in ra), r
     for i in range(0, len(da), every):
         va, vb = da.clip(i), db.clip(i)
         assert set(va) == set(vb), i

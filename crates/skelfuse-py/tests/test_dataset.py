@@ -45,6 +45,23 @@ def test_clip_holds_the_stored_views(synth_dir):
     assert views["body_3d"].positions.shape[1] == 32  # Azure Kinect's 32 joints
 
 
+def test_recordings_and_their_frame_labels(cli, synth_dir):
+    ds = skelfuse.Dataset(synth_dir)
+    want = json.loads(cli("inspect", synth_dir, "--json").stdout)["recordings"]
+    recs = ds.recordings
+    assert len(recs) == want["count"] and sum(r["frames"] for r in recs) == want["frames"]
+    r = recs[0]
+    assert len(r["labels"]) == r["frames"] and ds.background in r["labels"]
+    assert set(r["labels"]) - {ds.background} == set(ds.classes), "every class once per synthetic recording"
+    views = ds.recording(r["id"])
+    assert views["body_3d"].positions.shape == (r["frames"], 32, 3)
+    assert np.array_equal(views["body_2d"].positions, ds.recording(0)["body_2d"].positions)
+    with pytest.raises(KeyError, match="recording 'nope'"):
+        ds.recording("nope")
+    with pytest.raises(IndexError, match="recordings"):
+        ds.recording(len(recs))
+
+
 def test_real_recordings_open_with_their_metadata(bisindo7, msr):
     b = skelfuse.Dataset(bisindo7)
     assert len(b) == 350 and len(b.classes) == 7

@@ -158,6 +158,37 @@ class Dataset:
         raw = self._native.clip(self.index(clip))
         return {k: View(layout=layout, positions=pos, confidence=conf) for k, (layout, pos, conf) in raw.items()}
 
+    @property
+    def background(self) -> str:
+        """The name of the recordings' background class (frames between actions)."""
+        return self._manifest.get("background") or "background"
+
+    @property
+    def recordings(self) -> List[Dict[str, Any]]:
+        """The continuous recordings (empty for a dataset of clips only): ``id``, ``person``,
+        ``split``, ``frames``, ``source``, and ``labels``, one class name per frame (the
+        background's name between actions)."""
+        out = []
+        for r in self._manifest.get("recordings", []):
+            labels: List[str] = []
+            for run in r["labels"]:
+                name = self.background if run["label"] is None else self.classes[run["label"]]
+                labels.extend([name] * run["frames"])
+            out.append({"id": r["id"], "person": r["person"], "split": r["split"], "frames": r["frames"], "source": r["source"], "labels": labels})
+        return out
+
+    def recording(self, recording: Union[int, str]) -> Dict[str, View]:
+        """A recording's stored views by name, whole (as ``clip`` gives a clip's); by index or id."""
+        ids = [r["id"] for r in self._manifest.get("recordings", [])]
+        if isinstance(recording, (int, np.integer)):
+            i = int(recording)
+        elif recording in ids:
+            i = ids.index(recording)
+        else:
+            raise KeyError(f"recording {recording!r}: the dataset has {len(ids)} recordings" + (f" ({', '.join(ids[:5])}, ...)" if ids else ""))
+        raw = self._native.recording(i)
+        return {k: View(layout=layout, positions=pos, confidence=conf) for k, (layout, pos, conf) in raw.items()}
+
     def encode(
         self,
         clip: Union[int, str],
