@@ -163,7 +163,7 @@ pub fn label_frames(frames: usize, starts: &[usize], probs: &[Vec<f32>], fallbac
         let mut counts = vec![0u32; frames];
         for (&s, p) in starts.iter().zip(probs) {
             // The `window` frames centred on the label frame.
-            let from = (opts.label.frame(s, opts.window) + 1).saturating_sub(opts.window.div_ceil(2));
+            let from = opts.label.frame(s, opts.window).saturating_sub(opts.window / 2);
             for t in from..(from + opts.window).min(frames) {
                 sums[t].iter_mut().zip(p).for_each(|(a, b)| *a += b);
                 counts[t] += 1;
@@ -230,12 +230,13 @@ mod tests {
         // Frames 2 and 3 average (0.55, 0.45).
         assert_eq!(off.labels, [0, 0, 0, 0, 1, 1]);
         assert!((off.confidence[2] - 0.55).abs() < 1e-6 && (off.confidence[5] - 0.8).abs() < 1e-6);
-        // Labelled by their last frames (3 and 5), the windows speak for frames 2-5 and 4-7: frames
-        // 0 and 1 take frame 2's, frames 4 and 5 average.
+        // Labelled by their last frames (3 and 5), the windows speak for frames 1-4 and 3-6: frame 0
+        // takes frame 1's, frames 3 and 4 average, frame 5 is the second window's.
         let last = SegmentOptions { label: WindowLabel::Last, ..opts(4, 2, false) };
         let shifted = label_frames(6, &[0, 2], &probs, 1, &last);
-        assert_eq!(shifted.labels, [0, 0, 0, 0, 0, 0]);
+        assert_eq!(shifted.labels, [0, 0, 0, 0, 0, 1]);
         assert!((shifted.confidence[0] - 0.9).abs() < 1e-6 && (shifted.confidence[4] - 0.55).abs() < 1e-6);
+        assert!((shifted.confidence[5] - 0.8).abs() < 1e-6);
         let on = label_frames(6, &[0, 2], &probs, 1, &opts(4, 2, true));
         // Frames 0-2: no window has ended (fallback 1); 3-4: window 0; 5: window 1.
         assert_eq!(on.labels, [1, 1, 1, 0, 0, 1]);

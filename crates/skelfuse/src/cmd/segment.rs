@@ -5,6 +5,7 @@
 //! each file is written to a temporary name and renamed.
 
 use crate::cli::device;
+use crate::report::esc;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde_json::{json, Map, Value};
@@ -300,10 +301,6 @@ pub fn timeline_svg(id: &str, truth: &[usize], pred: &[usize], classes: &[String
     }
     s += "</svg>";
     s
-}
-
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
 #[cfg(test)]
