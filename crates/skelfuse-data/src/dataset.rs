@@ -334,7 +334,7 @@ impl Dataset {
     pub fn require_recordings(&self, dir: &Path, why: &str) -> Result<()> {
         if self.manifest.recordings.is_empty() {
             return Err(DataError::NoRecordings(format!(
-                "{}: the dataset has no continuous recordings, which {why} needs (it holds {} clips, version {} format); `skelfuse synth` writes recordings; the importers write clips only",
+                "{}: the dataset has no continuous recordings, which {why} needs (it holds {} clips, version {} format); `skelfuse synth` writes recordings, and so do the imports of frame-labelled recordings (arrays, bvh, pose)",
                 dir.display(),
                 self.len(),
                 self.manifest.version
@@ -448,7 +448,8 @@ fn check_manifest(m: &Manifest, path: &Path) -> Result<()> {
             return Err(bad(format!("recording {}: label {l} but {} classes", info.id, m.classes.len())));
         }
     }
-    if !m.recordings.is_empty() && m.classes.iter().any(|c| c == m.background_name()) {
+    let has_background = m.recordings.iter().flat_map(|r| &r.labels).any(|l| l.label.is_none());
+    if has_background && m.classes.iter().any(|c| c == m.background_name()) {
         return Err(bad(format!("the background class name {:?} is also an action class", m.background_name())));
     }
     Ok(())

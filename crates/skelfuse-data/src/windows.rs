@@ -71,13 +71,16 @@ impl WindowSpec {
 impl Dataset {
     /// The dataset of the windows `spec` cuts from every recording (see the module's
     /// documentation): window clips are named `<recording>@<first frame>`; a window whose label
-    /// frame is background gets the background class, the last of the classes. The
+    /// frame is background gets the background class, the last of the classes (or the class of the
+    /// background's name, where the dataset has one). The
     /// normalization statistics are the dataset's own (fitted on its training clips).
     pub fn windows(&self, spec: &WindowSpec, dir: &std::path::Path) -> Result<Dataset> {
         spec.check()?;
         self.require_recordings(dir, "training on windows")?;
         let m = &self.manifest;
-        let background = m.classes.len();
+        // The background is the last class, or the class of its name where there is one.
+        let named = m.classes.iter().position(|c| c == m.background_name());
+        let background = named.unwrap_or(m.classes.len());
         let mut clips = Vec::new();
         let mut at = Vec::new();
         for (r, info) in m.recordings.iter().enumerate() {
@@ -106,7 +109,9 @@ impl Dataset {
             )));
         }
         let mut manifest = m.clone();
-        manifest.classes.push(m.background_name().to_string());
+        if named.is_none() {
+            manifest.classes.push(m.background_name().to_string());
+        }
         manifest.clips = clips;
         Ok(Dataset { manifest, store: Store::Windows(Arc::new(at)), recordings: self.recordings.clone() })
     }

@@ -349,3 +349,56 @@ proptest! {
         let _ = arrays::parse_table(p, &table);
     }
 }
+
+#[test]
+fn a_streaming_import_keeps_each_recording_whole_with_its_frame_labels() {
+    use skelfuse_data::import::import_streaming;
+    let dir = temp("recordings");
+    let rec = dir.join("rec");
+    std::fs::create_dir_all(&rec).unwrap();
+    for r in 0..4 {
+        std::fs::write(rec.join(format!("take{r}.npy")), cj_t_fortran(r, 30)).unwrap();
+        std::fs::write(rec.join(format!("take{r}.txt")), labels(30)).unwrap();
+    }
+    let out = dir.join("ds");
+    let opts = options(Axes::CjT);
+    import_streaming(&out, false, &ImportOptions::default(), None, None, None, &mut |s| arrays::import_into(&rec, &opts, s)).unwrap();
+    let ds = Dataset::open(&out).unwrap();
+    let m = &ds.manifest;
+    assert_eq!(m.recordings.len(), 4);
+    assert_eq!(m.background_name(), "idle", "the background keeps its name in the source");
+    let (reach, screw) = (Some(m.classes.iter().position(|c| c == "reach").unwrap()), Some(m.classes.iter().position(|c| c == "screw").unwrap()));
+    for (r, info) in m.recordings.iter().enumerate() {
+        assert_eq!((info.id.as_str(), info.frames), (format!("take{r}").as_str(), 30));
+        // Every frame keeps its label, the short runs the clips dropped too; idle is background.
+        let want: Vec<Option<usize>> = (0..30)
+            .map(|i| match i {
+                0..=3 => None,
+                4..=13 | 16..=17 => reach,
+                _ => screw,
+            })
+            .collect();
+        assert_eq!(info.frame_labels(), want, "{}", info.id);
+        let clip_splits: Vec<&str> = m.clips.iter().filter(|c| c.recording.as_deref() == Some(info.id.as_str())).map(|c| c.split.as_str()).collect();
+        assert!(clip_splits.iter().all(|s| *s == info.split), "{}: {} vs its clips' {clip_splits:?}", info.id, info.split);
+        let whole = ds.recording_raw(r, "body3d".parse().unwrap(), 0..30).unwrap();
+        for (t, j) in [(0, 0), (17, 3), (29, 4)] {
+            let v: Vec<f32> = (0..3).map(|c| value(r, t, j, c) as f32).collect();
+            assert_eq!(whole.body.joint(t, j), &v[..], "{} frame {t} joint {j}", info.id);
+        }
+    }
+
+    // With a segments list, the frames no segment covers are the background.
+    let seg = dir.join("segments.csv");
+    std::fs::write(&seg, "recording,start,end,label\ntake0,2,9,lift\ntake1,0,29,place\ntake2,5,5,lift\ntake3,10,19,place\n").unwrap();
+    let opts = ArraysOptions { labelling: Labelling { segments: Some(seg), ..Labelling::default() }, ..options(Axes::CjT) };
+    let out = dir.join("ds-segments");
+    import_streaming(&out, false, &ImportOptions::default(), None, None, None, &mut |s| arrays::import_into(&rec, &opts, s)).unwrap();
+    let ds = Dataset::open(&out).unwrap();
+    let m = &ds.manifest;
+    assert_eq!(m.background_name(), "background");
+    let lift = m.classes.iter().position(|c| c == "lift");
+    let labels = m.recordings[0].frame_labels();
+    assert!(labels[..2].iter().all(Option::is_none) && labels[2..10].iter().all(|l| *l == lift) && labels[10..].iter().all(Option::is_none), "{labels:?}");
+    assert!(m.recordings[1].frame_labels().iter().all(Option::is_some));
+}

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 mod common;
-use common::{fails, ok};
+use common::{fails, ok, shared_data};
 
 fn scratch() -> PathBuf {
     common::scratch("segment-test")
@@ -190,4 +190,56 @@ fn segment_refuses_bad_input_and_writes_nothing() {
     assert!(err.contains("already holds a segmentation") && err.contains("--force"), "{err}");
     ok(&["segment", "--run", r, "--out", o, "--force", "--window", "48", "--stride", "16"]);
     assert_eq!(read_json(&out.join("metrics.json"))["settings"]["stride"], 16);
+}
+
+/// HA4M's upper-body export: Azure Kinect Body Tracking joints 0-17 and 26-30 (the data README).
+const HA4M_LAYOUT: &str = "name = \"ha4m_upper_23\"\n\
+joints = [\"pelvis\", \"spine_navel\", \"spine_chest\", \"neck\", \"clavicle_left\", \"shoulder_left\", \"elbow_left\", \"wrist_left\", \"hand_left\", \"handtip_left\", \"thumb_left\", \"clavicle_right\", \"shoulder_right\", \"elbow_right\", \"wrist_right\", \"hand_right\", \"handtip_right\", \"thumb_right\", \"head\", \"nose\", \"eye_left\", \"ear_left\", \"eye_right\"]\n\
+parents = [\"\", \"pelvis\", \"spine_navel\", \"spine_chest\", \"spine_chest\", \"clavicle_left\", \"shoulder_left\", \"elbow_left\", \"wrist_left\", \"hand_left\", \"wrist_left\", \"spine_chest\", \"clavicle_right\", \"shoulder_right\", \"elbow_right\", \"wrist_right\", \"hand_right\", \"wrist_right\", \"neck\", \"head\", \"head\", \"head\", \"head\"]\n\
+wrists = { left = \"wrist_left\", right = \"wrist_right\" }\n";
+
+#[test]
+fn ha4m_recordings_import_whole_with_every_frame_label_train_on_windows_and_segment() {
+    let Some(shared) = shared_data() else { return };
+    let ha4m = shared.join("ha4m_demo");
+    let d = scratch().join("ha4m");
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    let layout = d.join("ha4m_upper_23.toml");
+    std::fs::write(&layout, HA4M_LAYOUT).unwrap();
+    let data = d.join("data");
+    let (input, labels) = (ha4m.join("UpSkel"), ha4m.join("GroundTruth"));
+    let args = ["import", "arrays", "--input", input.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--layout", layout.to_str().unwrap()];
+    ok(&[&args[..], &["--array-axes", "cj,t", "--unit", "mm", "--background", "0", "--out", data.to_str().unwrap()]].concat());
+    let m = read_json(&data.join("manifest.json"));
+    assert_eq!(m["background"], "0");
+    let classes: Vec<&str> = m["classes"].as_array().unwrap().iter().map(|c| c.as_str().unwrap()).collect();
+    let recs = m["recordings"].as_array().unwrap();
+    assert_eq!(recs.len(), 3);
+    for r in recs {
+        // Every frame's label is the ground truth file's line.
+        let id = r["id"].as_str().unwrap();
+        let truth = std::fs::read_to_string(labels.join(format!("{id}.txt"))).unwrap();
+        let truth: Vec<&str> = truth.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+        let mine: Vec<&str> = r["labels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|run| std::iter::repeat_n(run["label"].as_u64().map_or("0", |c| classes[c as usize]), run["frames"].as_u64().unwrap() as usize))
+            .collect();
+        assert_eq!(mine, truth, "{id}");
+    }
+    let cfg = d.join("windows.toml");
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-windows-body.toml")).unwrap();
+    let text = text.replace("select = \"body2d\"", "select = \"body3d\"").replace("epochs = 12", "epochs = 6").replace("device = \"auto\"", "device = \"cpu\"");
+    std::fs::write(&cfg, text).unwrap();
+    let run = d.join("run");
+    ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"]);
+    let out = d.join("seg");
+    ok(&["segment", "--run", run.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let metrics = read_json(&out.join("metrics.json"));
+    // Chance is under 10 % (12 actions and the background); one training recording does far better.
+    let mof = metrics["mof"].as_f64().unwrap();
+    assert!(mof > 30.0, "HA4M MoF {mof}");
+    assert_eq!(metrics["settings"]["background"], "0");
 }

@@ -8,9 +8,12 @@
 //!   column, else the recording itself (so a seeded split is recording-disjoint). The split is
 //!   seeded person-disjoint, or `--split-file` with recording, person or clip keys.
 //! - Clip ids are `<recording>_<start>-<end>`; each clip keeps its recording and start frame.
+//! - Each recording is also kept whole with a label per frame: its label, or the background
+//!   for background labels and, with a segments list, for the frames no segment covers (a
+//!   later segment's label wins where segments overlap).
 
 use super::clip_list::{parse_clip_list_with, ClipSpec};
-use super::{natural_key, parse_error, read_pairs, walk, ClipSink, Origin, RawClip, Skipped};
+use super::{natural_key, parse_error, read_pairs, walk, ClipSink, Origin, RawClip, RawRecording, Skipped};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
 use skelfuse_core::Sequence;
@@ -87,6 +90,7 @@ pub fn read_persons(path: &Path) -> Result<BTreeMap<String, String>> {
 }
 
 type Cut = (usize, usize, String, Option<String>);
+type FrameLabels = Vec<Option<String>>;
 
 /// Cuts every recording under `input` (files ending in one of `exts`, named by their stem) into
 /// labelled clips; `read` turns a file into its views (all of the same length). A recording that
@@ -137,13 +141,14 @@ pub fn import_labelled(
     names.sort_by_key(|n| natural_key(n));
     for rec in names {
         let path = &by_name[rec];
-        let mut cut = || -> Result<(BTreeMap<ViewKey, Sequence>, Vec<Cut>)> {
+        let mut cut = || -> Result<(BTreeMap<ViewKey, Sequence>, Vec<Cut>, FrameLabels)> {
             let views = read(path)?;
             let frames = views.values().next().map(Sequence::frames).unwrap_or(0);
             let cuts = match &specs {
                 Some(map) => {
                     let seg = lab.segments.as_deref().expect("specs come from the segments file");
                     let mut v = Vec::new();
+                    let mut frame_labels: FrameLabels = vec![None; frames];
                     for s in map.get(rec).map(Vec::as_slice).unwrap_or_default() {
                         if s.end >= frames {
                             return Err(parse_error(
@@ -153,8 +158,9 @@ pub fn import_labelled(
                             ));
                         }
                         v.push((s.start, s.end, s.label.clone(), (!s.person.is_empty()).then(|| s.person.clone())));
+                        frame_labels[s.start..=s.end].iter_mut().for_each(|l| *l = Some(s.label.clone()));
                     }
-                    v
+                    (v, frame_labels)
                 }
                 None => {
                     let dir = lab.labels.as_deref().unwrap_or_else(|| path.parent().unwrap_or(input));
@@ -163,12 +169,14 @@ pub fn import_labelled(
                     let labels = parse_frame_labels(&lp, &text, frames, path)?;
                     let (segs, s) = segments(&labels, lab.min_frames, &lab.background);
                     short += s;
-                    segs.into_iter().map(|(a, b, l)| (a, b, l, None)).collect()
+                    let frame_labels = labels.into_iter().map(|l| (!lab.background.contains(&l)).then_some(l)).collect();
+                    (segs.into_iter().map(|(a, b, l)| (a, b, l, None)).collect(), frame_labels)
                 }
             };
-            Ok((views, cuts))
+            let (cuts, frame_labels) = cuts;
+            Ok((views, cuts, frame_labels))
         };
-        let (views, cuts) = match cut() {
+        let (views, cuts, frame_labels) = match cut() {
             Ok(r) => r,
             Err(e) => {
                 errors.push(Skipped { path: path.clone(), reason: e.to_string() });
@@ -178,6 +186,7 @@ pub fn import_labelled(
         if cuts.is_empty() {
             no_clips += 1;
         }
+        let first_person = cuts.iter().find_map(|c| c.3.clone());
         for (a, b, label, person) in cuts {
             let mut clip_views = BTreeMap::new();
             for (k, seq) in &views {
@@ -194,6 +203,14 @@ pub fn import_labelled(
                 views: clip_views,
             })?;
         }
+        sink.push_recording(RawRecording {
+            id: rec.clone(),
+            person: Some(persons.as_ref().and_then(|m| m.get(rec).cloned()).or(first_person).unwrap_or_else(|| rec.clone())),
+            source: path.display().to_string(),
+            labels: frame_labels,
+            background: lab.background.first().cloned(),
+            views,
+        })?;
     }
     let mut classes: Vec<String> = labels_seen.into_iter().collect();
     classes.sort_by_key(|c| natural_key(c));

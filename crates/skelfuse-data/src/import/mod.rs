@@ -55,6 +55,20 @@ pub struct RawClip {
     pub views: BTreeMap<ViewKey, Sequence>,
 }
 
+/// One imported continuous recording, kept whole beside the clips cut from it.
+#[derive(Debug, Clone)]
+pub struct RawRecording {
+    pub id: String,
+    pub person: Option<String>,
+    pub source: String,
+    /// One label per frame: a class name, or `None` for the background (frames no labelled
+    /// action covers, or labelled with a background label).
+    pub labels: Vec<Option<String>>,
+    /// The name the background's frames had in the source (its background label), if any.
+    pub background: Option<String>,
+    pub views: BTreeMap<ViewKey, Sequence>,
+}
+
 /// A clip's place in its recording.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Origin {
@@ -370,6 +384,44 @@ fn clip_infos(clips: &[RawClip], classes: &[String], assign: Vec<String>, frames
     (infos, persons)
 }
 
+/// The manifest records of `recordings`: each takes the split most of its clips got (the
+/// earliest such split on a tie; where it has no clip, that of a clip of its person, else
+/// `train`), and its labels as class indices (a label the classes lack is background).
+fn recording_infos(recordings: &[RawRecording], clips: &[RawClip], assign: &[String], classes: &[String]) -> Vec<crate::manifest::RecordingInfo> {
+    let class_index: BTreeMap<&str, usize> = classes.iter().enumerate().map(|(i, c)| (c.as_str(), i)).collect();
+    recordings
+        .iter()
+        .map(|r| {
+            let mut votes: Vec<(&str, usize)> = Vec::new();
+            for (c, s) in clips.iter().zip(assign) {
+                if c.origin.as_ref().is_some_and(|o| o.recording == r.id) {
+                    match votes.iter_mut().find(|(v, _)| *v == s.as_str()) {
+                        Some(v) => v.1 += 1,
+                        None => votes.push((s.as_str(), 1)),
+                    }
+                }
+            }
+            let best = votes.iter().fold(None, |b: Option<(&str, usize)>, &(s, n)| match b {
+                Some((_, bn)) if bn >= n => b,
+                _ => Some((s, n)),
+            });
+            let split = match best {
+                Some((s, _)) => s.to_string(),
+                None => clips.iter().zip(assign).find(|(c, _)| c.person.is_some() && c.person == r.person).map_or("train".to_string(), |(_, s)| s.clone()),
+            };
+            let labels: Vec<Option<usize>> = r.labels.iter().map(|l| l.as_deref().and_then(|n| class_index.get(n).copied())).collect();
+            crate::manifest::RecordingInfo {
+                id: r.id.clone(),
+                person: r.person.clone().unwrap_or_else(|| "unknown".into()),
+                split,
+                frames: labels.len(),
+                source: r.source.clone(),
+                labels: crate::manifest::RecordingInfo::runs_of(&labels),
+            }
+        })
+        .collect()
+}
+
 /// Checks labels and ids of `clips` (their metadata only) and assigns each a split by `split`
 /// (or the custom split file), carving validation where there is none; returns the splits and
 /// how they were made.
@@ -487,6 +539,12 @@ pub fn collect(parse: &mut dyn FnMut(&mut dyn ClipSink) -> Result<Parsed>) -> Re
 /// [`ShardSink`], which writes the clip's data to shard files at once and keeps its metadata.
 pub trait ClipSink {
     fn push(&mut self, clip: RawClip) -> Result<()>;
+    /// Keeps a continuous recording whole (a format that has them pushes each after its clips);
+    /// a sink that keeps clips only ignores it.
+    fn push_recording(&mut self, recording: RawRecording) -> Result<()> {
+        let _ = recording;
+        Ok(())
+    }
 }
 
 impl ClipSink for Vec<RawClip> {
@@ -513,6 +571,9 @@ pub struct ShardSink {
     /// Views some written clip fills (has a present joint in).
     present: BTreeSet<ViewKey>,
     progress: Option<Box<dyn FnMut(usize)>>,
+    /// The recordings' shards and the recordings written, with their views left out.
+    recording_writer: Option<ShardWriter>,
+    recordings: Vec<RawRecording>,
 }
 
 impl ShardSink {
@@ -529,6 +590,8 @@ impl ShardSink {
             errors: Vec::new(),
             present: BTreeSet::new(),
             progress: None,
+            recording_writer: None,
+            recordings: Vec::new(),
         }
     }
 
@@ -548,16 +611,10 @@ impl ShardSink {
     }
 }
 
-impl ClipSink for ShardSink {
-    fn push(&mut self, clip: RawClip) -> Result<()> {
-        let clip = match &mut self.hands {
-            Some(h) => match h.attach(clip, &mut self.errors)? {
-                Some(c) => c,
-                None => return Ok(()),
-            },
-            None => clip,
-        };
-        let views = views_of(&clip);
+impl ShardSink {
+    /// Takes the first clip's (or recording's) views as the dataset's; refuses others.
+    fn check_views(&mut self, clip: &RawClip) -> Result<()> {
+        let views = views_of(clip);
         match &self.views {
             None => {
                 self.writer = Some(ShardWriter::new(&self.dir, views.clone(), self.shard_bytes));
@@ -573,6 +630,54 @@ impl ClipSink for ShardSink {
             }
             Some(_) => {}
         }
+        Ok(())
+    }
+}
+
+impl ClipSink for ShardSink {
+    fn push_recording(&mut self, rec: RawRecording) -> Result<()> {
+        let RawRecording { id, person, source, labels, background, views } = rec;
+        // Hands are attached as to a clip that starts at the recording's first frame.
+        let as_clip = RawClip {
+            id: id.clone(),
+            label: String::new(),
+            person: person.clone(),
+            source: source.clone(),
+            origin: Some(Origin { recording: id.clone(), start: 0 }),
+            views,
+        };
+        let as_clip = match &mut self.hands {
+            Some(h) => match h.attach(as_clip, &mut self.errors)? {
+                Some(c) => c,
+                None => return Ok(()),
+            },
+            None => as_clip,
+        };
+        self.check_views(&as_clip)?;
+        let frames = as_clip.views.values().next().map(|v| v.frames()).unwrap_or(0);
+        if frames != labels.len() {
+            return Err(DataError::Import(format!("{source}: {} frame labels for {frames} frames", labels.len())));
+        }
+        let views = self.views.as_ref().map(|(v, _)| v.clone()).expect("set by check_views");
+        let dir = self.dir.clone();
+        let shard_bytes = self.shard_bytes;
+        let writer = self.recording_writer.get_or_insert_with(|| ShardWriter::named(&dir, "recordings", views, shard_bytes));
+        let info =
+            crate::manifest::RecordingInfo { id: id.clone(), person: String::new(), split: String::new(), frames, source: source.clone(), labels: Vec::new() };
+        writer.push(&info, &ClipData { views: as_clip.views })?;
+        self.recordings.push(RawRecording { id, person, source, labels, background, views: BTreeMap::new() });
+        Ok(())
+    }
+
+    fn push(&mut self, clip: RawClip) -> Result<()> {
+        let clip = match &mut self.hands {
+            Some(h) => match h.attach(clip, &mut self.errors)? {
+                Some(c) => c,
+                None => return Ok(()),
+            },
+            None => clip,
+        };
+        self.check_views(&clip)?;
         let frames = clip.views.values().next().map(|v| v.frames()).unwrap_or(0);
         self.present.extend(present_views(&clip));
         let RawClip { id, label, person, source, origin, views } = clip;
@@ -620,7 +725,7 @@ pub fn import_streaming(
         let mut sink = ShardSink::new(&tmp, opts.shard_bytes, hands);
         sink.progress = progress;
         let mut parsed = parse(&mut sink)?;
-        let ShardSink { writer, views, clips, frames, errors, present, .. } = sink;
+        let ShardSink { writer, views, clips, frames, errors, present, recording_writer, recordings, .. } = sink;
         parsed.clips = clips;
         parsed.errors.extend(errors);
         if let Some(path) = relabel {
@@ -637,12 +742,18 @@ pub fn import_streaming(
             let mut kept = views.clone();
             let absent = drop_absent_views(&mut kept, &present)?;
             let (assign, note) = plan_splits(&clips, &classes, split, opts)?;
+            let recording_infos = recording_infos(&recordings, &clips, &assign, &classes);
             let (infos, persons) = clip_infos(&clips, &classes, assign, &frames);
             drop(clips);
             let mut manifest = new_manifest(name, description, fps, classes, persons, views, infos);
             manifest.format = crate::dataset::FORMAT.to_string();
             manifest.version = crate::dataset::VERSION;
             manifest.shards = writer.finish()?;
+            if let Some(w) = recording_writer {
+                manifest.recording_shards = w.finish()?;
+                manifest.recordings = recording_infos;
+                manifest.background = recordings.iter().find_map(|r| r.background.clone());
+            }
             let mpath = tmp.join(crate::dataset::MANIFEST);
             let write = |m: &Manifest| {
                 skelfuse_core::io::write_atomic(&mpath, serde_json::to_string_pretty(m).expect("manifest serializes").as_bytes())
