@@ -215,6 +215,22 @@ mod tests {
     }
 
     #[test]
+    fn online_a_frame_takes_a_window_that_ended_less_than_a_stride_before_it() {
+        // Each window's probabilities name it, so a frame's confidence says which window spoke.
+        for (frames, window, stride) in [(50, 8, 3), (41, 5, 5), (30, 6, 1), (33, 4, 7)] {
+            let o = opts(window, stride, true);
+            let starts = window_starts(frames, &o).unwrap();
+            let probs: Vec<Vec<f32>> = (0..starts.len()).map(|k| vec![k as f32, 0.0]).collect();
+            let got = label_frames(frames, &starts, &probs, 1, &o);
+            for t in window - 1..frames {
+                let k = got.confidence[t] as usize;
+                let end = starts[k] + window - 1;
+                assert!(end <= t && t - end < stride, "frame {t}: window ending {end} (stride {stride})");
+            }
+        }
+    }
+
+    #[test]
     fn windows_cover_every_frame_offline() {
         assert_eq!(window_starts(10, &opts(4, 3, false)).unwrap(), [0, 3, 6]);
         assert_eq!(window_starts(11, &opts(4, 3, false)).unwrap(), [0, 3, 6, 7]);

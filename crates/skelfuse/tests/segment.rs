@@ -243,3 +243,101 @@ fn ha4m_recordings_import_whole_with_every_frame_label_train_on_windows_and_segm
     assert!(mof > 30.0, "HA4M MoF {mof}");
     assert_eq!(metrics["settings"]["background"], "0");
 }
+
+/// One frame of `skelfuse pose` output: a standing person whose right arm waves in `wave`, and
+/// whose left arm is raised in `raise` (pixels of a 640 x 480 frame, world in metres).
+fn pose_line(t: usize, label: &str, k: u64) -> String {
+    let n = |i: u64| skelfuse_core::testing::noise(0x5E61, k * 1000 + i) as f32;
+    let mut lm: Vec<[f32; 5]> = (0..33)
+        .map(|j| {
+            let (x, y) = (300.0 + 4.0 * (j % 7) as f32, 120.0 + 9.0 * j as f32);
+            [x + n(2 * j as u64), y + n(2 * j as u64 + 1), 0.0, 0.99, 0.99]
+        })
+        .collect();
+    let phase = t as f32 * 2.0 * std::f32::consts::PI / 12.0;
+    match label {
+        "wave" => {
+            for j in [14, 16, 18, 20, 22] {
+                lm[j][1] -= 80.0 + 40.0 * phase.sin();
+            }
+        }
+        "raise" => {
+            for j in [13, 15, 17, 19, 21] {
+                lm[j][1] -= 120.0;
+            }
+        }
+        _ => {}
+    }
+    let world: Vec<[f32; 3]> = lm.iter().map(|p| [(p[0] - 320.0) / 400.0, (p[1] - 300.0) / 400.0, 0.0]).collect();
+    serde_json::json!({"frame": format!("frame_{t:06}.png"), "width": 640, "height": 480, "pose": {"score": 0.99, "landmarks": lm, "world": world}}).to_string()
+}
+
+#[test]
+fn unlabelled_skeleton_lines_are_segmented_and_scored_with_a_labels_file() {
+    let d = scratch().join("pose-lines");
+    let _ = std::fs::remove_dir_all(&d);
+    let rec = d.join("recordings");
+    std::fs::create_dir_all(&rec).unwrap();
+    // Four recordings: background, wave, background, raise, background, in varying lengths.
+    for r in 0..4u64 {
+        let mut lines = String::new();
+        let mut labels = String::new();
+        let mut t = 0;
+        for (label, len) in [("bg", 20 + 3 * r as usize), ("wave", 50), ("bg", 25), ("raise", 45 + 5 * r as usize), ("bg", 20)] {
+            for _ in 0..len {
+                lines += &pose_line(t, label, r * 10_000 + t as u64);
+                lines.push('\n');
+                labels += label;
+                labels.push('\n');
+                t += 1;
+            }
+        }
+        std::fs::write(rec.join(format!("take{r}.jsonl")), lines).unwrap();
+        std::fs::write(rec.join(format!("take{r}.txt")), labels).unwrap();
+    }
+    let data = d.join("data");
+    ok(&["import", "pose", "--input", rec.to_str().unwrap(), "--background", "bg", "--out", data.to_str().unwrap()]);
+    let cfg = d.join("windows.toml");
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-windows-body.toml")).unwrap();
+    let text = text
+        .replace("windows = { length = 48, stride = 8, label = \"last\" }", "windows = { length = 16, stride = 2, label = \"centre\" }")
+        .replace("epochs = 12", "epochs = 4")
+        .replace("batch_size = 32", "batch_size = 16")
+        .replace("device = \"auto\"", "device = \"cpu\"");
+    assert!(text.contains("length = 16"), "the config's spelling changed");
+    std::fs::write(&cfg, text).unwrap();
+    let run = d.join("run");
+    ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"]);
+    let (r, lines, labels) = (run.to_str().unwrap(), rec.join("take3.jsonl"), rec.join("take3.txt"));
+    let frames = std::fs::read_to_string(&labels).unwrap().lines().count();
+
+    // Without labels: frames, segments and a timeline, no scores.
+    let out = d.join("seg-unlabelled");
+    let printed = ok(&["segment", "--run", r, "--skeletons", lines.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(printed.contains("no labels to score against"), "{printed}");
+    assert_eq!(std::fs::read_to_string(out.join("take3.frames.txt")).unwrap().lines().count(), frames);
+    assert!(out.join("take3.png").is_file() && out.join("segments.jsonl").is_file());
+    assert!(read_json(&out.join("metrics.json"))["mof"].is_null());
+
+    // With them: scored as a dataset's recording is; the two actions are told apart.
+    let out = d.join("seg-labelled");
+    ok(&["segment", "--run", r, "--skeletons", lines.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let m = read_json(&out.join("metrics.json"));
+    assert!(m["mof"].as_f64().unwrap() > 60.0, "{m}");
+    assert!(m["class_f1@25"]["wave"].as_f64().unwrap() > 0.0 && m["class_f1@25"]["raise"].as_f64().unwrap() > 0.0, "{m}");
+
+    // A labels file of the wrong length, or with a class the run lacks, names the file and writes nothing.
+    let bad = d.join("bad.txt");
+    std::fs::write(&bad, "bg\n".repeat(frames - 1)).unwrap();
+    let none = d.join("seg-none");
+    let err = fails(&["segment", "--run", r, "--skeletons", lines.to_str().unwrap(), "--labels", bad.to_str().unwrap(), "--out", none.to_str().unwrap()]);
+    assert!(err.contains("bad.txt") && err.contains(&format!("{} labels for {frames} frames", frames - 1)), "{err}");
+    std::fs::write(&bad, format!("{}jump\n", "bg\n".repeat(frames - 1))).unwrap();
+    let err = fails(&["segment", "--run", r, "--skeletons", lines.to_str().unwrap(), "--labels", bad.to_str().unwrap(), "--out", none.to_str().unwrap()]);
+    assert!(err.contains(&format!("bad.txt line {frames}")) && err.contains("\"jump\""), "{err}");
+    assert!(!none.exists());
+    // The synthetic run's Azure Kinect views cannot come from pose lines.
+    let (_, synth_run) = setup();
+    let err = fails(&["segment", "--run", synth_run.to_str().unwrap(), "--skeletons", lines.to_str().unwrap(), "--out", none.to_str().unwrap()]);
+    assert!(err.contains("cannot read") && err.contains("take3.jsonl"), "{err}");
+}

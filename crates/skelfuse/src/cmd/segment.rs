@@ -23,8 +23,18 @@ pub struct SegmentArgs {
     #[arg(long)]
     pub run: PathBuf,
     /// Dataset directory with continuous recordings (default: the run's data.dir).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "skeletons")]
     pub data: Option<PathBuf>,
+    /// An unlabelled recording instead of a dataset: the JSON lines of `skelfuse pose` or
+    /// `skelfuse holistic` (of a video: `skelfuse holistic --frames VIDEO --out FILE.jsonl`),
+    /// read as `recognize --skeletons` reads them. Writes the frames, segments and timeline;
+    /// metrics only with --labels.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub skeletons: Option<PathBuf>,
+    /// The true labels of --skeletons: one class name per line per frame (the run's classes; its
+    /// background's name between actions), to score the segmentation.
+    #[arg(long, value_name = "FILE.txt", requires = "skeletons")]
+    pub labels: Option<PathBuf>,
     /// Split whose recordings are labelled.
     #[arg(long, default_value = "test")]
     pub split: String,
@@ -59,7 +69,7 @@ pub struct SegmentArgs {
 /// background frame of a run without a background class gets the index after its classes).
 struct Labelled {
     id: String,
-    truth: Vec<usize>,
+    truth: Option<Vec<usize>>,
     pred: FrameLabels,
 }
 
@@ -67,12 +77,8 @@ pub fn run(a: SegmentArgs) -> Result<()> {
     let t_all = Instant::now();
     let rd = skelfuse_nn::run_dir::RunDir::new(&a.run);
     let cfg = rd.read_config()?;
-    let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
-    let ds = super::open(&data)?;
-    ds.require_recordings(&data, "segment")?;
     let device = a.device.resolve()?;
     let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, device)?;
-    skelfuse_nn::train::check_views(&ds, &enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), data.display()))?;
     let trained = cfg.data.windows;
     let window = match (a.window, trained) {
         (Some(w), _) => w as usize,
@@ -88,12 +94,34 @@ pub fn run(a: SegmentArgs) -> Result<()> {
         batch: a.batch as usize,
         threads: 0,
     };
-    let recs = ds.split_recordings(&a.split);
-    if recs.is_empty() {
-        let splits: std::collections::BTreeSet<&str> = ds.manifest.recordings.iter().map(|r| r.split.as_str()).collect();
-        bail!("{}: no recording in split {:?} (the recordings' splits: {})", data.display(), a.split, splits.into_iter().collect::<Vec<_>>().join(", "));
-    }
-    let background = ds.manifest.background_name().to_string();
+    // The background's name: the dataset's, or (for skeleton lines) the run's last class where
+    // the run was trained on windows.
+    let (inputs, ds, background, fps, data) = match &a.skeletons {
+        Some(path) => {
+            let clip = skeleton_clip(path, &enc)?;
+            let bg = if trained.is_some() { enc.classes.last().cloned().unwrap_or_default() } else { skelfuse_data::manifest::DEFAULT_BACKGROUND.to_string() };
+            (vec![clip], None, bg, 30.0, path.clone())
+        }
+        None => {
+            let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
+            let ds = super::open(&data)?;
+            ds.require_recordings(&data, "segment")?;
+            skelfuse_nn::train::check_views(&ds, &enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), data.display()))?;
+            let recs = ds.split_recordings(&a.split);
+            if recs.is_empty() {
+                let splits: std::collections::BTreeSet<&str> = ds.manifest.recordings.iter().map(|r| r.split.as_str()).collect();
+                bail!(
+                    "{}: no recording in split {:?} (the recordings' splits: {})",
+                    data.display(),
+                    a.split,
+                    splits.into_iter().collect::<Vec<_>>().join(", ")
+                );
+            }
+            let bg = ds.manifest.background_name().to_string();
+            let fps = ds.manifest.fps as f64;
+            (recs.into_iter().map(Input::Recording).collect(), Some(ds), bg, fps, data)
+        }
+    };
     // The classes scored: the run's, and the background after them where the run lacks it.
     let mut classes = enc.classes.clone();
     if !classes.contains(&background) {
@@ -102,12 +130,16 @@ pub fn run(a: SegmentArgs) -> Result<()> {
     let bg = classes.iter().position(|c| *c == background).expect("pushed above");
     let fallback = bg.min(enc.classes.len() - 1);
     check_out(&a.out, a.force)?;
+    let labels_truth = match (&a.labels, &inputs[..]) {
+        (Some(path), [Input::Clip(clip)]) => Some(read_labels(path, clip.body.frames(), &classes)?),
+        _ => None,
+    };
 
+    let total: usize = inputs.iter().map(|i| i.frames(ds.as_ref())).sum();
     eprintln!(
-        "segmenting {} recordings of split {} ({} frames) with {}: windows of {} frames every {}, {}, segments under {} frames removed",
-        recs.len(),
-        a.split,
-        recs.iter().map(|&r| ds.manifest.recordings[r].frames).sum::<usize>(),
+        "segmenting {} recording(s) ({total} frames) of {} with {}: windows of {} frames every {}, {}, segments under {} frames removed",
+        inputs.len(),
+        data.display(),
         a.run.display(),
         opts.window,
         opts.stride,
@@ -115,28 +147,37 @@ pub fn run(a: SegmentArgs) -> Result<()> {
         opts.min_segment
     );
     let mut timing = SegmentTiming::default();
-    let mut done = Vec::with_capacity(recs.len());
-    for (n, &r) in recs.iter().enumerate() {
-        let info = &ds.manifest.recordings[r];
-        let truth = truth_labels(&ds, r, &classes, &data)?;
-        let clip = skelfuse_data::dataset::assemble(ds.recording_raw(r, enc.selection, 0..info.frames)?, enc.selection)?;
-        let (pred, t) = segment_clip(&model, &enc, &clip, fallback, &opts).with_context(|| format!("recording {}", info.id))?;
+    let mut done = Vec::with_capacity(inputs.len());
+    let n_inputs = inputs.len();
+    for (n, input) in inputs.into_iter().enumerate() {
+        let (id, clip, truth) = match (input, &ds) {
+            (Input::Recording(r), Some(ds)) => {
+                let info = &ds.manifest.recordings[r];
+                let truth = truth_labels(ds, r, &classes, &data)?;
+                let clip = skelfuse_data::dataset::assemble(ds.recording_raw(r, enc.selection, 0..info.frames)?, enc.selection)?;
+                (info.id.clone(), clip, Some(truth))
+            }
+            (Input::Clip(clip), _) => (clip.id.clone(), *clip, labels_truth.clone()),
+            (Input::Recording(_), None) => unreachable!("recordings come with their dataset"),
+        };
+        let (pred, t) = segment_clip(&model, &enc, &clip, fallback, &opts).with_context(|| format!("recording {id}"))?;
         timing.add(&t);
-        eprintln!("  [{}/{}] {}: {} frames, {} windows", n + 1, recs.len(), info.id, info.frames, t.windows);
-        done.push(Labelled { id: info.id.clone(), truth, pred });
+        eprintln!("  [{}/{n_inputs}] {id}: {} frames, {} windows", n + 1, clip.body.frames(), t.windows);
+        done.push(Labelled { id, truth, pred });
     }
-    let fps = ds.manifest.fps as f64;
     let mut scores = Vec::with_capacity(done.len());
     let mut per_recording = Map::new();
     for l in &done {
-        let s = score(&l.truth, &l.pred.labels, classes.len(), Some(bg)).with_context(|| format!("scoring recording {}", l.id))?;
-        per_recording.insert(l.id.clone(), metrics_json(&combine(std::slice::from_ref(&s), fps)?, &classes, opts.online));
-        scores.push(s);
+        if let Some(truth) = &l.truth {
+            let s = score(truth, &l.pred.labels, classes.len(), Some(bg)).with_context(|| format!("scoring recording {}", l.id))?;
+            per_recording.insert(l.id.clone(), metrics_json(&combine(std::slice::from_ref(&s), fps)?, &classes, opts.online));
+            scores.push(s);
+        }
     }
-    let overall = combine(&scores, fps)?;
-    let mut metrics = metrics_json(&overall, &classes, opts.online);
+    let overall = if scores.is_empty() { None } else { Some(combine(&scores, fps)?) };
+    let mut metrics = overall.as_ref().map_or_else(|| json!({}), |o| metrics_json(o, &classes, opts.online));
     let seconds = t_all.elapsed().as_secs_f64();
-    let frames: usize = done.iter().map(|l| l.truth.len()).sum();
+    let frames: usize = done.iter().map(|l| l.pred.labels.len()).sum();
     let obj = metrics.as_object_mut().expect("an object");
     obj.insert("recordings".into(), Value::Object(per_recording));
     obj.insert(
@@ -162,15 +203,24 @@ pub fn run(a: SegmentArgs) -> Result<()> {
                 &serde_json::to_string(&json!({"recording": l.id, "class": classes[s.class], "start_frame": s.start, "end_frame": s.end, "confidence": conf}))?;
             lines.push('\n');
         }
-        let png = crate::report::svg_to_png(&timeline_svg(&l.id, &l.truth, &l.pred.labels, &classes, bg))?;
+        let png = crate::report::svg_to_png(&timeline_svg(&l.id, l.truth.as_deref(), &l.pred.labels, &classes, bg))?;
         super::write_atomic(&a.out.join(format!("{}.png", l.id)), &png)?;
     }
     super::write_atomic(&a.out.join("segments.jsonl"), lines.as_bytes())?;
     super::write_atomic(&a.out.join("metrics.json"), serde_json::to_string_pretty(&metrics)?.as_bytes())?;
 
+    let Some(overall) = overall else {
+        let segs = done.iter().map(|l| segments(&l.pred.labels).iter().filter(|s| s.class != bg).count()).sum::<usize>();
+        println!(
+            "{} ({frames} frames{}): {segs} action segments; no labels to score against (--labels)",
+            data.display(),
+            if opts.online { ", online" } else { "" }
+        );
+        return Ok(());
+    };
     println!(
         "{} on {} recordings ({} frames){}: MoF {:.1}  edit {:.1}  F1@10 {:.1}  F1@25 {:.1}  F1@50 {:.1}",
-        a.split,
+        if a.skeletons.is_some() { "the recording" } else { a.split.as_str() },
         done.len(),
         frames,
         if opts.online { ", online" } else { "" },
@@ -200,6 +250,74 @@ pub fn run(a: SegmentArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// What is segmented: a dataset's recording (by index), or a clip read from skeleton lines.
+enum Input {
+    Recording(usize),
+    Clip(Box<skelfuse_core::Clip>),
+}
+
+impl Input {
+    fn frames(&self, ds: Option<&Dataset>) -> usize {
+        match (self, ds) {
+            (Input::Recording(r), Some(ds)) => ds.manifest.recordings[*r].frames,
+            (Input::Clip(c), _) => c.body.frames(),
+            (Input::Recording(_), None) => 0,
+        }
+    }
+}
+
+/// The frames of `pose`/`holistic` lines as one assembled clip of the run's views (as `stream`
+/// and `recognize` turn frames into windows).
+fn skeleton_clip(path: &Path, enc: &skelfuse_nn::encoder::EncoderState) -> Result<Input> {
+    use std::io::BufRead;
+    let views = skelfuse_nn::video::VideoViews::of(enc).with_context(|| format!("the run cannot read {}", path.display()))?;
+    let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut lines = Vec::new();
+    for (k, line) in std::io::BufReader::new(file).lines().enumerate() {
+        let line = line.with_context(|| format!("reading {}", path.display()))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: skelfuse_core::pose_file::FramePose =
+            serde_json::from_str(&line).with_context(|| format!("{} line {}: not a pose or holistic line", path.display(), k + 1))?;
+        let t = lines.len();
+        lines.push(views.line(&f, t as f64 / 30.0).map_err(|e| anyhow::anyhow!("{} line {}: {e}", path.display(), k + 1))?);
+    }
+    if lines.is_empty() {
+        bail!("{}: no frames", path.display());
+    }
+    let n = lines.len();
+    let mut streamer = skelfuse_nn::stream::Streamer::new(enc.clone(), n, n)?;
+    let mut whole = None;
+    for (k, l) in lines.into_iter().enumerate() {
+        if let Some(w) = streamer.push_line(l).with_context(|| format!("{} frame {k}", path.display()))? {
+            whole = Some(w);
+        }
+    }
+    let mut clip = whole.expect("the last frame completes the one window").clip;
+    clip.id = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "recording".into());
+    Ok(Input::Clip(Box::new(clip)))
+}
+
+/// A labels file: one class name per line per frame, each one of `classes`.
+fn read_labels(path: &Path, frames: usize, classes: &[String]) -> Result<Vec<usize>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let lines: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    if lines.len() != frames {
+        bail!("{}: {} labels for {frames} frames (one per frame)", path.display(), lines.len());
+    }
+    lines
+        .iter()
+        .enumerate()
+        .map(|(t, l)| {
+            classes
+                .iter()
+                .position(|c| c == l)
+                .with_context(|| format!("{} line {}: class {l:?} is not one of the run's ({})", path.display(), t + 1, classes.join(", ")))
+        })
+        .collect()
 }
 
 /// Refuses to mix with an earlier segmentation's outputs unless `force`.
@@ -262,20 +380,24 @@ fn colour(class: usize, background: usize) -> String {
 
 /// The timeline of one recording: ground truth above, prediction below, one colour per class,
 /// a legend of the classes that occur.
-pub fn timeline_svg(id: &str, truth: &[usize], pred: &[usize], classes: &[String], background: usize) -> String {
+pub fn timeline_svg(id: &str, truth: Option<&[usize]>, pred: &[usize], classes: &[String], background: usize) -> String {
     let (w, left, bar) = (1000.0f64, 110.0f64, 28.0f64);
-    let frames = truth.len().max(1) as f64;
+    let frames = pred.len().max(1) as f64;
     let x = |t: usize| left + (w - left - 10.0) * t as f64 / frames;
-    let used: Vec<usize> = truth.iter().chain(pred).copied().collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    let used: Vec<usize> = truth.unwrap_or_default().iter().chain(pred).copied().collect::<std::collections::BTreeSet<_>>().into_iter().collect();
     let rows = used.len().div_ceil(4);
-    let h = 60.0 + 2.0 * (bar + 8.0) + 20.0 * rows as f64 + 10.0;
+    let bars: Vec<(&str, &[usize])> = match truth {
+        Some(t) => vec![("truth", t), ("predicted", pred)],
+        None => vec![("predicted", pred)],
+    };
+    let h = 60.0 + bars.len() as f64 * (bar + 8.0) + 20.0 * rows as f64 + 10.0;
     let mut s = format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"13\">\
          <text x=\"10\" y=\"20\" font-size=\"15\">{} ({} frames)</text>",
         esc(id),
-        truth.len()
+        pred.len()
     );
-    for (row, (name, labels)) in [("truth", truth), ("predicted", pred)].into_iter().enumerate() {
+    for (row, (name, labels)) in bars.iter().copied().enumerate() {
         let y = 35.0 + row as f64 * (bar + 8.0);
         s += &format!("<text x=\"10\" y=\"{:.1}\">{name}</text>", y + bar * 0.65);
         for seg in segments(labels) {
@@ -287,7 +409,7 @@ pub fn timeline_svg(id: &str, truth: &[usize], pred: &[usize], classes: &[String
             );
         }
     }
-    let ly = 35.0 + 2.0 * (bar + 8.0) + 12.0;
+    let ly = 35.0 + bars.len() as f64 * (bar + 8.0) + 12.0;
     for (k, &c) in used.iter().enumerate() {
         let (lx, yy) = (10.0 + 245.0 * (k % 4) as f64, ly + 20.0 * (k / 4) as f64);
         s += &format!(
@@ -310,7 +432,9 @@ mod tests {
     #[test]
     fn the_timeline_renders_with_a_legend() {
         let classes: Vec<String> = ["a", "b<c", "background"].iter().map(|s| s.to_string()).collect();
-        let svg = timeline_svg("rec", &[2, 0, 0, 1, 2], &[2, 0, 1, 1, 2], &classes, 2);
+        let svg = timeline_svg("rec", Some(&[2, 0, 0, 1, 2]), &[2, 0, 1, 1, 2], &classes, 2);
+        assert!(svg.contains(">truth<"));
+        assert!(!timeline_svg("rec", None, &[2, 0, 1, 1, 2], &classes, 2).contains(">truth<"));
         assert!(svg.contains("b&lt;c") && svg.contains("#e6e6e6"));
         let png = crate::report::svg_to_png(&svg).unwrap();
         assert_eq!(&png[1..4], b"PNG");

@@ -22,6 +22,9 @@ pub struct SynthParams {
     /// Clips per class and person.
     #[arg(long, default_value_t = 6)]
     pub clips_per_class: usize,
+    /// Continuous recordings per person (each every class once, about 25 s; 0: none).
+    #[arg(long, default_value_t = 2)]
+    pub recordings_per_person: usize,
 }
 
 #[derive(Debug, Args)]
@@ -41,8 +44,9 @@ pub fn config(p: &SynthParams) -> Result<SynthConfig> {
     if p.persons < 6 {
         eprintln!("note: {} persons; the splits will hold very few persons each", p.persons);
     }
-    skelfuse_data::synth::checked_config(p.seed, p.persons, p.clips_per_class)
-        .map_err(|e| anyhow::anyhow!("synthetic data: {e} (--persons, --clips-per-class)"))
+    let cfg = skelfuse_data::synth::checked_config(p.seed, p.persons, p.clips_per_class)
+        .map_err(|e| anyhow::anyhow!("synthetic data: {e} (--persons, --clips-per-class)"))?;
+    Ok(SynthConfig { recordings_per_person: p.recordings_per_person, ..cfg })
 }
 
 /// Generates the dataset and saves it to `out` (replacing one there only with `force`).
