@@ -1,7 +1,8 @@
 """Speed of `skelfuse segment` over one hour of 30 frames/s skeletons: the synthetic recordings of
-one test person (150 recordings, about 109,000 frames), ResNet-18 at 64 x 64 (stacked-s2,
-2D body + 3D hands, the configs/synthetic-windows.toml setting at size 64), windows of 48
-frames every 4, offline and online; and, in the same run, PyTorch's torchvision ResNet-18
+one test person (150 recordings, about 117,000 frames), ResNet-18 at size 64, windows of 48
+frames every 4: with the 2D body alone (configs/synthetic-windows-body.toml at size 64: 64 x
+64 images), offline; and with the 3D hands stacked in (configs/synthetic-windows.toml at size
+64: 148 x 64 images), offline and online; and, in the same run, PyTorch's torchvision ResNet-18
 forward on as many windows of the same shape in batches of the same size (the model part
 alone, eval mode, no_grad, the same thread count). The model's weights do not matter for speed:
 it is trained for one step on the default synthetic dataset. Prints one JSON object
@@ -38,8 +39,9 @@ with torch.no_grad():
 """
 
 
-def run(cmd, **kw):
-    print("+", " ".join(map(str, cmd)), file=sys.stderr)
+def run(cmd, echo=True, **kw):
+    if echo:
+        print("+", " ".join(map(str, cmd)), file=sys.stderr)
     return subprocess.run(list(map(str, cmd)), check=True, capture_output=True, text=True, **kw).stdout
 
 
@@ -59,27 +61,32 @@ def main():
 
     sk("synth", "--out", small, "--force")
     sk("synth", "--out", big, "--persons", 3, "--clips-per-class", 1, "--recordings-per-person", 150, "--force")
-    cfg = open(os.path.join(ROOT, "configs", "synthetic-windows.toml")).read().replace("size = 32", "size = 64").replace('device = "auto"', 'device = "cpu"')
-    assert "size = 64" in cfg
-    cfg_path = os.path.join(a.out, "windows64.toml")
-    open(cfg_path, "w").write(cfg)
-    run_dir = os.path.join(a.out, "run64")
-    if not os.path.exists(os.path.join(run_dir, "results.json")):
-        sk("train", "--config", cfg_path, "--data", small, "--out", run_dir, "--max-steps", 1, "--quiet")
-    shape = json.loads(sk("encode", "--data", small, "--clip", "#0", "--fusion", "stacked-s2", "--size", 64, "--select", "body2d+hands3d", "--json"))["images"][0]
-    out = {"script": "bench/segment_speed.py", "commands": commands, "image": shape, "modes": {}}
-    for mode in ["offline", "online"]:
-        seg = os.path.join(a.out, f"seg-{mode}")
-        sk("segment", "--run", run_dir, "--data", big, "--out", seg, "--stride", 4, "--force", *(["--online"] if mode == "online" else []))
-        m = json.load(open(os.path.join(seg, "metrics.json")))
-        t = m["timing"]
-        frames = m["frames"]
-        out["modes"][mode] = {"frames": frames, "hours": frames / m["settings"]["fps"] / 3600, **t}
-    n = out["modes"]["offline"]["windows"]
-    classes = len(json.load(open(os.path.join(run_dir, "results.json")))["classes"])
-    ref = run([a.python, "-c", TORCH, n, shape["channels"], shape["height"], shape["width"], 64, classes, os.cpu_count()])
-    out["pytorch_model_only"] = json.loads(ref)
-    commands.append(f"{a.python} -c <torchvision ResNet-18 forward, see the script> {n} windows")
+    out = {"script": "bench/segment_speed.py", "commands": commands, "settings": {}}
+    settings = [
+        ("body2d body 64", "synthetic-windows-body.toml", "body", "body2d", ["offline"]),
+        ("body2d+hands3d stacked-s2 64", "synthetic-windows.toml", "stacked-s2", "body2d+hands3d", ["offline", "online"]),
+    ]
+    for name, config, fusion, select, modes in settings:
+        cfg = open(os.path.join(ROOT, "configs", config)).read().replace("size = 32", "size = 64").replace('device = "auto"', 'device = "cpu"')
+        assert "size = 64" in cfg
+        tag = fusion + "64"
+        cfg_path = os.path.join(a.out, f"{tag}.toml")
+        open(cfg_path, "w").write(cfg)
+        run_dir = os.path.join(a.out, f"run-{tag}")
+        if not os.path.exists(os.path.join(run_dir, "results.json")):
+            sk("train", "--config", cfg_path, "--data", small, "--out", run_dir, "--max-steps", 1, "--quiet")
+        shape = json.loads(sk("encode", "--data", small, "--clip", "#0", "--fusion", fusion, "--size", 64, "--select", select, "--json"))["images"][0]
+        entry = {"config": config, "image": shape, "modes": {}}
+        for mode in modes:
+            seg = os.path.join(a.out, f"seg-{tag}-{mode}")
+            sk("segment", "--run", run_dir, "--data", big, "--out", seg, "--stride", 4, "--force", *(["--online"] if mode == "online" else []))
+            m = json.load(open(os.path.join(seg, "metrics.json")))
+            entry["modes"][mode] = {"frames": m["frames"], "hours": m["frames"] / m["settings"]["fps"] / 3600, **m["timing"]}
+        n = entry["modes"]["offline"]["windows"]
+        classes = len(json.load(open(os.path.join(run_dir, "results.json")))["classes"])
+        entry["pytorch_model_only"] = json.loads(run([a.python, "-c", TORCH, n, shape["channels"], shape["height"], shape["width"], 64, classes, os.cpu_count()], echo=False))
+        commands.append(f"{a.python} -c <torchvision ResNet-18 forward, see the script> {n} {shape['channels']} {shape['height']} {shape['width']} 64 {classes} {os.cpu_count()}")
+        out["settings"][name] = entry
     print(json.dumps(out, indent=1))
 
 

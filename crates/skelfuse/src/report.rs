@@ -19,7 +19,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use skelfuse_nn::sweep::{best_run, by_setup, table, table_markdown, RunSummary, SetupRow, TABLE_HEADERS};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
 
 const FONT: &str = "sans-serif";
@@ -61,8 +61,9 @@ fn run_records(runs: &[RunSummary]) -> Vec<serde_json::Value> {
         .collect()
 }
 
-/// Writes the whole report of `runs` (read from `runs_dir`) into `out`.
-pub fn write_report(runs: &[RunSummary], source: &str, out: &Path) -> Result<ReportFiles> {
+/// Writes the whole report of `runs` (read from `runs_dir`) into `out`, with a section for the
+/// `skelfuse segment` outputs `segments` (their metrics and timelines).
+pub fn write_report(runs: &[RunSummary], source: &str, out: &Path, segments: &[PathBuf]) -> Result<ReportFiles> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let rows = table(runs);
     let mut files = ReportFiles { font: fonts().1, ..Default::default() };
@@ -104,9 +105,59 @@ pub fn write_report(runs: &[RunSummary], source: &str, out: &Path) -> Result<Rep
         }
         sections.push(((*setup).to_string(), curves, confusion));
     }
-    let html = index_html(runs, source, &rows, &sections);
+    let mut html = index_html(runs, source, &rows, &sections);
+    if !segments.is_empty() {
+        let section = segmentation_section(segments, &mut put)?;
+        let at = html.rfind("<script>").expect("the page ends in its script");
+        html.insert_str(at, &section);
+    }
     put("index.html", html.as_bytes())?;
     Ok(files)
+}
+
+/// The metrics table and the timelines of `skelfuse segment` output folders; their timeline
+/// PNGs are copied into the report as `segments-<k>-<recording>.png`.
+fn segmentation_section(dirs: &[PathBuf], put: &mut dyn FnMut(&str, &[u8]) -> Result<()>) -> Result<String> {
+    let mut h = String::from(
+        "<h2>Segmentation</h2>\n<table id=\"segmentation\"><tr><th>output</th><th>run</th><th>split</th><th>mode</th><th>frames</th><th>MoF</th><th>edit</th><th>F1@10</th><th>F1@25</th><th>F1@50</th><th>delay (frames, mean)</th></tr>\n",
+    );
+    let mut figures = String::new();
+    for (k, dir) in dirs.iter().enumerate() {
+        let path = dir.join("metrics.json");
+        let text = std::fs::read_to_string(&path).with_context(|| format!("{}: not a `skelfuse segment` output (no metrics.json)", dir.display()))?;
+        let m: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: invalid JSON", path.display()))?;
+        let num = |key: &str| m[key].as_f64().map_or("-".to_string(), |v| format!("{v:.1}"));
+        let st = &m["settings"];
+        let online = st["online"].as_bool().unwrap_or(false);
+        h += &format!(
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+            esc(&dir.display().to_string()),
+            esc(st["run"].as_str().unwrap_or("")),
+            esc(st["split"].as_str().unwrap_or("")),
+            if online { "online" } else { "offline" },
+            m["frames"].as_u64().map_or("-".into(), |v| v.to_string()),
+            num("mof"),
+            num("edit"),
+            num("f1@10"),
+            num("f1@25"),
+            num("f1@50"),
+            if online { num("delay_mean_frames") } else { "-".into() },
+        );
+        let mut pngs: Vec<PathBuf> = std::fs::read_dir(dir)
+            .with_context(|| format!("reading {}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "png"))
+            .collect();
+        pngs.sort();
+        for png in pngs {
+            let stem = png.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            let name = format!("segments-{k}-{}.png", slug(&stem));
+            put(&name, &std::fs::read(&png).with_context(|| format!("reading {}", png.display()))?)?;
+            figures += &format!("<a href=\"{name}\"><img src=\"{name}\" alt=\"timeline of {}\"></a>\n", esc(&stem));
+        }
+    }
+    h += "</table>\n<p>In percent, MS-TCN's definitions with the background left out of the segmental scores; each output's <code>metrics.json</code> has the rest. Timelines: truth above, prediction below.</p>\n";
+    Ok(h + &figures)
 }
 
 fn run_name(r: &RunSummary) -> String {

@@ -128,6 +128,31 @@ fn a_window_run_is_segmented_offline_and_online_into_frames_segments_metrics_and
             assert!(mine.iter().all(|s| (0.0..=1.0).contains(&s["confidence"].as_f64().unwrap())));
         }
     }
+    // The report shows both segmentations: the metrics table and every timeline.
+    let report = scratch().join("report");
+    let _ = std::fs::remove_dir_all(&report);
+    let (off, on) = (scratch().join("seg-offline"), scratch().join("seg-online"));
+    let runs = run.parent().unwrap();
+    ok(&[
+        "report",
+        "--runs",
+        runs.to_str().unwrap(),
+        "--out",
+        report.to_str().unwrap(),
+        "--segments",
+        off.to_str().unwrap(),
+        "--segments",
+        on.to_str().unwrap(),
+    ]);
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(html.contains("id=\"segmentation\"") && html.contains("online") && html.contains("offline"), "{html}");
+    for k in 0..2 {
+        for r in &test {
+            let png = format!("segments-{k}-{}.png", r["id"].as_str().unwrap().replace('_', "-"));
+            assert!(html.contains(&png), "{png} in the page");
+            assert!(report.join(&png).is_file(), "{png}");
+        }
+    }
 }
 
 #[test]

@@ -15,6 +15,10 @@ pub struct ReportArgs {
     /// (PNG and SVG) and index.html that shows them.
     #[arg(long)]
     pub out: PathBuf,
+    /// A `skelfuse segment` output folder to show beside the runs: its metrics in a table and its
+    /// timelines (repeatable).
+    #[arg(long, value_name = "DIR")]
+    pub segments: Vec<PathBuf>,
 }
 
 pub fn run(a: ReportArgs) -> Result<()> {
@@ -27,7 +31,7 @@ pub fn run(a: ReportArgs) -> Result<()> {
         runs.extend(found);
     }
     let names: Vec<String> = a.runs.iter().map(|d| d.display().to_string()).collect();
-    let files = crate::report::write_report(&runs, &names.join(", "), &a.out)?;
+    let files = crate::report::write_report(&runs, &names.join(", "), &a.out, &a.segments)?;
     print!("{}", table_markdown(&table(&runs)));
     if !files.font {
         eprintln!("note: the PNGs were drawn without text (no system font); the SVGs have it");
