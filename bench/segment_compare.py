@@ -6,7 +6,9 @@
 - HA4M's three demo recordings (../shared/data/ha4m_demo), leave one recording out: fold k tests
   recording k, validates on the next (skelfuse's best-epoch choice; MS-TCN, which has none,
   does not use it) and trains on the third; skelfuse ResNet-18 on the 3D upper body (fusion
-  body, 32 px, windows of 48 frames every 8, 12 epochs), MS-TCN on the same joints.
+  body, 32 px, windows of 48 frames every 8, 12 epochs), segmenting with the default smoothing
+  (`--min-segment 8`) and with the one of 8, 30, 60, 90 frames that scores best on the
+  validation recording; MS-TCN on the same joints.
 
 Prints one JSON object (bench/results/segment_compare.json).
 
@@ -21,6 +23,8 @@ import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 KEYS = ["mof", "edit", "f1@10", "f1@25", "f1@50"]
+# `segment --min-segment` values tried on each fold's validation recording.
+MIN_SEGMENTS = [8, 30, 60, 90]
 HA4M_JOINTS = ["pelvis", "spine_navel", "spine_chest", "neck", "clavicle_left", "shoulder_left", "elbow_left", "wrist_left", "hand_left", "handtip_left",
                "thumb_left", "clavicle_right", "shoulder_right", "elbow_right", "wrist_right", "hand_right", "handtip_right", "thumb_right", "head", "nose",
                "eye_left", "ear_left", "eye_right"]
@@ -86,9 +90,21 @@ def main():
         seg = os.path.join(a.out, f"seg-fold{k}")
         run([a.bin, "segment", "--run", r, "--out", seg, "--force"], log)
         sk = json.load(open(os.path.join(seg, "metrics.json")))
+        # The smoothing chosen on the validation recording (F1@25, then edit), applied to the test one.
+        val_scores = {}
+        for ms in MIN_SEGMENTS:
+            vseg = os.path.join(a.out, f"seg-fold{k}-val-{ms}")
+            run([a.bin, "segment", "--run", r, "--split", "val", "--min-segment", ms, "--out", vseg, "--force"], log)
+            v = json.load(open(os.path.join(vseg, "metrics.json")))
+            val_scores[ms] = (v["f1@25"], v["edit"])
+        best = max(MIN_SEGMENTS, key=lambda ms: (val_scores[ms], -ms))
+        tseg = os.path.join(a.out, f"seg-fold{k}-tuned")
+        run([a.bin, "segment", "--run", r, "--min-segment", best, "--out", tseg, "--force"], log)
+        tuned = json.load(open(os.path.join(tseg, "metrics.json")))
         ms = mstcn(d, "body_3d")
-        folds.append({"test": test, "val": val, "train": train, "skelfuse": pick(sk), "mstcn": pick(ms)})
-    out["ha4m"] = {"folds": folds, "mean": {"skelfuse": mean([f["skelfuse"] for f in folds]), "mstcn": mean([f["mstcn"] for f in folds])}}
+        folds.append({"test": test, "val": val, "train": train, "skelfuse": pick(sk), "skelfuse_smoothing_from_val": {**pick(tuned), "min_segment": best},
+                      "val_f1@25_edit_by_min_segment": {str(k2): v2 for k2, v2 in val_scores.items()}, "mstcn": pick(ms)})
+    out["ha4m"] = {"folds": folds, "mean": {m: mean([f[m] for f in folds]) for m in ["skelfuse", "skelfuse_smoothing_from_val", "mstcn"]}}
     print(json.dumps(out, indent=1))
 
 
