@@ -96,9 +96,10 @@ pub enum Command {
     Eval(cmd::eval::EvalArgs),
     /// Predict one clip's class with a run's best model.
     Predict(cmd::predict::PredictArgs),
-    /// Label every frame of a dataset's continuous recordings with a run (offline, or --online
-    /// as a live stream would), score the segments against the recordings' frame labels (MoF,
-    /// edit, F1@10/25/50, detection delay) and draw a timeline per recording.
+    /// Label every frame of a dataset's continuous recordings (or of pose/holistic lines,
+    /// --skeletons) with a run, offline or --online as a live stream would; score the segments
+    /// against the frame labels (MoF, edit, F1@10/25/50, detection delay) and draw a timeline per
+    /// recording.
     Segment(cmd::segment::SegmentArgs),
     /// Run a grid of trainings (models x fusions x max LRs x seeds); resumable, --jobs at a time.
     Sweep(cmd::sweep::SweepArgs),
