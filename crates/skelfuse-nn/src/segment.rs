@@ -183,10 +183,7 @@ pub fn label_frames(frames: usize, starts: &[usize], probs: &[Vec<f32>], fallbac
             }
         }
     }
-    let raw: Vec<usize> = frame_probs
-        .iter()
-        .map(|p| p.as_ref().map_or(fallback, |p| p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(&a.0))).map_or(fallback, |(k, _)| k)))
-        .collect();
+    let raw: Vec<usize> = frame_probs.iter().map(|p| p.as_ref().map_or(fallback, |p| argmax(p).unwrap_or(fallback))).collect();
     let labels = if opts.min_segment <= 1 {
         raw.clone()
     } else if opts.online {
@@ -196,6 +193,94 @@ pub fn label_frames(frames: usize, starts: &[usize], probs: &[Vec<f32>], fallbac
     };
     let confidence = labels.iter().zip(&frame_probs).map(|(&l, p)| p.as_ref().map_or(0.0, |p| p[l])).collect();
     FrameLabels { labels, raw, confidence }
+}
+
+/// The most probable class (the first of equal ones).
+pub fn argmax(p: &[f32]) -> Option<usize> {
+    p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(&a.0))).map(|(k, _)| k)
+}
+
+/// A segment decided while a stream runs: its class, frames `start..=end`, mean probability of
+/// its class over them, and the frame at which it was decided (the input frame whose window
+/// made the next segment start; the last frame for the segment a stream ends in).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DecidedSegment {
+    pub class: usize,
+    pub start_frame: usize,
+    pub end_frame: usize,
+    pub confidence: f64,
+    pub decided_frame: usize,
+}
+
+/// Segments decided as a stream's window outputs come, by the online rule of [`label_frames`]
+/// and the causal smoothing of [`debounce`]: the segments it gives are exactly those of
+/// `segment --online` on the same windows. A segment is decided when the next one has lasted
+/// `min_segment` frames (the delay the smoothing adds).
+#[derive(Debug, Clone)]
+pub struct OnlineSegmenter {
+    min_segment: usize,
+    fallback: usize,
+    /// The next frame to label, and the latest window's probabilities.
+    next: usize,
+    latest: Option<Vec<f32>>,
+    last_raw: Option<usize>,
+    streak: usize,
+    /// The open segment: class, first frame, summed probability of its class.
+    open: Option<(usize, usize, f64)>,
+}
+
+impl OnlineSegmenter {
+    /// `fallback` labels the frames before the first window ends.
+    pub fn new(min_segment: usize, fallback: usize) -> Self {
+        Self { min_segment, fallback, next: 0, latest: None, last_raw: None, streak: 0, open: None }
+    }
+
+    /// The window that ends at frame `end` gave `probs`: the frames up to `end` are labelled
+    /// (those before it by the window before), and the segments this decides are returned.
+    pub fn push_window(&mut self, end: usize, probs: &[f32]) -> Vec<DecidedSegment> {
+        let mut out = Vec::new();
+        while self.next < end {
+            self.label_next(&mut out);
+        }
+        if self.next == end {
+            self.latest = Some(probs.to_vec());
+            self.label_next(&mut out);
+        }
+        out
+    }
+
+    /// The stream ended after `frames` frames: the rest are labelled and the open segment is
+    /// decided too.
+    pub fn finish(&mut self, frames: usize) -> Vec<DecidedSegment> {
+        let mut out = Vec::new();
+        while self.next < frames {
+            self.label_next(&mut out);
+        }
+        if let Some((class, start, sum)) = self.open.take() {
+            let end = self.next.saturating_sub(1);
+            out.push(DecidedSegment { class, start_frame: start, end_frame: end, confidence: sum / (end + 1 - start) as f64, decided_frame: end });
+        }
+        out
+    }
+
+    fn label_next(&mut self, out: &mut Vec<DecidedSegment>) {
+        let t = self.next;
+        let raw = self.latest.as_deref().and_then(argmax).unwrap_or(self.fallback);
+        self.streak = if self.last_raw == Some(raw) { self.streak + 1 } else { 1 };
+        self.last_raw = Some(raw);
+        match self.open {
+            None => self.open = Some((raw, t, 0.0)),
+            Some((class, start, sum)) if raw != class && self.streak >= self.min_segment.max(1) => {
+                out.push(DecidedSegment { class, start_frame: start, end_frame: t - 1, confidence: sum / (t - start) as f64, decided_frame: t });
+                self.open = Some((raw, t, 0.0));
+            }
+            Some(_) => {}
+        }
+        if let (Some((class, _, sum)), Some(p)) = (self.open.as_mut(), self.latest.as_ref()) {
+            *sum += p[*class] as f64;
+        }
+        self.next += 1;
+    }
 }
 
 /// Labels every frame of `clip` (a whole recording, assembled under the run's selection).
@@ -226,6 +311,38 @@ mod tests {
                 let k = got.confidence[t] as usize;
                 let end = starts[k] + window - 1;
                 assert!(end <= t && t - end < stride, "frame {t}: window ending {end} (stride {stride})");
+            }
+        }
+    }
+
+    #[test]
+    fn the_online_segmenter_decides_the_segments_of_the_online_labels() {
+        // Pseudo-random window outputs over three classes; the segmenter, fed window by window,
+        // gives the segments of `label_frames` online and `debounce`, and their confidences.
+        for (frames, window, stride, min) in [(120, 8, 3, 4), (97, 5, 1, 6), (60, 12, 5, 1), (40, 6, 2, 30)] {
+            let mut o = opts(window, stride, true);
+            o.min_segment = min;
+            let starts = window_starts(frames, &o).unwrap();
+            let probs: Vec<Vec<f32>> = (0..starts.len())
+                .map(|k| {
+                    let c = (k * 7 / 5 + k / 4) % 3;
+                    (0..3).map(|j| if j == c { 0.6 } else { 0.2 } + 0.01 * ((k + j) % 3) as f32).collect()
+                })
+                .collect();
+            let want = label_frames(frames, &starts, &probs, 2, &o);
+            let mut seg = OnlineSegmenter::new(min, 2);
+            let mut got = Vec::new();
+            for (k, &s) in starts.iter().enumerate() {
+                got.extend(seg.push_window(s + window - 1, &probs[k]));
+            }
+            got.extend(seg.finish(frames));
+            let expect = skelfuse_core::segmentation::segments(&want.labels);
+            assert_eq!(got.len(), expect.len(), "{frames} {window} {stride} {min}");
+            for (g, e) in got.iter().zip(&expect) {
+                assert_eq!((g.class, g.start_frame, g.end_frame), (e.class, e.start, e.end));
+                let mean = want.confidence[e.start..=e.end].iter().map(|&v| v as f64).sum::<f64>() / e.len() as f64;
+                assert!((g.confidence - mean).abs() < 1e-6, "{} vs {mean}", g.confidence);
+                assert!(g.decided_frame >= g.end_frame && g.decided_frame <= g.end_frame + min.max(1));
             }
         }
     }

@@ -351,6 +351,37 @@ fn unlabelled_skeleton_lines_are_segmented_and_scored_with_a_labels_file() {
     assert!(m["mof"].as_f64().unwrap() > 60.0, "{m}");
     assert!(m["class_f1@25"]["wave"].as_f64().unwrap() > 0.0 && m["class_f1@25"]["raise"].as_f64().unwrap() > 0.0, "{m}");
 
+    // `recognize --segments` decides, as the frames come, the segments `segment --online` finds.
+    let out = d.join("seg-online");
+    ok(&["segment", "--run", r, "--skeletons", lines.to_str().unwrap(), "--online", "--out", out.to_str().unwrap()]);
+    let offline_text = std::fs::read_to_string(out.join("segments.jsonl")).unwrap();
+    let want: Vec<(String, u64, u64)> = offline_text
+        .lines()
+        .map(|l| {
+            let v: Value = serde_json::from_str(l).unwrap();
+            (v["class"].as_str().unwrap().to_string(), v["start_frame"].as_u64().unwrap(), v["end_frame"].as_u64().unwrap())
+        })
+        .collect();
+    let printed = ok(&["recognize", "--run", r, "--skeletons", lines.to_str().unwrap(), "--window", "16", "--stride", "2", "--segments", "--quiet"]);
+    let mut got = Vec::new();
+    let mut last_window = 0;
+    for l in printed.lines() {
+        let v: Value = serde_json::from_str(l).unwrap();
+        match v.get("segment") {
+            Some(s) => {
+                let decided = s["decided_frame"].as_u64().unwrap();
+                assert!(
+                    decided <= last_window.max(s["end_frame"].as_u64().unwrap()),
+                    "decided at frame {decided}, after the window of frame {last_window}: {l}"
+                );
+                got.push((s["class"].as_str().unwrap().to_string(), s["start_frame"].as_u64().unwrap(), s["end_frame"].as_u64().unwrap()));
+            }
+            None => last_window = v["last_frame"].as_u64().unwrap(),
+        }
+    }
+    assert_eq!(got, want, "recognize --segments against segment --online");
+    assert!(got.len() >= 3, "{got:?}");
+
     // A labels file of the wrong length, or with a class the run lacks, names the file and writes nothing.
     let bad = d.join("bad.txt");
     std::fs::write(&bad, "bg\n".repeat(frames - 1)).unwrap();

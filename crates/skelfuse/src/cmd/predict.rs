@@ -30,14 +30,23 @@ pub struct PredictArgs {
     pub json: bool,
 }
 
-/// The `top` most probable classes (at least one) for one sample's images `[C, H, W]`.
-pub fn ranked(model: &Model, classes: &[String], images: Vec<tch::Tensor>, top: usize) -> Result<Vec<(String, f32)>> {
+/// The class probabilities for one sample's images `[C, H, W]`.
+pub fn probabilities(model: &Model, images: Vec<tch::Tensor>) -> Result<Vec<f32>> {
     let batch: Vec<tch::Tensor> = images.into_iter().map(|t| t.unsqueeze(0)).collect();
     let probs = tch::no_grad(|| model.forward_t(&batch, false))?.softmax(-1, tch::Kind::Float).squeeze_dim(0);
-    let p: Vec<f32> = Vec::<f32>::try_from(probs)?;
+    Ok(Vec::<f32>::try_from(probs)?)
+}
+
+/// The `top` most probable classes (at least one) for one sample's images `[C, H, W]`.
+pub fn ranked(model: &Model, classes: &[String], images: Vec<tch::Tensor>, top: usize) -> Result<Vec<(String, f32)>> {
+    Ok(top_of(&probabilities(model, images)?, classes, top))
+}
+
+/// The `top` most probable of `classes` (at least one) by `p`.
+pub fn top_of(p: &[f32], classes: &[String], top: usize) -> Vec<(String, f32)> {
     let mut order: Vec<usize> = (0..p.len()).collect();
     order.sort_by(|&x, &y| p[y].total_cmp(&p[x]));
-    Ok(order.into_iter().take(top.max(1)).map(|k| (classes[k].clone(), p[k])).collect())
+    order.into_iter().take(top.max(1)).map(|k| (classes[k].clone(), p[k])).collect()
 }
 
 pub fn run(a: PredictArgs) -> Result<()> {

@@ -4,7 +4,7 @@
 //! windows are cut as `stream` cuts them, and each window's top classes are one JSON line.
 
 use super::pose::{EstimationArgs, Estimator, Kind};
-use super::predict::ranked;
+use super::predict::{probabilities, top_of};
 use crate::overlay::{Painter, VideoWriter};
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -39,6 +39,17 @@ pub struct RecognizeArgs {
     /// Classes per window.
     #[arg(long, default_value_t = 3)]
     pub top: usize,
+    /// Also print segment lines as segments are decided: `{"segment": {"class", "start_frame",
+    /// "end_frame", "confidence", "decided_frame"}}` (0-based, end inclusive), by the online
+    /// rule and smoothing of `segment --online` (a frame takes the latest window that ended at or
+    /// before it; a new class is taken on after --min-segment frames of it, the delay this adds).
+    /// Frames before the first window take the run's last class (its background, for a run
+    /// trained on windows).
+    #[arg(long)]
+    pub segments: bool,
+    /// With --segments: segments shorter than N frames are not taken on.
+    #[arg(long, value_name = "N", default_value_t = 8, requires = "segments")]
+    pub min_segment: usize,
     /// Frames per second, for the windows' times (default: the video's own rate as ffprobe
     /// reads it; 30 for a frame folder or skeleton lines).
     #[arg(long)]
@@ -105,6 +116,8 @@ struct Predictor<'a> {
     /// The latest window's top class and probability, for the overlay.
     current: Option<String>,
     windows: usize,
+    /// With --segments, the online segmenter.
+    segmenter: Option<skelfuse_nn::segment::OnlineSegmenter>,
 }
 
 enum Output {
@@ -114,7 +127,8 @@ enum Output {
 
 impl Predictor<'_> {
     fn predict(&mut self, d: Due) -> Result<()> {
-        let top = ranked(self.model, &self.enc.classes, self.enc.encode(&d.window.clip)?, self.top)?;
+        let probs = probabilities(self.model, self.enc.encode(&d.window.clip)?)?;
+        let top = top_of(&probs, &self.enc.classes, self.top);
         self.current = top.first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
         self.windows += 1;
         let line = serde_json::json!({
@@ -125,12 +139,40 @@ impl Predictor<'_> {
             "top": top.iter().map(|(c, p)| serde_json::json!({"class": c, "probability": p})).collect::<Vec<_>>(),
         })
         .to_string();
+        self.emit(&line)?;
+        if let Some(seg) = &mut self.segmenter {
+            let decided = seg.push_window(d.last, &probs);
+            self.emit_segments(decided)?;
+        }
+        Ok(())
+    }
+
+    fn emit(&mut self, line: &str) -> Result<()> {
         match &mut self.out {
             Output::Stdout => writeln!(std::io::stdout().lock(), "{line}")?,
             Output::File(text) => {
-                text.push_str(&line);
+                text.push_str(line);
                 text.push('\n');
             }
+        }
+        Ok(())
+    }
+
+    fn emit_segments(&mut self, decided: Vec<skelfuse_nn::segment::DecidedSegment>) -> Result<()> {
+        for s in decided {
+            let line = serde_json::json!({"segment": {"class": self.enc.classes[s.class], "start_frame": s.start_frame, "end_frame": s.end_frame,
+                                          "confidence": s.confidence, "decided_frame": s.decided_frame}})
+            .to_string();
+            self.emit(&line)?;
+        }
+        Ok(())
+    }
+
+    /// The stream ended after `frames` frames: the open segment is decided.
+    fn finish(&mut self, frames: usize) -> Result<()> {
+        if let Some(seg) = &mut self.segmenter {
+            let decided = seg.finish(frames);
+            self.emit_segments(decided)?;
         }
         Ok(())
     }
@@ -152,7 +194,8 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
     let mut t0 = std::time::Instant::now();
     let mut how = "skeleton lines".to_string();
     let mut windows = Windows { streamer, views, window: a.window, fps, names: Default::default() };
-    let mut rec = Predictor { enc: &enc, model: &model, top: a.top, out, current: None, windows: 0 };
+    let segmenter = a.segments.then(|| skelfuse_nn::segment::OnlineSegmenter::new(a.min_segment, enc.classes.len() - 1));
+    let mut rec = Predictor { enc: &enc, model: &model, top: a.top, out, current: None, windows: 0, segmenter };
     let mut frames = 0usize;
     if let Some(path) = &a.skeletons {
         let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
@@ -251,6 +294,9 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
         if let Some(p) = &a.save_skeletons {
             super::write_atomic(p, saved.as_bytes())?;
         }
+    }
+    if frames >= a.window {
+        rec.finish(frames)?;
     }
     if let (Some(p), Output::File(text)) = (&a.out, &rec.out) {
         super::write_atomic(p, text.as_bytes())?;
