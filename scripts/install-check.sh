@@ -16,15 +16,18 @@ cargo install --quiet --locked --all-features --path crates/skelfuse --root "$ro
 echo "install-check: cargo install took $((($(date +%s%N) - start) / 1000000)) ms"
 bin="$root/prefix/bin/skelfuse"
 test -x "$bin" && test -x "$root/prefix/bin/skelfuse-main"
-if ldd "$bin" | grep -q libtorch; then
+# Outputs are read whole before they are matched: under pipefail, `cmd | grep -q` fails with
+# SIGPIPE (141) whenever grep exits before cmd has written everything.
+has() { grep -q -- "$1" <<<"$2"; }
+if has libtorch "$(ldd "$bin")"; then
   echo "install-check: the launcher links libtorch" >&2
   exit 1
 fi
-readelf -d "$root/prefix/bin/skelfuse-main" | grep -E 'RUNPATH|RPATH' | grep -q "torch/lib" || { echo "install-check: skelfuse-main has no run path to torch/lib" >&2; exit 1; }
+has 'R[UN]*PATH.*torch/lib' "$(readelf -d "$root/prefix/bin/skelfuse-main")" || { echo "install-check: skelfuse-main has no run path to torch/lib" >&2; exit 1; }
 mkdir -p "$root/home" "$root/work"
 clean() { (cd "$root/work" && env -i PATH=/usr/bin:/bin HOME="$root/home" "$@"); }
-clean "$bin" --version | grep -q '^skelfuse '
-clean "$bin" layouts | grep -q azure_kinect_32
+has '^skelfuse ' "$(clean "$bin" --version)"
+has azure_kinect_32 "$(clean "$bin" layouts)"
 clean "$bin" synth --out data --persons 3 --clips-per-class 2 >/dev/null
 sed -e 's/size = 64/size = 32/' -e 's/epochs = 24/epochs = 1/' -e 's/device = "auto"/device = "cpu"/' configs/synthetic-small.toml >"$root/work/tiny.toml"
 clean "$bin" train --config tiny.toml --data data --out run --quiet >/dev/null

@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 venv="${SKELFUSE_TORCH_VENV:-$HOME/.cache/skelfuse/venv}"
 MATURIN_SPEC="${MATURIN_SPEC:-maturin==1.16.0}"
-if ! "$venv/bin/python" -c "import pytest, safetensors" 2>/dev/null || ! "$venv/bin/maturin" --version 2>/dev/null | grep -q "${MATURIN_SPEC#maturin==}"; then
+if ! "$venv/bin/python" -c "import pytest, safetensors" 2>/dev/null || ! grep -qF -- "${MATURIN_SPEC#maturin==}" <<<"$("$venv/bin/maturin" --version 2>/dev/null)"; then
   echo "installing $MATURIN_SPEC and pytest into $venv (once)" >&2
   "$venv/bin/pip" install -q --no-cache-dir "$MATURIN_SPEC" pytest safetensors
 fi

@@ -63,7 +63,7 @@ PartitionName=check Nodes=$HOST Default=YES MaxTime=INFINITE State=UP
 CONF
 slurmctld -c
 slurmd -c
-for _ in $(seq 60); do sinfo -h -o %T 2>/dev/null | grep -q idle && break; sleep 1; done
+for _ in $(seq 60); do grep -q idle <<<"$(sinfo -h -o %T 2>/dev/null)" && break; sleep 1; done
 sinfo
 
 # A tiny sweep over a small synthetic dataset.

@@ -1197,3 +1197,51 @@ fn ci_runs_the_readme_test_command() {
     assert!(command.contains("cargo test") && command.contains("scripts/install-check.sh"), "{command}");
     assert!(ci.lines().any(|l| l.trim() == command), ".ci/run does not run the README's test command {command:?}");
 }
+
+/// The shell scripts run under `set -o pipefail`, where `cmd | grep -q PATTERN` (or `| head`)
+/// fails with SIGPIPE (141) whenever the reader exits before `cmd` has written everything: CI
+/// failed once that way, by chance, on `skelfuse layouts | grep -q`. Outputs are read whole
+/// before they are matched (`grep -q PATTERN <<<"$(cmd)"`).
+#[test]
+fn shell_scripts_pipe_into_no_reader_that_exits_early() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let early = reads_early;
+    let mut scripts = vec![root.join(".ci/run")];
+    for dir in ["scripts", "bench"] {
+        for entry in std::fs::read_dir(root.join(dir)).unwrap().flatten() {
+            let path = entry.path();
+            if path.extension().is_some_and(|e| e == "sh") || path.file_name().is_some_and(|n| n == "dev") {
+                scripts.push(path);
+            }
+        }
+    }
+    assert!(scripts.len() > 5, "{scripts:?}");
+    let mut found = Vec::new();
+    for path in &scripts {
+        for (n, line) in std::fs::read_to_string(path).unwrap().lines().enumerate() {
+            if !line.trim_start().starts_with('#') && early(line) {
+                found.push(format!("{}:{}: {line}", path.strip_prefix(&root).unwrap().display(), n + 1));
+            }
+        }
+    }
+    assert!(found.is_empty(), "pipes into a reader that may exit before the writer is done (read the output whole first):\n{}", found.join("\n"));
+    assert!(early("x | grep -q y") && early("a|head -1") && early("a | grep -Eq b") && early("a | grep -m1 b"));
+    assert!(!early("grep -q y <<<\"$(x)\"") && !early("a | grep b >/dev/null") && !early("a || head"));
+}
+
+/// `| grep` with `-q` or `-m` among its options, or `| head`: readers that stop early.
+fn reads_early(line: &str) -> bool {
+    line.match_indices('|').any(|(i, _)| {
+        let before = line[..i].ends_with('|');
+        let rest = &line[i + 1..];
+        if before || rest.starts_with('|') {
+            return false;
+        }
+        let mut words = rest.split_whitespace();
+        match words.next() {
+            Some("head") => true,
+            Some("grep") => words.take_while(|w| w.starts_with('-')).any(|w| !w.starts_with("--") && (w.contains('q') || w.contains('m'))),
+            _ => false,
+        }
+    })
+}
