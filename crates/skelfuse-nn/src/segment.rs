@@ -212,6 +212,15 @@ pub struct DecidedSegment {
     pub decided_frame: usize,
 }
 
+impl DecidedSegment {
+    /// The segment as the printed lines give it: `{"class", "start_frame", "end_frame",
+    /// "confidence", "decided_frame"}` (0-based, end inclusive; `classes` names the class).
+    pub fn to_json(&self, classes: &[String]) -> serde_json::Value {
+        serde_json::json!({"class": classes[self.class], "start_frame": self.start_frame, "end_frame": self.end_frame,
+                           "confidence": self.confidence, "decided_frame": self.decided_frame})
+    }
+}
+
 /// Segments decided as a stream's window outputs come, by the online rule of [`label_frames`]
 /// and the causal smoothing of [`debounce`]: the segments it gives are exactly those of
 /// `segment --online` on the same windows. A segment is decided when the next one has lasted
@@ -247,6 +256,11 @@ impl OnlineSegmenter {
             self.label_next(&mut out);
         }
         out
+    }
+
+    /// The segment not yet decided: its class and first frame; and the frames labelled so far.
+    pub fn open(&self) -> (Option<(usize, usize)>, usize) {
+        (self.open.map(|(class, start, _)| (class, start)), self.next)
     }
 
     /// The stream ended after `frames` frames: the rest are labelled and the open segment is

@@ -70,6 +70,8 @@ struct Frame {
 pub struct Window {
     pub first_timestamp: f64,
     pub last_timestamp: f64,
+    /// The window's last frame: its 0-based number among the frames the streamer accepted.
+    pub last_frame: usize,
     pub clip: Clip,
 }
 
@@ -84,6 +86,8 @@ pub struct Streamer {
     /// Frames accepted since the last window; it starts at `stride`, so that the first window
     /// comes as soon as `window` frames are buffered.
     since_window: usize,
+    /// Frames accepted so far.
+    frames: usize,
 }
 
 const PARTS: [Part; 3] = [Part::Body, Part::LeftHand, Part::RightHand];
@@ -96,7 +100,7 @@ impl Streamer {
         if !enc.views.keys().any(|k| k.part == Part::Body) {
             return Err(StreamError::NoViews);
         }
-        Ok(Self { enc, window, stride, ring: VecDeque::with_capacity(window), last_timestamp: None, since_window: stride })
+        Ok(Self { enc, window, stride, ring: VecDeque::with_capacity(window), last_timestamp: None, since_window: stride, frames: 0 })
     }
 
     fn view(&self, part: Part) -> Option<(ViewKey, skelfuse_data::ViewInfo)> {
@@ -175,6 +179,7 @@ impl Streamer {
             self.ring.pop_front();
         }
         self.ring.push_back(Frame { timestamp: f.timestamp, parts });
+        self.frames += 1;
         self.since_window += 1;
         if self.ring.len() < self.window || self.since_window < self.stride {
             return Ok(None);
@@ -212,8 +217,14 @@ impl Streamer {
         Ok(Window {
             first_timestamp: self.ring.front().map(|f| f.timestamp).unwrap_or(0.0),
             last_timestamp: self.ring.back().map(|f| f.timestamp).unwrap_or(0.0),
+            last_frame: self.frames - 1,
             clip,
         })
+    }
+
+    /// Frames accepted so far (a rejected line is not one).
+    pub fn frames(&self) -> usize {
+        self.frames
     }
 
     pub fn encoder(&self) -> &EncoderState {

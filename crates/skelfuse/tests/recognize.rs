@@ -294,7 +294,7 @@ fn the_live_view_of_a_playing_video_shows_the_frame_the_skeleton_and_the_class()
     let (out, err) = (s.dir.join("live.out"), s.dir.join("live.err"));
     let child = bin()
         .args(["stream", "--run", s.bisindo_run.to_str().unwrap(), "--video", s.video.to_str().unwrap(), "--realtime", "--window", "16", "--stride", "8"])
-        .args(["--http", &addr, "--http-linger", "120"])
+        .args(["--http", &addr, "--http-linger", "120", "--segments"])
         .stdout(std::fs::File::create(&out).unwrap())
         .stderr(std::fs::File::create(&err).unwrap())
         .spawn()
@@ -323,6 +323,12 @@ fn the_live_view_of_a_playing_video_shows_the_frame_the_skeleton_and_the_class()
     for stage in ["decode", "pose", "hands", "view", "encode", "model"] {
         assert!(first["stages_ms"][stage].as_f64().is_some_and(|v| v >= 0.0), "{stage} in {first}");
     }
+    // With --segments, the video's end decides its open segment, up to its last estimated frame.
+    let segments: Vec<Value> =
+        std::fs::read_to_string(&out).unwrap().lines().map(|l| serde_json::from_str::<Value>(l).unwrap()).filter(|v| v.get("segment").is_some()).collect();
+    let last = segments.last().unwrap_or_else(|| panic!("no segment line: {said}"));
+    assert!(last["source"].as_str().unwrap().ends_with("pan.mp4") && last["segment"]["end_frame"].as_u64() == Some(estimated - 1), "{last}");
+    assert_eq!(segments[0]["segment"]["start_frame"], 0);
     let classes: Vec<String> = serde_json::from_str::<Value>(&std::fs::read_to_string(s.bisindo_run.join("normalization.json")).unwrap()).unwrap()["classes"]
         .as_array()
         .unwrap()
@@ -340,6 +346,7 @@ fn the_live_view_of_a_playing_video_shows_the_frame_the_skeleton_and_the_class()
     assert!(classes.contains(&body.attr("data-top-class")), "the top class: {body}");
     assert!(body.attr("data-joints-drawn").parse::<u32>().unwrap_or(0) > 0, "{body}");
     assert!(dom.contains("frames/s") && dom.contains("pose ") && dom.contains("hands "), "the frame rate and stage latencies");
+    assert!(!body.attr("data-open-segment").is_empty(), "the segment timeline: {body}");
     let shot = dir.join("live.png");
     browse(&["--window-size=1300,800", &format!("--screenshot={}", shot.display())]);
     let png = image::open(&shot).unwrap().to_rgb8();

@@ -397,3 +397,95 @@ fn unlabelled_skeleton_lines_are_segmented_and_scored_with_a_labels_file() {
     let err = fails(&["segment", "--run", synth_run.to_str().unwrap(), "--skeletons", lines.to_str().unwrap(), "--out", none.to_str().unwrap()]);
     assert!(err.contains("cannot read") && err.contains("take3.jsonl"), "{err}");
 }
+
+/// The segments of `segment --online` on one recording, as (class, start, end).
+fn online_segments(path: &Path, recording: &str) -> Vec<(String, u64, u64)> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .filter(|v| v["recording"] == recording)
+        .map(|v| (v["class"].as_str().unwrap().to_string(), v["start_frame"].as_u64().unwrap(), v["end_frame"].as_u64().unwrap()))
+        .collect()
+}
+
+/// Runs `stream` with `args` on `input` (stdin); its stdout.
+fn stream_stdin(args: &[&str], input: &str) -> String {
+    use std::io::Write;
+    let mut child = common::bin().arg("stream").args(args).stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::piped()).spawn().unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let input = input.to_string();
+    let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()).unwrap());
+    let out = child.wait_with_output().unwrap();
+    writer.join().unwrap();
+    assert!(out.status.success(), "stream {args:?} failed");
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn stream_segments_a_replayed_recording_as_segment_online_does_and_shows_them_live() {
+    let (data, run) = setup();
+    let (d, r) = (data.to_str().unwrap(), run.to_str().unwrap());
+    let out = scratch().join("stream-online");
+    let _ = std::fs::remove_dir_all(&out);
+    ok(&["segment", "--run", r, "--data", d, "--online", "--window", "48", "--stride", "8", "--out", out.to_str().unwrap()]);
+    let first: Value = serde_json::from_str(std::fs::read_to_string(out.join("segments.jsonl")).unwrap().lines().next().unwrap()).unwrap();
+    let id = first["recording"].as_str().unwrap();
+    let want = online_segments(&out.join("segments.jsonl"), id);
+    assert!(want.len() >= 3, "{want:?}");
+
+    let frames = ok(&["replay", "--data", d, "--recording", id, "--run", r, "--fps", "0"]);
+    let printed = stream_stdin(&["--run", r, "--window", "48", "--stride", "8", "--segments", "--no-drop"], &frames);
+    let (mut got, mut windows) = (Vec::new(), 0);
+    for l in printed.lines() {
+        let v: Value = serde_json::from_str(l).unwrap();
+        match v.get("segment") {
+            Some(s) => {
+                assert_eq!(v["source"], "stdin", "{l}");
+                got.push((s["class"].as_str().unwrap().to_string(), s["start_frame"].as_u64().unwrap(), s["end_frame"].as_u64().unwrap()));
+            }
+            None => windows += 1,
+        }
+    }
+    assert_eq!(got, want, "stream --segments against segment --online on {id}");
+    assert_eq!(windows, (frames.lines().count() - 48) / 8 + 1, "every window predicted");
+    let err = fails(&["replay", "--data", d, "--recording", "no-such", "--fps", "0"]);
+    assert!(err.contains("no recording \"no-such\"") && err.contains("#0 to #"), "{err}");
+
+    // The live page draws the decided segments and the open one as a timeline.
+    let Some(chromium) = common::chromium("the live segment timeline") else { return };
+    let addr = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        format!("127.0.0.1:{}", l.local_addr().unwrap().port())
+    };
+    let mut child = common::bin()
+        .args(["stream", "--run", r, "--window", "48", "--stride", "8", "--segments", "--no-drop", "--http", &addr, "--http-linger", "60"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    {
+        use std::io::Write;
+        child.stdin.take().unwrap().write_all(frames.as_bytes()).unwrap();
+    }
+    // The last window's line is printed once every window has been published.
+    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(child.stdout.take().unwrap()));
+    let mut seen = 0;
+    while seen < windows {
+        let l = lines.next().expect("stream ended early").unwrap();
+        seen += usize::from(!l.contains("\"segment\""));
+    }
+    let dir = scratch().join("stream-live");
+    let dom = common::browse(&chromium, &dir.join("profile"), &format!("http://{addr}/?snapshot"), 5000, &["--dump-dom"]);
+    let _ = child.kill();
+    let _ = child.wait();
+    std::fs::write(dir.join("page.html"), &dom).unwrap();
+    let body = common::BodyTag::of(&dom);
+    let decided: usize = body.attr("data-segments").parse().unwrap_or(0);
+    assert!(decided >= want.len().min(16) - 1, "{decided} segments on the page, {} decided: {body}", want.len());
+    assert!(!body.attr("data-open-segment").is_empty(), "no open segment on the page: {body}");
+    // Each block's title: "CLASS: frames START-END", the open one's with " (open)".
+    let blocks = dom.match_indices(": frames ").filter(|(i, m)| dom[i + m.len()..].starts_with(|c: char| c.is_ascii_digit())).count();
+    assert!(blocks == decided + 1 && dom.contains(" (open)\""), "{blocks} timeline blocks for {decided} decided segments and the open one");
+}

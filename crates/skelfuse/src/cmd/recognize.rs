@@ -160,9 +160,7 @@ impl Predictor<'_> {
 
     fn emit_segments(&mut self, decided: Vec<skelfuse_nn::segment::DecidedSegment>) -> Result<()> {
         for s in decided {
-            let line = serde_json::json!({"segment": {"class": self.enc.classes[s.class], "start_frame": s.start_frame, "end_frame": s.end_frame,
-                                          "confidence": s.confidence, "decided_frame": s.decided_frame}})
-            .to_string();
+            let line = serde_json::json!({"segment": s.to_json(&self.enc.classes)}).to_string();
             self.emit(&line)?;
         }
         Ok(())

@@ -1,4 +1,5 @@
-//! `skelfuse replay`: a stored clip as a JSON-lines frame stream (what `stream` reads).
+//! `skelfuse replay`: a stored clip or continuous recording as a JSON-lines frame stream (what
+//! `stream` reads).
 
 use crate::cli::selection;
 use anyhow::Result;
@@ -14,8 +15,11 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub data: PathBuf,
     /// Clip id or #N.
+    #[arg(long, required_unless_present = "recording", conflicts_with = "recording")]
+    pub clip: Option<String>,
+    /// A continuous recording instead (id or #N), whole, as a camera would give it.
     #[arg(long)]
-    pub clip: String,
+    pub recording: Option<String>,
     /// Frames per second to pace the output at (0: as fast as possible; default: the dataset's).
     #[arg(long)]
     pub fps: Option<f64>,
@@ -29,17 +33,25 @@ pub struct ReplayArgs {
 
 pub fn run(a: ReplayArgs) -> Result<()> {
     let ds = super::open(&a.data)?;
-    let i = ds.find_clip(&a.clip)?;
     let sel = match (a.select, &a.run) {
         (Some(s), _) => s,
         (None, Some(run)) => skelfuse_nn::run_dir::RunDir::new(run).read_encoder()?.selection,
         (None, None) => *ds.selections().first().ok_or_else(|| anyhow::anyhow!("the dataset has no views"))?,
     };
     let keys: Vec<skelfuse_data::ViewKey> = ds.manifest.views.keys().filter(|k| sel.reads(k)).copied().collect();
-    let data = ds.clip_data(i)?;
+    let (data, frames) = match (&a.clip, &a.recording) {
+        (Some(clip), _) => {
+            let i = ds.find_clip(clip)?;
+            (ds.clip_data(i)?, ds.manifest.clips[i].frames)
+        }
+        (None, Some(rec)) => {
+            let r = find_recording(&ds, &a.data, rec)?;
+            (ds.recording_data(r)?, ds.manifest.recordings[r].frames)
+        }
+        (None, None) => unreachable!("clap requires one"),
+    };
     let views: Vec<_> = keys.iter().map(|k| (*k, &data.views[k])).collect();
     let fps = a.fps.unwrap_or(ds.manifest.fps as f64);
-    let frames = ds.manifest.clips[i].frames;
     let t0 = Instant::now();
     let mut out = std::io::stdout().lock();
     for t in 0..frames {
@@ -56,4 +68,18 @@ pub fn run(a: ReplayArgs) -> Result<()> {
         out.flush().ok();
     }
     Ok(())
+}
+
+/// The recording `spec` names: its id or `#N` (0-based).
+fn find_recording(ds: &skelfuse_data::Dataset, dir: &std::path::Path, spec: &str) -> Result<usize> {
+    ds.require_recordings(dir, "replay of a recording")?;
+    let n = ds.manifest.recordings.len();
+    let found = match spec.strip_prefix('#') {
+        Some(k) => k.parse::<usize>().ok().filter(|&k| k < n),
+        None => ds.manifest.recordings.iter().position(|r| r.id == spec),
+    };
+    found.ok_or_else(|| {
+        let some: Vec<&str> = ds.manifest.recordings.iter().take(5).map(|r| r.id.as_str()).collect();
+        anyhow::anyhow!("{}: no recording {spec:?} (its {n} recordings are #0 to #{}, ids like {})", dir.display(), n - 1, some.join(", "))
+    })
 }

@@ -11,10 +11,11 @@
 //! - this thread: the model, one window at a time; predictions printed as `stream` prints them.
 
 use super::live::Live;
-use super::server::{Job, Mailbox};
+use super::segments::Segments;
+use super::server::{Ended, Job, Mailbox, Taken};
 use super::StreamArgs;
 use crate::cmd::pose::{Estimator, Kind};
-use crate::cmd::predict::ranked;
+use crate::cmd::predict::{probabilities, top_of};
 use crate::overlay::Painter;
 use anyhow::{bail, Context, Result};
 use serde_json::{json, Value};
@@ -335,6 +336,7 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
                     }
                     Ok(())
                 });
+                mailbox.leave(0, Ended { source: source.clone(), frames: streamer.frames() });
                 mailbox.close();
                 view.close();
                 run
@@ -366,11 +368,23 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
         });
         let mut predictions = 0u64;
         let stdout = std::io::stdout();
-        while let Some((job, dropped)) = mailbox.take() {
+        let mut segments = a.segments.then(|| Segments::new(&enc.classes, a.min_segment));
+        use std::io::Write;
+        while let Some(taken) = mailbox.take() {
+            let (job, dropped) = match taken {
+                Taken::Window(job, dropped) => (job, dropped),
+                Taken::Ended(end) => {
+                    for line in segments.as_mut().map(|s| s.ended(&end)).unwrap_or_default() {
+                        writeln!(stdout.lock(), "{line}")?;
+                    }
+                    continue;
+                }
+            };
             let t0 = Instant::now();
             let images = enc.encode(&job.window.clip)?;
             let t1 = Instant::now();
-            let top = ranked(model, &enc.classes, images, a.top)?;
+            let probs = probabilities(model, images)?;
+            let top = top_of(&probs, &enc.classes, a.top);
             let label = top.first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
             let video = {
                 let mut s = lock(&stages);
@@ -390,15 +404,21 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
                 "frames_dropped": video["frames_dropped"],
                 "stages_ms": video["stages_ms"],
             });
+            let decided = segments.as_mut().map(|s| s.window(&job.source, job.window.last_frame, &probs)).unwrap_or_default();
             if let Some(live) = &live {
                 let mut ev = out.clone();
                 ev["source"] = job.source.clone().into();
                 ev["predictions"] = predictions.into();
                 ev["video"] = video;
+                if let Some(s) = &segments {
+                    ev["segments"] = s.live(&job.source);
+                }
                 live.merge(&ev);
             }
-            use std::io::Write;
             writeln!(stdout.lock(), "{out}")?;
+            for line in decided {
+                writeln!(stdout.lock(), "{line}")?;
+            }
         }
         // The estimator has ended (the mailbox is closed): stop the reader if it still runs.
         let result = estimator.join().map_err(|_| anyhow::anyhow!("the estimation thread panicked"))?;

@@ -3,12 +3,13 @@
 
 mod camera;
 mod live;
+mod segments;
 mod server;
 
-use super::predict::ranked;
+use super::predict::{probabilities, top_of};
 use anyhow::{Context, Result};
 use clap::Args;
-use server::{Mailbox, ReaderSettings};
+use server::{Mailbox, ReaderSettings, Taken};
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -53,6 +54,19 @@ pub struct StreamArgs {
     /// Classes per prediction.
     #[arg(long, default_value_t = 3)]
     pub top: usize,
+    /// Also print segment lines as segments are decided, per source: `{"segment": {"class",
+    /// "start_frame", "end_frame", "confidence", "decided_frame"}, "source"}` (frames 0-based
+    /// among the source's accepted frames, end inclusive), by the online rule and smoothing of
+    /// `segment --online`: a frame takes the latest window that ended at or before it, and a new
+    /// class is taken on after --min-segment frames of it (the delay this adds). A source's open
+    /// segment is decided when it ends. Frames before the first window take the run's last class
+    /// (its background, for a run trained on windows). The live page shows them as a timeline.
+    /// With dropped windows, frames take the latest window predicted (--no-drop predicts all).
+    #[arg(long)]
+    pub segments: bool,
+    /// With --segments: segments shorter than N frames are not taken on.
+    #[arg(long, value_name = "N", default_value_t = 8, requires = "segments")]
+    pub min_segment: usize,
     /// Predict every window even when frames arrive faster than the model runs (reading waits);
     /// by default a window not yet predicted is replaced by the newer one (dropped, counted).
     #[arg(long)]
@@ -130,11 +144,21 @@ pub fn run(a: StreamArgs) -> Result<()> {
     let reader = server::spawn_reader(settings, mailbox.clone());
     let stdout = std::io::stdout();
     let mut predictions = 0u64;
-    while let Some((job, dropped)) = mailbox.take() {
-        let top: Vec<_> = ranked(&model, &enc.classes, enc.encode(&job.window.clip)?, a.top)?
-            .into_iter()
-            .map(|(c, p)| serde_json::json!({"class": c, "probability": p}))
-            .collect();
+    let mut segments = a.segments.then(|| segments::Segments::new(&enc.classes, a.min_segment));
+    while let Some(taken) = mailbox.take() {
+        let (job, dropped) = match taken {
+            Taken::Window(job, dropped) => (job, dropped),
+            Taken::Ended(end) => {
+                // The end of a TCP client or of stdin: its open segment is decided (no client to
+                // send it to any more).
+                for line in segments.as_mut().map(|s| s.ended(&end)).unwrap_or_default() {
+                    writeln!(stdout.lock(), "{line}")?;
+                }
+                continue;
+            }
+        };
+        let probs = probabilities(&model, enc.encode(&job.window.clip)?)?;
+        let top: Vec<_> = top_of(&probs, &enc.classes, a.top).into_iter().map(|(c, p)| serde_json::json!({"class": c, "probability": p})).collect();
         let out = serde_json::json!({
             "timestamp": job.window.last_timestamp,
             "window": [job.window.first_timestamp, job.window.last_timestamp],
@@ -144,17 +168,27 @@ pub fn run(a: StreamArgs) -> Result<()> {
         })
         .to_string();
         predictions += 1;
+        let decided = segments.as_mut().map(|s| s.window(&job.source, job.window.last_frame, &probs)).unwrap_or_default();
         if a.http.is_some() {
             let mut ev: serde_json::Value = serde_json::from_str(&out).expect("just made");
             ev["source"] = job.source.clone().into();
             ev["predictions"] = predictions.into();
             ev["frame"] = live::last_frame(&job.window.clip);
+            if let Some(s) = &segments {
+                ev["segments"] = s.live(&job.source);
+            }
             live.publish(&ev);
         }
         writeln!(stdout.lock(), "{out}")?;
+        for line in &decided {
+            writeln!(stdout.lock(), "{line}")?;
+        }
         if let Some(r) = &job.reply {
             // A client that went away or does not read does not stop the server.
             server::send_reply(r, out, &job.source);
+            for line in decided {
+                server::send_reply(r, line.to_string(), &job.source);
+            }
         }
     }
     reader.join().map_err(|_| anyhow::anyhow!("the reader thread panicked"))??;

@@ -30,17 +30,33 @@ pub struct Job {
     pub source: String,
 }
 
+/// A client's stream has ended after `frames` frames (accepted by its streamer).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ended {
+    pub source: String,
+    pub frames: usize,
+}
+
+/// What [`Mailbox::take`] hands the model: a window with its client's drop count, or the end of
+/// a client's stream (after its last window).
+pub enum Taken {
+    Window(Box<Job>, usize),
+    Ended(Ended),
+}
+
 #[derive(Default)]
 struct Slot {
     job: Option<Job>,
     dropped: usize,
-    /// The client has gone; the slot goes once its last job is taken.
-    gone: bool,
+    /// The client has gone; the slot goes once its last job is taken, and then its end is told.
+    gone: Option<Ended>,
 }
 
 #[derive(Default)]
 struct Slots {
     slots: BTreeMap<u64, Slot>,
+    /// Ends of streams whose last window has been taken, not yet told.
+    ended: std::collections::VecDeque<Ended>,
     /// The client served last (windows are taken in turn).
     cursor: u64,
     closed: bool,
@@ -72,12 +88,15 @@ impl Mailbox {
         cv.notify_all();
     }
 
-    /// The next window (the next client with one after the last served) and that client's
-    /// drop count; `None` once the mailbox is closed and no window waits.
-    pub fn take(&self) -> Option<(Job, usize)> {
+    /// The next end of a stream, else the next window (the next client with one after the last
+    /// served) and that client's drop count; `None` once the mailbox is closed and nothing waits.
+    pub fn take(&self) -> Option<Taken> {
         let cv = &self.0 .1;
         let mut s = self.lock();
         loop {
+            if let Some(e) = s.ended.pop_front() {
+                return Some(Taken::Ended(e));
+            }
             let cursor = s.cursor;
             let next = s
                 .slots
@@ -91,11 +110,12 @@ impl Mailbox {
                 let slot = s.slots.get_mut(&k).expect("found above");
                 let job = slot.job.take().expect("has a job");
                 let dropped = slot.dropped;
-                if slot.gone {
+                if let Some(end) = slot.gone.take() {
                     s.slots.remove(&k);
+                    s.ended.push_back(end);
                 }
                 cv.notify_all();
-                return Some((job, dropped));
+                return Some(Taken::Window(Box::new(job), dropped));
             }
             if s.closed {
                 return None;
@@ -104,13 +124,15 @@ impl Mailbox {
         }
     }
 
-    /// Client `id` has ended: its slot goes once its waiting window (if any) is taken.
-    pub fn leave(&self, id: u64) {
+    /// Client `id` has ended: its slot goes once its waiting window (if any) is taken, and
+    /// `end` is told after it.
+    pub fn leave(&self, id: u64, end: Ended) {
         let mut s = self.lock();
         match s.slots.get_mut(&id) {
-            Some(slot) if slot.job.is_some() => slot.gone = true,
+            Some(slot) if slot.job.is_some() => slot.gone = Some(end),
             _ => {
                 s.slots.remove(&id);
+                s.ended.push_back(end);
             }
         }
         self.0 .1.notify_all();
@@ -248,7 +270,7 @@ fn serve(s: &ReaderSettings, mailbox: &Mailbox, id: u64, input: &mut dyn BufRead
             Err(e) => report(serde_json::json!({"error": e.to_string(), "line": n, "source": who})),
         }
     }
-    mailbox.leave(id);
+    mailbox.leave(id, Ended { source: who.to_string(), frames: streamer.frames() });
 }
 
 /// Sends a prediction to a client's writer; a full queue drops it (the client does not read).
@@ -383,22 +405,30 @@ mod tests {
     fn windows_are_taken_in_turn_and_dropped_per_client() {
         let body = skelfuse_core::Sequence::from_coords(skelfuse_core::LayoutId::Coco17, skelfuse_core::CoordSpace::ImageNormalized, 1, vec![0.5; 34]).unwrap();
         let clip = skelfuse_core::Clip { id: "w".into(), label: 0, person: String::new(), source: String::new(), body, left_hand: None, right_hand: None };
-        let enc_free = || Window { clip: clip.clone(), first_timestamp: 0.0, last_timestamp: 0.0 };
+        let enc_free = || Window { clip: clip.clone(), first_timestamp: 0.0, last_timestamp: 0.0, last_frame: 0 };
         let m = Mailbox::default();
         let job = |src: &str| Job { window: enc_free(), arrived: Instant::now(), reply: None, source: src.into() };
+        let take = || match m.take() {
+            Some(Taken::Window(j, d)) => format!("{} {d}", j.source),
+            Some(Taken::Ended(e)) => format!("end {} {}", e.source, e.frames),
+            None => "none".into(),
+        };
         m.post(1, job("a1"), false);
         m.post(1, job("a2"), false);
         m.post(2, job("b1"), false);
-        let (j, d) = m.take().unwrap();
-        assert_eq!((j.source.as_str(), d), ("a2", 1));
-        let (j, d) = m.take().unwrap();
-        assert_eq!((j.source.as_str(), d), ("b1", 0));
+        assert_eq!(take(), "a2 1");
+        assert_eq!(take(), "b1 0");
         m.post(2, job("b2"), false);
         m.post(1, job("a3"), false);
+        // Client 1 leaves with a window waiting: its end is told after that window.
+        m.leave(1, Ended { source: "a".into(), frames: 30 });
         // After client 2 comes client 1's turn... then 2 again.
-        assert_eq!(m.take().unwrap().0.source, "a3");
-        assert_eq!(m.take().unwrap().0.source, "b2");
+        assert_eq!(take(), "a3 1");
+        assert_eq!(take(), "end a 30");
+        assert_eq!(take(), "b2 0");
+        m.leave(2, Ended { source: "b".into(), frames: 9 });
         m.close();
-        assert!(m.take().is_none());
+        assert_eq!(take(), "end b 9");
+        assert_eq!(take(), "none");
     }
 }
