@@ -360,3 +360,36 @@ fn the_live_view_of_a_playing_video_shows_the_frame_the_skeleton_and_the_class()
     let cyan = png.pixels().filter(|p| p.0[0] < 90 && p.0[1] > 170 && p.0[2] > 200).count();
     assert!(cyan > 100, "no skeleton drawn on the frame ({cyan} pixels)");
 }
+
+/// `segment --video` estimates as `recognize --video` does and segments what it estimated:
+/// the same frames and segments as `segment --skeletons` on the skeletons it saved.
+#[test]
+fn a_video_is_segmented_as_its_saved_skeletons_are() {
+    let Some(s) = setup() else { return };
+    let (v, r) = (s.video.to_str().unwrap(), s.bisindo_run.to_str().unwrap());
+    let (a, b, saved) = (s.dir.join("seg-video"), s.dir.join("seg-saved"), s.dir.join("seg-video.jsonl"));
+    for d in [&a, &b] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+    let opts = ["--window", "16", "--stride", "4", "--min-segment", "4"];
+    let printed =
+        ok(&[&["segment", "--run", r, "--video", v, "--save-skeletons", saved.to_str().unwrap(), "--out", a.to_str().unwrap(), "--quiet"][..], &opts].concat());
+    assert!(printed.contains("no labels to score against"), "{printed}");
+    assert_eq!(std::fs::read_to_string(&saved).unwrap().lines().count(), 60, "one skeleton line per frame");
+    ok(&[&["segment", "--run", r, "--skeletons", saved.to_str().unwrap(), "--out", b.to_str().unwrap()][..], &opts].concat());
+    let frames = |d: &Path, id: &str| std::fs::read_to_string(d.join(format!("{id}.frames.txt"))).unwrap();
+    assert_eq!(frames(&a, "pan").lines().count(), 60);
+    assert_eq!(frames(&a, "pan"), frames(&b, "seg-video"), "the video's frames against its saved skeletons'");
+    let segs = |d: &Path| -> Vec<(String, u64, u64)> {
+        lines(&std::fs::read_to_string(d.join("segments.jsonl")).unwrap())
+            .iter()
+            .map(|x| (x["class"].as_str().unwrap().to_string(), x["start_frame"].as_u64().unwrap(), x["end_frame"].as_u64().unwrap()))
+            .collect()
+    };
+    assert_eq!(segs(&a), segs(&b));
+    assert!(a.join("pan.png").is_file());
+    // A missing video, and a labels file without an unlabelled input, are refused.
+    let err = fails(&["segment", "--run", r, "--video", "/no/such.mp4", "--window", "16", "--out", s.dir.join("seg-none").to_str().unwrap()]);
+    assert!(err.contains("no such video file"), "{err}");
+    assert!(!s.dir.join("seg-none").exists());
+}

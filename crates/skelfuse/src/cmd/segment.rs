@@ -9,6 +9,7 @@ use crate::report::esc;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde_json::{json, Map, Value};
+use skelfuse_core::pose_file::FramePose;
 use skelfuse_core::segmentation::{combine, score, segments, SegmentationMetrics, F1_OVERLAPS};
 use skelfuse_data::Dataset;
 use skelfuse_nn::config::DeviceChoice;
@@ -17,13 +18,14 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("unlabelled").args(["skeletons", "video"])))]
 pub struct SegmentArgs {
     /// Run directory (one trained on windows, `[data] windows`, knows its window length and has
     /// a background class; a run trained on clips needs --window).
     #[arg(long)]
     pub run: PathBuf,
     /// Dataset directory with continuous recordings (default: the run's data.dir).
-    #[arg(long, conflicts_with = "skeletons")]
+    #[arg(long, conflicts_with = "unlabelled")]
     pub data: Option<PathBuf>,
     /// An unlabelled recording instead of a dataset: the JSON lines of `skelfuse pose` or
     /// `skelfuse holistic` (of a video: `skelfuse holistic --frames VIDEO --out FILE.jsonl`),
@@ -31,9 +33,18 @@ pub struct SegmentArgs {
     /// metrics only with --labels.
     #[arg(long, value_name = "FILE.jsonl")]
     pub skeletons: Option<PathBuf>,
-    /// The true labels of --skeletons: one class name per line per frame (the run's classes; its
-    /// background's name between actions), to score the segmentation.
-    #[arg(long, value_name = "FILE.txt", requires = "skeletons")]
+    /// An unlabelled video instead (decoded with ffmpeg): the skeletons the run reads are
+    /// estimated in video mode as `recognize --video` estimates them (pose, or holistic where the
+    /// run reads hands), then segmented as --skeletons would be.
+    #[arg(long, value_name = "FILE", conflicts_with = "skeletons")]
+    pub video: Option<PathBuf>,
+    /// With --video: also write the estimated skeletons as `pose`/`holistic` lines (what
+    /// --skeletons reads, to segment again without estimating).
+    #[arg(long, value_name = "FILE.jsonl", requires = "video")]
+    pub save_skeletons: Option<PathBuf>,
+    /// The true labels of --skeletons or --video: one class name per line per frame (the run's
+    /// classes; its background's name between actions), to score the segmentation.
+    #[arg(long, value_name = "FILE.txt", requires = "unlabelled")]
     pub labels: Option<PathBuf>,
     /// Split whose recordings are labelled.
     #[arg(long, default_value = "test")]
@@ -63,6 +74,14 @@ pub struct SegmentArgs {
     /// Replace the outputs of an earlier segmentation in --out.
     #[arg(long)]
     pub force: bool,
+    /// With --video: frame files decoded ahead on this many threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    #[command(flatten)]
+    pub estimation: super::pose::EstimationArgs,
+    /// No progress bar (--video's estimation).
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// One labelled recording: its id, true and predicted class per frame (run class indices; a
@@ -94,15 +113,24 @@ pub fn run(a: SegmentArgs) -> Result<()> {
         batch: a.batch as usize,
         threads: 0,
     };
-    // The background's name: the dataset's, or (for skeleton lines) the run's last class where
-    // the run was trained on windows.
-    let (inputs, ds, background, fps, data) = match &a.skeletons {
-        Some(path) => {
-            let clip = skeleton_clip(path, &enc)?;
-            let bg = if trained.is_some() { enc.classes.last().cloned().unwrap_or_default() } else { skelfuse_data::manifest::DEFAULT_BACKGROUND.to_string() };
-            (vec![clip], None, bg, 30.0, path.clone())
+    check_out(&a.out, a.force)?;
+    // The background's name: the dataset's, or (for skeleton lines and videos) the run's last
+    // class where the run was trained on windows.
+    let unlabelled_bg =
+        || if trained.is_some() { enc.classes.last().cloned().unwrap_or_default() } else { skelfuse_data::manifest::DEFAULT_BACKGROUND.to_string() };
+    let mut estimated = None;
+    let (inputs, ds, background, fps, data) = match (&a.skeletons, &a.video) {
+        (Some(path), _) => {
+            let clip = skeleton_clip(path, &read_pose_lines(path)?, &enc)?;
+            (vec![clip], None, unlabelled_bg(), 30.0, path.clone())
         }
-        None => {
+        (None, Some(path)) => {
+            let (poses, fps) = estimate_video(path, &enc, &a)?;
+            let clip = skeleton_clip(path, &poses, &enc)?;
+            estimated = Some(poses);
+            (vec![clip], None, unlabelled_bg(), fps, path.clone())
+        }
+        (None, None) => {
             let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
             let ds = super::open(&data)?;
             ds.require_recordings(&data, "segment")?;
@@ -129,7 +157,6 @@ pub fn run(a: SegmentArgs) -> Result<()> {
     }
     let bg = classes.iter().position(|c| *c == background).expect("pushed above");
     let fallback = bg.min(enc.classes.len() - 1);
-    check_out(&a.out, a.force)?;
     let labels_truth = match (&a.labels, &inputs[..]) {
         (Some(path), [Input::Clip(clip)]) => Some(read_labels(path, clip.body.frames(), &classes)?),
         _ => None,
@@ -207,6 +234,14 @@ pub fn run(a: SegmentArgs) -> Result<()> {
         super::write_atomic(&a.out.join(format!("{}.png", l.id)), &png)?;
     }
     super::write_atomic(&a.out.join("segments.jsonl"), lines.as_bytes())?;
+    if let (Some(p), Some(poses)) = (&a.save_skeletons, &estimated) {
+        let mut text = String::new();
+        for f in poses {
+            text += &serde_json::to_string(f)?;
+            text.push('\n');
+        }
+        super::write_atomic(p, text.as_bytes())?;
+    }
     super::write_atomic(&a.out.join("metrics.json"), serde_json::to_string_pretty(&metrics)?.as_bytes())?;
 
     let Some(overall) = overall else {
@@ -220,7 +255,7 @@ pub fn run(a: SegmentArgs) -> Result<()> {
     };
     println!(
         "{} on {} recordings ({} frames){}: MoF {:.1}  edit {:.1}  F1@10 {:.1}  F1@25 {:.1}  F1@50 {:.1}",
-        if a.skeletons.is_some() { "the recording" } else { a.split.as_str() },
+        if a.skeletons.is_some() || a.video.is_some() { "the recording" } else { a.split.as_str() },
         done.len(),
         frames,
         if opts.online { ", online" } else { "" },
@@ -268,31 +303,63 @@ impl Input {
     }
 }
 
-/// The frames of `pose`/`holistic` lines as one assembled clip of the run's views (as `stream`
-/// and `recognize` turn frames into windows).
-fn skeleton_clip(path: &Path, enc: &skelfuse_nn::encoder::EncoderState) -> Result<Input> {
+/// The `pose`/`holistic` lines of a file, in order.
+fn read_pose_lines(path: &Path) -> Result<Vec<FramePose>> {
     use std::io::BufRead;
-    let views = skelfuse_nn::video::VideoViews::of(enc).with_context(|| format!("the run cannot read {}", path.display()))?;
     let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let mut lines = Vec::new();
+    let mut poses = Vec::new();
     for (k, line) in std::io::BufReader::new(file).lines().enumerate() {
         let line = line.with_context(|| format!("reading {}", path.display()))?;
         if line.trim().is_empty() {
             continue;
         }
-        let f: skelfuse_core::pose_file::FramePose =
-            serde_json::from_str(&line).with_context(|| format!("{} line {}: not a pose or holistic line", path.display(), k + 1))?;
-        let t = lines.len();
-        lines.push(views.line(&f, t as f64 / 30.0).map_err(|e| anyhow::anyhow!("{} line {}: {e}", path.display(), k + 1))?);
+        poses.push(serde_json::from_str(&line).with_context(|| format!("{} line {}: not a pose or holistic line", path.display(), k + 1))?);
     }
-    if lines.is_empty() {
+    Ok(poses)
+}
+
+/// The skeletons of a video, estimated in video mode as `recognize --video` estimates them for
+/// the run's views; and the video's frame rate.
+fn estimate_video(path: &Path, enc: &skelfuse_nn::encoder::EncoderState, a: &SegmentArgs) -> Result<(Vec<FramePose>, f64)> {
+    use super::pose::{Estimator, Kind};
+    if !path.is_file() {
+        bail!("--video {}: no such video file", path.display());
+    }
+    let views = skelfuse_nn::video::VideoViews::of(enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), path.display()))?;
+    let kind = match views.estimation() {
+        skelfuse_nn::video::Estimation::Pose => Kind::Pose,
+        skelfuse_nn::video::Estimation::Holistic => Kind::Holistic,
+    };
+    let source = skelfuse_hands::recordings::Source::of(path)?;
+    let est = Estimator::load(&a.estimation, kind, a.threads, true, Estimator::video_sessions(kind))?;
+    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let total = source.known_len().map(|n| n as u64).or_else(|| skelfuse_hands::recordings::frame_count(path));
+    let bar = super::recordings::bar("estimating", a.quiet, total.unwrap_or(0));
+    let holistic = est.is_holistic();
+    let mut poses = Vec::new();
+    est.each_frame(&name, &source, |t, img, e| {
+        poses.push(e.line(source.frame_name(t), &img, holistic));
+        bar.inc(1);
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    eprintln!("{}: {} frames estimated ({})", path.display(), poses.len(), est.describe());
+    Ok((poses, skelfuse_hands::frame::frame_rate(path).unwrap_or(30.0)))
+}
+
+/// Frames of `pose`/`holistic` estimates (of `path`) as one assembled clip of the run's views
+/// (as `stream` and `recognize` turn frames into windows).
+fn skeleton_clip(path: &Path, poses: &[FramePose], enc: &skelfuse_nn::encoder::EncoderState) -> Result<Input> {
+    let views = skelfuse_nn::video::VideoViews::of(enc).with_context(|| format!("the run cannot read {}", path.display()))?;
+    if poses.is_empty() {
         bail!("{}: no frames", path.display());
     }
-    let n = lines.len();
+    let n = poses.len();
     let mut streamer = skelfuse_nn::stream::Streamer::new(enc.clone(), n, n)?;
     let mut whole = None;
-    for (k, l) in lines.into_iter().enumerate() {
-        if let Some(w) = streamer.push_line(l).with_context(|| format!("{} frame {k}", path.display()))? {
+    for (t, f) in poses.iter().enumerate() {
+        let line = views.line(f, t as f64 / 30.0).map_err(|e| anyhow::anyhow!("{} frame {} ({}): {e}", path.display(), t + 1, f.frame))?;
+        if let Some(w) = streamer.push_line(line).with_context(|| format!("{} frame {}", path.display(), t + 1))? {
             whole = Some(w);
         }
     }
