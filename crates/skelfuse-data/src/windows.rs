@@ -63,8 +63,8 @@ impl WindowSpec {
     /// The first frames of the windows of a recording of `frames` frames (none where it is
     /// shorter than a window).
     pub fn starts(&self, frames: usize) -> impl Iterator<Item = usize> {
-        let last = frames.checked_sub(self.length);
-        (0..=last.unwrap_or(0)).step_by(self.stride.max(1)).filter(move |_| last.is_some())
+        let stride = self.stride.max(1);
+        frames.checked_sub(self.length).into_iter().flat_map(move |last| (0..=last).step_by(stride))
     }
 }
 

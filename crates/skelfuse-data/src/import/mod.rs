@@ -389,18 +389,21 @@ fn clip_infos(clips: &[RawClip], classes: &[String], assign: Vec<String>, frames
 /// `train`), and its labels as class indices (a label the classes lack is background).
 fn recording_infos(recordings: &[RawRecording], clips: &[RawClip], assign: &[String], classes: &[String]) -> Vec<crate::manifest::RecordingInfo> {
     let class_index: BTreeMap<&str, usize> = classes.iter().enumerate().map(|(i, c)| (c.as_str(), i)).collect();
+    // Each recording's clips' splits, counted in the order they first appear.
+    let mut by_recording: BTreeMap<&str, Vec<(&str, usize)>> = BTreeMap::new();
+    for (c, s) in clips.iter().zip(assign) {
+        if let Some(o) = &c.origin {
+            let votes = by_recording.entry(o.recording.as_str()).or_default();
+            match votes.iter_mut().find(|(v, _)| *v == s.as_str()) {
+                Some(v) => v.1 += 1,
+                None => votes.push((s.as_str(), 1)),
+            }
+        }
+    }
     recordings
         .iter()
         .map(|r| {
-            let mut votes: Vec<(&str, usize)> = Vec::new();
-            for (c, s) in clips.iter().zip(assign) {
-                if c.origin.as_ref().is_some_and(|o| o.recording == r.id) {
-                    match votes.iter_mut().find(|(v, _)| *v == s.as_str()) {
-                        Some(v) => v.1 += 1,
-                        None => votes.push((s.as_str(), 1)),
-                    }
-                }
-            }
+            let votes = by_recording.get(r.id.as_str()).map_or(&[][..], Vec::as_slice);
             let best = votes.iter().fold(None, |b: Option<(&str, usize)>, &(s, n)| match b {
                 Some((_, bn)) if bn >= n => b,
                 _ => Some((s, n)),

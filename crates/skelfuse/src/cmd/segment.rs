@@ -94,10 +94,8 @@ struct Labelled {
 
 pub fn run(a: SegmentArgs) -> Result<()> {
     let t_all = Instant::now();
-    let rd = skelfuse_nn::run_dir::RunDir::new(&a.run);
-    let cfg = rd.read_config()?;
     let device = a.device.resolve()?;
-    let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, device)?;
+    let (cfg, enc, model) = skelfuse_nn::train::load_run(&a.run, device)?;
     let trained = cfg.data.windows;
     let window = match (a.window, trained) {
         (Some(w), _) => w as usize,
@@ -399,15 +397,20 @@ fn check_out(out: &Path, force: bool) -> Result<()> {
 fn truth_labels(ds: &Dataset, r: usize, classes: &[String], dir: &Path) -> Result<Vec<usize>> {
     let info = &ds.manifest.recordings[r];
     let bg = ds.manifest.background_name();
-    let mut out = Vec::with_capacity(info.frames);
-    for (t, l) in info.frame_labels().into_iter().enumerate() {
-        let name = l.map_or(bg, |c| ds.manifest.classes[c].as_str());
-        let k = classes.iter().position(|c| c == name).with_context(|| {
-            format!("{}: recording {} frame {t}: class {name:?} is not one of the run's classes ({})", dir.display(), info.id, classes.join(", "))
-        })?;
-        out.push(k);
-    }
-    Ok(out)
+    // The run's index of each dataset class, and of the background (None: the run lacks it).
+    let of = |name: &str| classes.iter().position(|c| c == name);
+    let map: Vec<Option<usize>> = ds.manifest.classes.iter().map(|c| of(c)).collect();
+    let background = of(bg);
+    info.frame_labels()
+        .into_iter()
+        .enumerate()
+        .map(|(t, l)| {
+            l.map_or(background, |c| map[c]).with_context(|| {
+                let name = l.map_or(bg, |c| ds.manifest.classes[c].as_str());
+                format!("{}: recording {} frame {t}: class {name:?} is not one of the run's classes ({})", dir.display(), info.id, classes.join(", "))
+            })
+        })
+        .collect()
 }
 
 /// The metrics as `metrics.json` spells them (percent; F1 under `f1@K`).
