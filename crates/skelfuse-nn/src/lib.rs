@@ -29,6 +29,7 @@ pub mod loader;
 pub mod metrics;
 pub mod model;
 pub mod pth;
+pub mod refine;
 pub mod resnet;
 pub mod run_dir;
 pub mod schedule;

@@ -147,6 +147,12 @@ pub fn window_probabilities(model: &Model, enc: &EncoderState, clip: &Clip, star
 /// Per-frame labels of a recording of `frames` frames from its windows' probabilities (see
 /// the module's documentation); `fallback` is the class of frames no window speaks for.
 pub fn label_frames(frames: usize, starts: &[usize], probs: &[Vec<f32>], fallback: usize, opts: &SegmentOptions) -> FrameLabels {
+    labels_of(&frame_probabilities(frames, starts, probs, opts), fallback, opts)
+}
+
+/// Per-frame probabilities of a recording of `frames` frames from its windows' (see the
+/// module's documentation); None for a frame no window speaks for.
+pub fn frame_probabilities(frames: usize, starts: &[usize], probs: &[Vec<f32>], opts: &SegmentOptions) -> Vec<Option<Vec<f32>>> {
     let classes = probs.first().map_or(0, Vec::len);
     let mut frame_probs: Vec<Option<Vec<f32>>> = vec![None; frames];
     if opts.online {
@@ -183,6 +189,12 @@ pub fn label_frames(frames: usize, starts: &[usize], probs: &[Vec<f32>], fallbac
             }
         }
     }
+    frame_probs
+}
+
+/// Per-frame labels from per-frame probabilities: the most probable class (`fallback` where a
+/// frame has none), smoothed as `opts` says.
+pub fn labels_of(frame_probs: &[Option<Vec<f32>>], fallback: usize, opts: &SegmentOptions) -> FrameLabels {
     let raw: Vec<usize> = frame_probs.iter().map(|p| p.as_ref().map_or(fallback, |p| argmax(p).unwrap_or(fallback))).collect();
     let labels = if opts.min_segment <= 1 {
         raw.clone()
@@ -191,7 +203,7 @@ pub fn label_frames(frames: usize, starts: &[usize], probs: &[Vec<f32>], fallbac
     } else {
         remove_short_segments(&raw, opts.min_segment)
     };
-    let confidence = labels.iter().zip(&frame_probs).map(|(&l, p)| p.as_ref().map_or(0.0, |p| p[l])).collect();
+    let confidence = labels.iter().zip(frame_probs).map(|(&l, p)| p.as_ref().map_or(0.0, |p| p[l])).collect();
     FrameLabels { labels, raw, confidence }
 }
 
@@ -299,10 +311,32 @@ impl OnlineSegmenter {
 
 /// Labels every frame of `clip` (a whole recording, assembled under the run's selection).
 pub fn segment_clip(model: &Model, enc: &EncoderState, clip: &Clip, fallback: usize, opts: &SegmentOptions) -> Result<(FrameLabels, SegmentTiming)> {
+    let (probs, timing) = clip_probabilities(model, enc, clip, opts)?;
+    Ok((labels_of(&probs, fallback, opts), timing))
+}
+
+/// The per-frame probabilities of `clip` (a whole recording, assembled under the run's
+/// selection), before labelling.
+pub fn clip_probabilities(model: &Model, enc: &EncoderState, clip: &Clip, opts: &SegmentOptions) -> Result<(Vec<Option<Vec<f32>>>, SegmentTiming)> {
     let frames = clip.body.frames();
     let starts = window_starts(frames, opts).map_err(|e| NnError::Config(format!("{}: {e}", clip.id)))?;
     let (probs, timing) = window_probabilities(model, enc, clip, &starts, opts)?;
-    Ok((label_frames(frames, &starts, &probs, fallback, opts), timing))
+    Ok((frame_probabilities(frames, &starts, &probs, opts), timing))
+}
+
+/// Per-frame probabilities with every frame filled: a frame without any takes `fallback` for
+/// certain (what the labelling gives it).
+pub fn filled(probs: &[Option<Vec<f32>>], classes: usize, fallback: usize) -> Vec<Vec<f32>> {
+    probs
+        .iter()
+        .map(|p| {
+            p.clone().unwrap_or_else(|| {
+                let mut one = vec![0.0; classes];
+                one[fallback] = 1.0;
+                one
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -101,6 +101,10 @@ pub enum Command {
     /// against the frame labels (MoF, edit, F1@10/25/50, detection delay) and draw a timeline per
     /// recording.
     Segment(cmd::segment::SegmentArgs),
+    /// Train a temporal refinement stage (MS-TCN's refinement stages) over a window-trained
+    /// run's per-frame probabilities of the recordings of some splits; `segment` then refines
+    /// its offline labels with it.
+    Refine(cmd::refine::RefineArgs),
     /// Run a grid of trainings (models x fusions x max LRs x seeds); resumable, --jobs at a time.
     Sweep(cmd::sweep::SweepArgs),
     /// Summarize a directory of runs: a Table-1-style table.md (and table.json).

@@ -57,6 +57,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(a) => cmd::eval::run(a),
         Command::Predict(a) => cmd::predict::run(a),
         Command::Segment(a) => cmd::segment::run(a),
+        Command::Refine(a) => cmd::refine::run(a),
         Command::BenchStep(a) => cmd::bench::step(a),
         Command::BenchPipeline(a) => cmd::bench::pipeline(a),
         Command::BenchStream(a) => cmd::bench::stream(a),

@@ -489,3 +489,50 @@ fn stream_segments_a_replayed_recording_as_segment_online_does_and_shows_them_li
     let blocks = dom.match_indices(": frames ").filter(|(i, m)| dom[i + m.len()..].starts_with(|c: char| c.is_ascii_digit())).count();
     assert!(blocks == decided + 1 && dom.contains(" (open)\""), "{blocks} timeline blocks for {decided} decided segments and the open one");
 }
+
+#[test]
+fn a_refinement_stage_is_trained_into_the_run_and_refines_offline_segmentation() {
+    let (data, run) = setup();
+    // A copy of the run, so that the other tests segment without the stage.
+    let r = scratch().join("run-refined");
+    copy_dataset(run, &r);
+    let (d, rs) = (data.to_str().unwrap(), r.to_str().unwrap());
+    let printed = ok(&["refine", "--run", rs, "--epochs", "3", "--stages", "1", "--layers", "4", "--channels", "16", "--quiet"]);
+    assert!(printed.contains("trained on 8 recording(s)"), "the train and val persons' recordings: {printed}");
+    let info = read_json(&r.join("refine.json"));
+    assert_eq!(info["losses"].as_array().unwrap().len(), 3);
+    assert_eq!(info["classes"], read_json(&r.join("normalization.json"))["classes"]);
+    assert!(r.join("refine.safetensors").is_file());
+
+    let seg = |extra: &[&str], name: &str| -> (Value, String) {
+        let out = scratch().join(name);
+        let _ = std::fs::remove_dir_all(&out);
+        ok(&[&["segment", "--run", rs, "--data", d, "--out", out.to_str().unwrap()][..], extra].concat());
+        let frames: String = std::fs::read_dir(&out)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".frames.txt"))
+            .map(|e| std::fs::read_to_string(e.path()).unwrap())
+            .collect();
+        (read_json(&out.join("metrics.json")), frames)
+    };
+    let (refined, refined_frames) = seg(&[], "seg-refined");
+    let (plain, plain_frames) = seg(&["--no-refine"], "seg-unrefined");
+    assert_eq!((refined["settings"]["refined"].as_bool(), plain["settings"]["refined"].as_bool()), (Some(true), Some(false)));
+    assert_ne!(refined_frames, plain_frames, "the stage changes the labels");
+    // Without the stage, the copy segments as the run it was copied from.
+    let out = scratch().join("seg-original");
+    let _ = std::fs::remove_dir_all(&out);
+    ok(&["segment", "--run", run.to_str().unwrap(), "--data", d, "--out", out.to_str().unwrap()]);
+    assert_eq!(read_json(&out.join("metrics.json"))["mof"], plain["mof"]);
+    // Online, the stage (which looks ahead) is left out, and said so.
+    let out = scratch().join("seg-refined-online");
+    let _ = std::fs::remove_dir_all(&out);
+    let o = common::run(&["segment", "--run", rs, "--data", d, "--online", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--online segments without it"));
+    assert_eq!(read_json(&out.join("metrics.json"))["settings"]["refined"], false);
+    // A clip-trained run, and splits without recordings, are refused; the stage is kept.
+    let err = fails(&["refine", "--run", rs, "--splits", "nosuch", "--epochs", "1"]);
+    assert!(err.contains("no recording in the splits nosuch"), "{err}");
+    assert_eq!(read_json(&r.join("refine.json"))["losses"].as_array().unwrap().len(), 3);
+}

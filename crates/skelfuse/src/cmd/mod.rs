@@ -15,6 +15,7 @@ pub mod pose;
 pub mod predict;
 pub mod recognize;
 pub mod recordings;
+pub mod refine;
 pub mod replay;
 pub mod report;
 pub mod segment;

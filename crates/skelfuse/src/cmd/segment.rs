@@ -13,7 +13,7 @@ use skelfuse_core::pose_file::FramePose;
 use skelfuse_core::segmentation::{combine, score, segments, SegmentationMetrics, F1_OVERLAPS};
 use skelfuse_data::Dataset;
 use skelfuse_nn::config::DeviceChoice;
-use skelfuse_nn::segment::{segment_clip, FrameLabels, SegmentOptions, SegmentTiming};
+use skelfuse_nn::segment::{clip_probabilities, filled, labels_of, segment_clip, FrameLabels, SegmentOptions, SegmentTiming};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -74,6 +74,10 @@ pub struct SegmentArgs {
     /// Replace the outputs of an earlier segmentation in --out.
     #[arg(long)]
     pub force: bool,
+    /// Leave out the run's refinement stage (`skelfuse refine`; used offline where the run has
+    /// one).
+    #[arg(long)]
+    pub no_refine: bool,
     /// With --video: frame files decoded ahead on this many threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -96,6 +100,22 @@ pub fn run(a: SegmentArgs) -> Result<()> {
     let t_all = Instant::now();
     let device = a.device.resolve()?;
     let (cfg, enc, model) = skelfuse_nn::train::load_run(&a.run, device)?;
+    let refiner = match skelfuse_nn::refine::Refiner::load(&a.run, device)? {
+        Some(_) if a.no_refine => None,
+        Some(_) if a.online => {
+            eprintln!("note: the run's refinement stage looks at later frames; --online segments without it");
+            None
+        }
+        Some((_, info)) if info.classes != enc.classes => {
+            bail!(
+                "{}: the refinement stage's classes ({}) are not the run's ({}); run `skelfuse refine` again",
+                a.run.display(),
+                info.classes.join(", "),
+                enc.classes.join(", ")
+            )
+        }
+        found => found.map(|(r, _)| r),
+    };
     let trained = cfg.data.windows;
     let window = match (a.window, trained) {
         (Some(w), _) => w as usize,
@@ -162,13 +182,14 @@ pub fn run(a: SegmentArgs) -> Result<()> {
 
     let total: usize = inputs.iter().map(|i| i.frames(ds.as_ref())).sum();
     eprintln!(
-        "segmenting {} recording(s) ({total} frames) of {} with {}: windows of {} frames every {}, {}, segments under {} frames removed",
+        "segmenting {} recording(s) ({total} frames) of {} with {}: windows of {} frames every {}, {}{}, segments under {} frames removed",
         inputs.len(),
         data.display(),
         a.run.display(),
         opts.window,
         opts.stride,
         if opts.online { "online (causal)" } else { "offline" },
+        if refiner.is_some() { ", refined by its refinement stage" } else { "" },
         opts.min_segment
     );
     let mut timing = SegmentTiming::default();
@@ -185,7 +206,14 @@ pub fn run(a: SegmentArgs) -> Result<()> {
             (Input::Clip(clip), _) => (clip.id.clone(), *clip, labels_truth.clone()),
             (Input::Recording(_), None) => unreachable!("recordings come with their dataset"),
         };
-        let (pred, t) = segment_clip(&model, &enc, &clip, fallback, &opts).with_context(|| format!("recording {id}"))?;
+        let (pred, t) = match &refiner {
+            Some(r) => {
+                let (probs, t) = clip_probabilities(&model, &enc, &clip, &opts).with_context(|| format!("recording {id}"))?;
+                let refined = r.refine(&filled(&probs, enc.classes.len(), fallback)).with_context(|| format!("refining recording {id}"))?;
+                (labels_of(&refined.into_iter().map(Some).collect::<Vec<_>>(), fallback, &opts), t)
+            }
+            None => segment_clip(&model, &enc, &clip, fallback, &opts).with_context(|| format!("recording {id}"))?,
+        };
         timing.add(&t);
         eprintln!("  [{}/{n_inputs}] {id}: {} frames, {} windows", n + 1, clip.body.frames(), t.windows);
         done.push(Labelled { id, truth, pred });
@@ -208,7 +236,7 @@ pub fn run(a: SegmentArgs) -> Result<()> {
     obj.insert(
         "settings".into(),
         json!({"run": a.run, "data": data, "split": a.split, "window": opts.window, "stride": opts.stride, "online": opts.online, "window_label": opts.label.name(),
-               "min_segment": opts.min_segment, "background": background, "classes": classes, "fps": fps}),
+               "min_segment": opts.min_segment, "refined": refiner.is_some(), "background": background, "classes": classes, "fps": fps}),
     );
     obj.insert(
         "timing".into(),
@@ -394,7 +422,7 @@ fn check_out(out: &Path, force: bool) -> Result<()> {
 }
 
 /// Recording `r`'s frame labels as indices into `classes` (the background by name).
-fn truth_labels(ds: &Dataset, r: usize, classes: &[String], dir: &Path) -> Result<Vec<usize>> {
+pub(crate) fn truth_labels(ds: &Dataset, r: usize, classes: &[String], dir: &Path) -> Result<Vec<usize>> {
     let info = &ds.manifest.recordings[r];
     let bg = ds.manifest.background_name();
     // The run's index of each dataset class, and of the background (None: the run lacks it).
