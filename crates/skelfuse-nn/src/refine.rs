@@ -44,7 +44,7 @@ impl RefineSettings {
                 self.stages, self.layers, self.channels, self.epochs
             )));
         }
-        if !(self.lr.is_finite() && self.lr > 0.0) || !(self.smoothing.is_finite() && self.smoothing >= 0.0) {
+        if !(self.lr.is_finite() && self.lr > 0.0 && self.smoothing.is_finite() && self.smoothing >= 0.0) {
             return Err(NnError::Config(format!("refinement: learning rate {} must be positive and smoothing {} not negative", self.lr, self.smoothing)));
         }
         if self.layers > 20 {
@@ -81,6 +81,9 @@ impl Stage {
         Self { conv_in, layers, conv_out }
     }
 
+    // `a = a + b`, not `a += b`: tch's `+=` adds in place, which autograd refuses on a tensor
+    // that a convolution keeps for its backward pass.
+    #[allow(clippy::assign_op_pattern)]
     fn forward(&self, x: &Tensor, train: bool) -> Tensor {
         let mut out = self.conv_in.forward(x);
         for (dilated, one) in &self.layers {
@@ -141,6 +144,7 @@ impl Refiner {
     }
 
     /// The training loss of the stages' logits against per-frame classes `y` `[T]` (int64).
+    #[allow(clippy::assign_op_pattern)] // out of place, as in `Stage::forward`
     pub fn loss(&self, outputs: &[Tensor], y: &Tensor) -> Tensor {
         let mut total = Tensor::zeros([], (Kind::Float, y.device()));
         for p in outputs {
