@@ -68,6 +68,58 @@ fn azure_kinect_json_with_clip_list_and_projection() {
 }
 
 #[test]
+fn azure_recordings_are_kept_whole_with_the_clip_lists_labels_and_the_rest_as_background() {
+    use skelfuse_data::import::import_streaming;
+    let d = temp("azure-whole");
+    let rec = d.join("rec");
+    std::fs::create_dir_all(&rec).unwrap();
+    let mut list = String::new();
+    for (i, p) in ["p1", "p2", "p3", "p4"].iter().enumerate() {
+        std::fs::write(rec.join(format!("{p}.json")), azure_recording(30, i as f32).to_string()).unwrap();
+        list += &format!("{p},2,9,screw,{p}\n{p},15,24,hold,{p}\n");
+    }
+    std::fs::write(d.join("clips.csv"), &list).unwrap();
+    let opts = azure::AzureOptions { clip_list: d.join("clips.csv"), classes: None, camera: None };
+    let out = d.join("ds");
+    let imported = import_streaming(&out, false, &ImportOptions::default(), None, None, None, &mut |s| azure::import_into(&rec, &opts, s)).unwrap();
+    let m = &imported.dataset.manifest;
+    assert_eq!((m.clips.len(), m.recordings.len()), (8, 4));
+    let (screw, hold) = (m.classes.iter().position(|c| c == "screw"), m.classes.iter().position(|c| c == "hold"));
+    for (r, info) in m.recordings.iter().enumerate() {
+        assert_eq!((info.frames, info.person.as_str()), (30, ["p1", "p2", "p3", "p4"][r]));
+        let want: Vec<Option<usize>> = (0..30)
+            .map(|t| {
+                if (2..=9).contains(&t) {
+                    screw
+                } else if (15..=24).contains(&t) {
+                    hold
+                } else {
+                    None
+                }
+            })
+            .collect();
+        assert_eq!(info.frame_labels(), want, "{}", info.id);
+        // The recording holds the clips' frames where they were cut: frame 7 is the first clip's frame 5.
+        let whole = imported.dataset.recording_raw(r, "body3d".parse().unwrap(), 0..30).unwrap();
+        assert_eq!(
+            whole.body.joint(7, 1),
+            imported.dataset.clip(imported.dataset.find_clip(&format!("{}_2-9", info.id)).unwrap(), "body3d".parse().unwrap()).unwrap().body.joint(5, 1)
+        );
+    }
+    // Per-hand labels give two labels to a frame: clips only, and the description says why.
+    std::fs::write(d.join("hands.csv"), "p1,0,9,screw,p1,right\np1,0,9,hold,p1,left\np2,0,9,screw,p2,right\n").unwrap();
+    let opts = azure::AzureOptions { clip_list: d.join("hands.csv"), classes: None, camera: None };
+    let imported =
+        import_streaming(&d.join("ds-hands"), false, &ImportOptions::default(), None, None, None, &mut |s| azure::import_into(&rec, &opts, s)).unwrap();
+    assert!(imported.dataset.manifest.recordings.is_empty());
+    assert!(
+        imported.dataset.manifest.description.contains("2 recording(s) not kept whole") && imported.dataset.manifest.description.contains("labels one hand"),
+        "{}",
+        imported.dataset.manifest.description
+    );
+}
+
+#[test]
 fn separately_estimated_hands_attach_by_recording_and_frame() {
     let d = temp("hands");
     let rec = d.join("rec");

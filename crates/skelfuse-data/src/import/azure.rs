@@ -119,7 +119,7 @@ pub fn import_into(input: &Path, opts: &AzureOptions, sink: &mut dyn super::Clip
     let files = if input.is_file() { vec![input.to_path_buf()] } else { walk(input, &|p| p.extension().is_some_and(|e| e == "json"))? };
     let by_stem: BTreeMap<String, PathBuf> = files.into_iter().map(|p| (p.file_stem().unwrap_or_default().to_string_lossy().into_owned(), p)).collect();
     let mut errors = Vec::new();
-    stream_clips(
+    let not_whole = stream_clips(
         &opts.clip_list,
         &specs,
         &mut errors,
@@ -140,11 +140,15 @@ pub fn import_into(input: &Path, opts: &AzureOptions, sink: &mut dyn super::Clip
             (path.clone(), r)
         },
         &|s, views| cut_views(&opts.clip_list, s, views),
+        Some(&|views: &BTreeMap<ViewKey, Sequence>| views.clone()),
         sink,
     )?;
     Ok(Parsed {
         name: "azure-kinect".into(),
-        description: "Azure Kinect Body Tracking 32-joint 3D bodies (mm) with a clip list".into(),
+        description: match not_whole.first() {
+            None => "Azure Kinect Body Tracking 32-joint 3D bodies (mm) with a clip list; each recording also kept whole, its frames no clip covers as the background".into(),
+            Some(why) => format!("Azure Kinect Body Tracking 32-joint 3D bodies (mm) with a clip list; {} recording(s) not kept whole (one label per frame needed; {why})", not_whole.len()),
+        },
         fps: 30.0,
         classes: class_names,
         clips: Vec::new(),

@@ -133,6 +133,27 @@ pub fn classes(classes: Option<&Path>, list: &Path, specs: &[ClipSpec]) -> Resul
     }
 }
 
+/// A recording's label per frame from its clips (None where no clip covers a frame); why not,
+/// where its clips overlap or are per hand.
+fn frame_labels(clips: &[&ClipSpec], frames: usize) -> std::result::Result<Vec<Option<String>>, String> {
+    let mut labels: Vec<Option<String>> = vec![None; frames];
+    for c in clips {
+        if c.hand.is_some() {
+            return Err(format!("line {} labels one hand; a frame gets one label", c.line));
+        }
+        for l in labels.iter_mut().take((c.end + 1).min(frames)).skip(c.start) {
+            if l.is_some() {
+                return Err(format!("line {} overlaps an earlier clip", c.line));
+            }
+            *l = Some(c.label.clone());
+        }
+    }
+    Ok(labels)
+}
+
+/// Every view of one whole recording.
+pub type WholeViews = std::collections::BTreeMap<crate::dataset::ViewKey, Sequence>;
+
 /// Views of one recording, or why they could not be read.
 pub type RecordingViews = Result<std::collections::BTreeMap<crate::dataset::ViewKey, Sequence>>;
 
@@ -147,14 +168,25 @@ pub fn cut_views(list: &Path, s: &ClipSpec, views: &std::collections::BTreeMap<c
 /// a clip's views out of it ([`cut_views`] for whole-recording views). A recording that fails
 /// to load (or is missing) goes to `errors` once and its clips are skipped; a clip that cannot
 /// be cut (frames outside its recording) goes to `errors`.
+///
+/// Where `whole` gives a recording's views whole, the recording also goes to `sink` after its
+/// last clip, labelled per frame by its listed clips (the frames no clip covers, and those of
+/// a clip that cannot be cut, as the background); a recording whose clips overlap or carry a
+/// `hand` (two labels for one frame) is not kept whole: the returned notes say which and why.
 pub fn stream_clips<R>(
     list: &Path,
     specs: &[ClipSpec],
     errors: &mut Vec<super::Skipped>,
     load: &dyn Fn(&ClipSpec) -> (std::path::PathBuf, Result<R>),
     cut: &dyn Fn(&ClipSpec, &R) -> RecordingViews,
+    whole: Option<&dyn Fn(&R) -> WholeViews>,
     sink: &mut dyn super::ClipSink,
-) -> Result<()> {
+) -> Result<Vec<String>> {
+    let mut not_whole = Vec::new();
+    let mut of_recording: std::collections::BTreeMap<&str, Vec<&ClipSpec>> = std::collections::BTreeMap::new();
+    for s in specs {
+        of_recording.entry(s.recording.as_str()).or_default().push(s);
+    }
     let mut last_use = std::collections::BTreeMap::new();
     for (i, s) in specs.iter().enumerate() {
         last_use.insert(s.recording.as_str(), i);
@@ -186,8 +218,22 @@ pub fn stream_clips<R>(
             },
         }
         if last_use[rec] == i {
+            if let (Some(whole), Some(Ok(recording))) = (whole, open.remove(rec)) {
+                let views = whole(&recording);
+                match frame_labels(&of_recording[rec], views.values().next().map_or(0, Sequence::frames)) {
+                    Ok(labels) => sink.push_recording(super::RawRecording {
+                        id: rec.to_string(),
+                        person: Some(s.person.clone()).filter(|p| !p.is_empty()),
+                        source: format!("{} ({})", rec, list.display()),
+                        labels,
+                        background: None,
+                        views,
+                    })?,
+                    Err(why) => not_whole.push(format!("{rec}: {why}")),
+                }
+            }
             open.remove(rec);
         }
     }
-    Ok(())
+    Ok(not_whole)
 }

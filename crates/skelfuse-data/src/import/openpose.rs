@@ -248,6 +248,8 @@ pub fn import_into(input: &Path, opts: &OpenPoseOptions, sink: &mut dyn super::C
             (dir, r)
         },
         &|s, rec| clip_views(&opts.clip_list, s, rec, opts.person_rule, size_of(&s.recording), sizes.is_some()),
+        // The person is followed per clip: no one skeleton track spans a whole recording yet.
+        None,
         sink,
     )?;
     Ok(Parsed {
