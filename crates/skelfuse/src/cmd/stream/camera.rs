@@ -12,7 +12,7 @@
 
 use super::live::Live;
 use super::segments::Segments;
-use super::server::{Ended, Job, Mailbox, Taken};
+use super::server::{Ended, Job, Mailbox};
 use super::StreamArgs;
 use crate::cmd::pose::{Estimator, Kind};
 use crate::cmd::predict::{probabilities, top_of};
@@ -370,16 +370,7 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
         let stdout = std::io::stdout();
         let mut segments = a.segments.then(|| Segments::new(&enc.classes, a.min_segment));
         use std::io::Write;
-        while let Some(taken) = mailbox.take() {
-            let (job, dropped) = match taken {
-                Taken::Window(job, dropped) => (job, dropped),
-                Taken::Ended(end) => {
-                    for line in segments.as_mut().map(|s| s.ended(&end)).unwrap_or_default() {
-                        writeln!(stdout.lock(), "{line}")?;
-                    }
-                    continue;
-                }
-            };
+        while let Some((job, dropped)) = super::segments::next_window(&mailbox, &mut segments)? {
             let t0 = Instant::now();
             let images = enc.encode(&job.window.clip)?;
             let t1 = Instant::now();

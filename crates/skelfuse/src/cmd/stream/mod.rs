@@ -9,7 +9,7 @@ mod server;
 use super::predict::{probabilities, top_of};
 use anyhow::{Context, Result};
 use clap::Args;
-use server::{Mailbox, ReaderSettings, Taken};
+use server::{Mailbox, ReaderSettings};
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -145,18 +145,7 @@ pub fn run(a: StreamArgs) -> Result<()> {
     let stdout = std::io::stdout();
     let mut predictions = 0u64;
     let mut segments = a.segments.then(|| segments::Segments::new(&enc.classes, a.min_segment));
-    while let Some(taken) = mailbox.take() {
-        let (job, dropped) = match taken {
-            Taken::Window(job, dropped) => (job, dropped),
-            Taken::Ended(end) => {
-                // The end of a TCP client or of stdin: its open segment is decided (no client to
-                // send it to any more).
-                for line in segments.as_mut().map(|s| s.ended(&end)).unwrap_or_default() {
-                    writeln!(stdout.lock(), "{line}")?;
-                }
-                continue;
-            }
-        };
+    while let Some((job, dropped)) = segments::next_window(&mailbox, &mut segments)? {
         let probs = probabilities(&model, enc.encode(&job.window.clip)?)?;
         let top: Vec<_> = top_of(&probs, &enc.classes, a.top).into_iter().map(|(c, p)| serde_json::json!({"class": c, "probability": p})).collect();
         let out = serde_json::json!({

@@ -2,7 +2,7 @@
 //! rule and smoothing of `segment --online`, as `recognize --segments`), printed as lines and
 //! shown on the live page as a timeline of the latest segments.
 
-use super::server::Ended;
+use super::server::{Ended, Job, Mailbox, Taken};
 use serde_json::{json, Value};
 use skelfuse_nn::segment::OnlineSegmenter;
 use std::collections::{BTreeMap, VecDeque};
@@ -73,6 +73,23 @@ impl Segments {
             "open": open.map(|(c, start)| json!({"class": self.classes[c], "start_frame": start})),
         })
     }
+}
+
+/// The next window of `mailbox` and its client's drop count; the segment lines that the ends
+/// of sources decide on the way are printed (an ended source has no client to send them to).
+pub fn next_window(mailbox: &Mailbox, segments: &mut Option<Segments>) -> std::io::Result<Option<(Box<Job>, usize)>> {
+    use std::io::Write;
+    while let Some(taken) = mailbox.take() {
+        match taken {
+            Taken::Window(job, dropped) => return Ok(Some((job, dropped))),
+            Taken::Ended(end) => {
+                for line in segments.as_mut().map(|s| s.ended(&end)).unwrap_or_default() {
+                    writeln!(std::io::stdout().lock(), "{line}")?;
+                }
+            }
+        }
+    }
+    Ok(None)
 }
 
 #[cfg(test)]
