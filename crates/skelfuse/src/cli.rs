@@ -97,9 +97,9 @@ pub enum Command {
     /// Predict one clip's class with a run's best model.
     Predict(cmd::predict::PredictArgs),
     /// Label every frame of a dataset's continuous recordings (or of pose/holistic lines,
-    /// --skeletons) with a run, offline or --online as a live stream would; score the segments
-    /// against the frame labels (MoF, edit, F1@10/25/50, detection delay) and draw a timeline per
-    /// recording.
+    /// --skeletons, or of a video, --video) with a run, offline (refined by the run's refinement
+    /// stage where it has one) or --online as a live stream would; score the segments against the
+    /// frame labels (MoF, edit, F1@10/25/50, detection delay) and draw a timeline per recording.
     Segment(cmd::segment::SegmentArgs),
     /// Train a temporal refinement stage (MS-TCN's refinement stages) over a window-trained
     /// run's per-frame probabilities of the recordings of some splits; `segment` then refines

@@ -41,6 +41,7 @@ pub struct RefineArgs {
     /// Weight of the truncated smoothing loss.
     #[arg(long, default_value_t = 0.15)]
     pub smoothing: f64,
+    /// Seed of the stage's initial weights and of the order of the recordings.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Frames between the windows whose probabilities it reads (default: the run's stride).
