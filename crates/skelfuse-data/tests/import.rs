@@ -75,6 +75,47 @@ fn sfinge3d_dictionary() {
 }
 
 #[test]
+fn sfinge3d_sequences_are_recordings_labelled_by_their_ground_truth() {
+    let Some(data) = shared() else { return };
+    let out = temp("sfinge-seq");
+    let imported =
+        import::import_streaming(&out, true, &ImportOptions::default(), None, None, None, &mut |s| sfinge::import_into(&data.join("sfinge3d"), s)).unwrap();
+    let m = &imported.dataset.manifest;
+    assert_eq!((m.clips.len(), m.recordings.len()), (468, 72));
+    let count = |split: &str| m.recordings.iter().filter(|r| r.split == split).count();
+    assert_eq!((count("train"), count("val"), count("test")), (45, 9, 18));
+    // sequencesGT.csv line 1: `1,4,8,51,93,8,155,178,8,242,270,6,358,403` over 426 frames.
+    let r = &m.recordings[0];
+    assert_eq!((r.id.as_str(), r.frames, r.split.as_str()), ("seq01", 426, "val"));
+    let labels = r.frame_labels();
+    let (expand, pinch) = (m.classes.iter().position(|c| c == "expand"), m.classes.iter().position(|c| c == "pinch"));
+    assert_eq!((labels[49], labels[50], labels[92], labels[93]), (None, expand, expand, None), "frames 51..=93, 1-based");
+    assert_eq!((labels[357], labels[402], labels[403]), (pinch, pinch, None));
+    assert_eq!(m.recordings.iter().map(|r| r.labels.iter().filter(|l| l.label.is_some()).count()).sum::<usize>(), 278, "278 gestures");
+    assert!(imported.dataset.recording_raw(0, "body3d".parse().unwrap(), 0..426).is_ok());
+    // Sequence 29's last gesture is listed as 424..=444 over its 443 frames: it ends at the last.
+    let r29 = m.recordings.iter().find(|r| r.id == "seq29").unwrap();
+    assert_eq!((r29.frames, r29.frame_labels()[442].is_some()), (443, true));
+    assert!(m.description.contains("2 gesture(s) ending one frame past"), "{}", m.description);
+
+    // A ground-truth line that does not add up names the file and line, and writes nothing.
+    let bad = temp("sfinge-bad");
+    let dict = bad.join("Dictionary").join("1");
+    std::fs::create_dir_all(&dict).unwrap();
+    std::fs::copy(data.join("sfinge3d/Dictionary/1/1.txt"), dict.join("1.txt")).unwrap();
+    std::fs::create_dir_all(bad.join("Sequences")).unwrap();
+    std::fs::copy(data.join("sfinge3d/Sequences/1.txt"), bad.join("Sequences/1.txt")).unwrap();
+    for (gt, why) in [("1,2,8,51,93\n", "5 values"), ("1,1,8,51,428\n", "do not lie in sequence 1's 426 frames"), ("1,1,14,1,2\n", "gesture 14")] {
+        std::fs::write(bad.join("Sequences/sequencesGT.csv"), gt).unwrap();
+        let o = temp("sfinge-bad-out");
+        let err =
+            import::import_streaming(&o, true, &ImportOptions::default(), None, None, None, &mut |s| sfinge::import_into(&bad, s)).unwrap_err().to_string();
+        assert!(err.contains("sequencesGT.csv") && err.contains("line 1") && err.contains(why), "{err}");
+        assert!(!o.join("manifest.json").exists());
+    }
+}
+
+#[test]
 fn a_truncated_real_file_names_the_file_and_writes_nothing() {
     let Some(data) = shared() else { return };
     let input = temp("trunc-in");

@@ -227,6 +227,7 @@ pub fn stream_clips<R>(
                         source: format!("{} ({})", rec, list.display()),
                         labels,
                         background: None,
+                        split: None,
                         views,
                     })?,
                     Err(why) => not_whole.push(format!("{rec}: {why}")),

@@ -209,6 +209,7 @@ pub fn import_labelled(
             source: path.display().to_string(),
             labels: frame_labels,
             background: lab.background.first().cloned(),
+            split: None,
             views,
         })?;
     }

@@ -66,6 +66,8 @@ pub struct RawRecording {
     pub labels: Vec<Option<String>>,
     /// The name the background's frames had in the source (its background label), if any.
     pub background: Option<String>,
+    /// The split the format gives the recording; None: the split most of its clips got.
+    pub split: Option<String>,
     pub views: BTreeMap<ViewKey, Sequence>,
 }
 
@@ -384,9 +386,9 @@ fn clip_infos(clips: &[RawClip], classes: &[String], assign: Vec<String>, frames
     (infos, persons)
 }
 
-/// The manifest records of `recordings`: each takes the split most of its clips got (the
-/// earliest such split on a tie; where it has no clip, that of a clip of its person, else
-/// `train`), and its labels as class indices (a label the classes lack is background).
+/// The manifest records of `recordings`: each takes the split its format gave it, else the split
+/// most of its clips got (the earliest such split on a tie; where it has no clip, that of a clip
+/// of its person, else `train`), and its labels as class indices (a label the classes lack is background).
 fn recording_infos(recordings: &[RawRecording], clips: &[RawClip], assign: &[String], classes: &[String]) -> Vec<crate::manifest::RecordingInfo> {
     let class_index: BTreeMap<&str, usize> = classes.iter().enumerate().map(|(i, c)| (c.as_str(), i)).collect();
     // Each recording's clips' splits, counted in the order they first appear.
@@ -408,9 +410,12 @@ fn recording_infos(recordings: &[RawRecording], clips: &[RawClip], assign: &[Str
                 Some((_, bn)) if bn >= n => b,
                 _ => Some((s, n)),
             });
-            let split = match best {
-                Some((s, _)) => s.to_string(),
-                None => clips.iter().zip(assign).find(|(c, _)| c.person.is_some() && c.person == r.person).map_or("train".to_string(), |(_, s)| s.clone()),
+            let split = match (&r.split, best) {
+                (Some(s), _) => s.clone(),
+                (None, Some((s, _))) => s.to_string(),
+                (None, None) => {
+                    clips.iter().zip(assign).find(|(c, _)| c.person.is_some() && c.person == r.person).map_or("train".to_string(), |(_, s)| s.clone())
+                }
             };
             let labels: Vec<Option<usize>> = r.labels.iter().map(|l| l.as_deref().and_then(|n| class_index.get(n).copied())).collect();
             crate::manifest::RecordingInfo {
@@ -639,7 +644,7 @@ impl ShardSink {
 
 impl ClipSink for ShardSink {
     fn push_recording(&mut self, rec: RawRecording) -> Result<()> {
-        let RawRecording { id, person, source, labels, background, views } = rec;
+        let RawRecording { id, person, source, labels, background, split, views } = rec;
         // Hands are attached as to a clip that starts at the recording's first frame.
         let as_clip = RawClip {
             id: id.clone(),
@@ -668,7 +673,7 @@ impl ClipSink for ShardSink {
         let info =
             crate::manifest::RecordingInfo { id: id.clone(), person: String::new(), split: String::new(), frames, source: source.clone(), labels: Vec::new() };
         writer.push(&info, &ClipData { views: as_clip.views })?;
-        self.recordings.push(RawRecording { id, person, source, labels, background, views: BTreeMap::new() });
+        self.recordings.push(RawRecording { id, person, source, labels, background, split, views: BTreeMap::new() });
         Ok(())
     }
 
