@@ -110,7 +110,7 @@ pub fn import_into(input: &Path, sink: &mut dyn ClipSink) -> Result<Parsed> {
 
 /// The split of sequence `n`: every 4th test, every 8th from 1 validation, the rest train.
 fn sequence_split(n: usize) -> &'static str {
-    if n % 4 == 0 {
+    if n.is_multiple_of(4) {
         "test"
     } else if n % 8 == 1 {
         "val"
