@@ -500,3 +500,132 @@ fn openpose_recordings_of_different_sizes_are_normalized_by_their_own() {
     let err = openpose::import(&d.join("in"), &opts).unwrap_err().to_string();
     assert!(err.contains("sizes.csv") && err.contains("line 1") && err.contains("640by480"), "{err}");
 }
+
+/// OpenPose recordings are kept whole from their first to their last numbered file (here
+/// frames 300-311, the clip list in those numbers), labelled by the clip list, the rest
+/// background, one person followed through all of them; the whole recording holds the clips'
+/// frames where they were cut.
+#[test]
+fn openpose_recordings_are_kept_whole_from_their_first_numbered_file() {
+    use skelfuse_data::import::import_streaming;
+    let d = temp("op-whole");
+    let mut list = String::new();
+    for r in ["r1", "r2", "r3"] {
+        for t in 300..312 {
+            let f = d.join("in").join(r).join(format!("{r}_{t:012}_keypoints.json"));
+            std::fs::create_dir_all(f.parent().unwrap()).unwrap();
+            std::fs::write(f, openpose_frame(t, true).to_string()).unwrap();
+        }
+        list += &format!("{r},302,305,wave,person_{r}\n{r},308,311,point,person_{r}\n");
+    }
+    std::fs::write(d.join("clips.csv"), list).unwrap();
+    let opts = openpose::OpenPoseOptions {
+        clip_list: d.join("clips.csv"),
+        classes: None,
+        image_size: (1280, 720),
+        image_sizes: None,
+        person_rule: PersonRule::Confident,
+    };
+    let imported =
+        import_streaming(&d.join("ds"), false, &ImportOptions::default(), None, None, None, &mut |s| openpose::import_into(&d.join("in"), &opts, s)).unwrap();
+    let ds = &imported.dataset;
+    let m = &ds.manifest;
+    assert_eq!((m.clips.len(), m.recordings.len()), (6, 3));
+    assert!(m.description.contains("kept whole"), "{}", m.description);
+    let (wave, point) = (m.classes.iter().position(|c| c == "wave"), m.classes.iter().position(|c| c == "point"));
+    let want: Vec<Option<usize>> = (300..312)
+        .map(|t| match t {
+            302..=305 => wave,
+            308..=311 => point,
+            _ => None,
+        })
+        .collect();
+    let select = "body2d+hands2d".parse().unwrap();
+    for (r, info) in m.recordings.iter().enumerate() {
+        assert_eq!(info.frames, 12, "{}", info.id);
+        assert_eq!(info.frame_labels(), want, "{}", info.id);
+        assert!(info.source.contains("from its frame 300"), "{}", info.source);
+        let whole = ds.recording_raw(r, select, 0..12).unwrap();
+        assert_eq!(whole.body.joint(2, 3), &[103.0, 502.0], "the stronger person, file 302");
+        let clip = ds.clip(ds.find_clip(&format!("{}_308-311", info.id)).unwrap(), select).unwrap();
+        for t in 0..4 {
+            assert_eq!(whole.body.joint(8 + t, 5), clip.body.joint(t, 5));
+            assert_eq!(whole.left_hand.as_ref().unwrap().joint(8 + t, 2), clip.left_hand.as_ref().unwrap().joint(t, 2));
+        }
+    }
+    // Overlapping clips give a frame two labels: clips only, and the description says why.
+    std::fs::write(d.join("overlap.csv"), "r1,302,306,wave,p1\nr1,305,309,point,p1\n").unwrap();
+    let opts = openpose::OpenPoseOptions { clip_list: d.join("overlap.csv"), ..opts };
+    let imported =
+        import_streaming(&d.join("ds-overlap"), false, &ImportOptions::default(), None, None, None, &mut |s| openpose::import_into(&d.join("in"), &opts, s))
+            .unwrap();
+    let m = &imported.dataset.manifest;
+    assert_eq!((m.clips.len(), m.recordings.len()), (2, 0));
+    assert!(m.description.contains("1 recording(s) not kept whole") && m.description.contains("line 2 overlaps"), "{}", m.description);
+}
+
+/// IKEA ASM scans are kept whole: every frame, labelled by their segments (the frames none
+/// covers as the background), in their scan's split, the central person followed through all
+/// of them; a scan whose segments overlap is not, and the description says so.
+#[test]
+fn ikea_asm_scans_are_kept_whole_labelled_by_their_segments() {
+    use skelfuse_data::import::import_streaming;
+    let d = temp("ikea-whole");
+    let scans = [("Lack_Table/0001_env1", "training"), ("Lack_Table/0002_env4", "testing"), ("Kallax/0003_env2", "training")];
+    for (scan, _) in scans {
+        let dir = d.join(scan).join("dev3/predictions/pose2d/keypoint_rcnn");
+        std::fs::create_dir_all(&dir).unwrap();
+        for t in 0..30 {
+            let kp = |x: f32| -> Vec<f32> { (0..17).flat_map(|j| [x + j as f32, 500.0 + t as f32, 9.0]).collect() };
+            let people = json!([
+                {"person_id": 0, "pose_keypoints_2d": kp(100.0), "boxes": [50.0, 50.0, 400.0, 800.0], "score": 0.99},
+                {"person_id": 1, "pose_keypoints_2d": kp(900.0), "boxes": [800.0, 200.0, 1100.0, 900.0], "score": 0.9},
+            ]);
+            std::fs::write(dir.join(format!("scan_video_{t:012}_keypoints.json")), json!({"format": "ikea", "people": people}).to_string()).unwrap();
+        }
+    }
+    let write_segments = |second: [u32; 2]| {
+        let db: serde_json::Map<String, serde_json::Value> = scans
+            .iter()
+            .map(|(scan, subset)| {
+                (
+                    (*scan).to_string(),
+                    json!({"subset": subset, "annotation": [{"label": "pick up leg", "segment": [2, 9]}, {"label": "spin leg", "segment": second}]}),
+                )
+            })
+            .collect();
+        std::fs::write(d.join("gt_segments.json"), json!({"version": "1.0", "database": db}).to_string()).unwrap();
+    };
+    write_segments([15, 24]);
+    let imported =
+        import_streaming(&d.join("ds"), false, &ImportOptions::default(), None, None, None, &mut |s| ikea::import_into(&d, &ikea::IkeaOptions::default(), s))
+            .unwrap();
+    let ds = &imported.dataset;
+    let m = &ds.manifest;
+    assert_eq!((m.clips.len(), m.recordings.len()), (6, 3));
+    let (pick, spin) = (m.classes.iter().position(|c| c == "pick up leg"), m.classes.iter().position(|c| c == "spin leg"));
+    let want: Vec<Option<usize>> = (0..30)
+        .map(|t| match t {
+            2..=9 => pick,
+            15..=24 => spin,
+            _ => None,
+        })
+        .collect();
+    for (r, info) in m.recordings.iter().enumerate() {
+        assert_eq!(info.frames, 30, "{}", info.id);
+        assert_eq!(info.frame_labels(), want, "{}", info.id);
+        assert_eq!(info.split, if info.id.contains("env4") { "test" } else { "train" }, "{}", info.id);
+        let whole = ds.recording_raw(r, "body2d".parse().unwrap(), 0..30).unwrap();
+        assert_eq!(whole.body.joint(20, 0), &[900.0, 520.0], "the big box nearest the centre");
+        let clip = ds.clip(ds.find_clip(&format!("{}_15-24", info.id)).unwrap(), "body2d".parse().unwrap()).unwrap();
+        assert_eq!(whole.body.joint(15 + 3, 4), clip.body.joint(3, 4));
+    }
+    write_segments([8, 24]);
+    let imported = import_streaming(&d.join("ds-overlap"), false, &ImportOptions::default(), None, None, None, &mut |s| {
+        ikea::import_into(&d, &ikea::IkeaOptions::default(), s)
+    })
+    .unwrap();
+    let m = &imported.dataset.manifest;
+    assert_eq!((m.clips.len(), m.recordings.len()), (6, 0));
+    assert!(m.description.contains("3 scan(s) not kept whole") && m.description.contains("annotation[1] overlaps"), "{}", m.description);
+}

@@ -14,7 +14,7 @@
 //! {"rotation": [[r00, r01, r02], [..], [..]], "translation": [tx, ty, tz]}}`, the extrinsics
 //! optional, translation in millimetres.
 
-use super::clip_list::{classes, cut_views, read_clip_list, stream_clips};
+use super::clip_list::{classes, cut_views, read_clip_list, stream_clips, Whole};
 use super::{parse_error, walk, Parsed, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
@@ -140,7 +140,7 @@ pub fn import_into(input: &Path, opts: &AzureOptions, sink: &mut dyn super::Clip
             (path.clone(), r)
         },
         &|s, views| cut_views(&opts.clip_list, s, views),
-        Some(&|views: &BTreeMap<ViewKey, Sequence>| views.clone()),
+        Some(&|views: &BTreeMap<ViewKey, Sequence>| Ok(Whole::from_zero(views.clone()))),
         sink,
     )?;
     Ok(Parsed {

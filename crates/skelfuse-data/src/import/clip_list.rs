@@ -133,15 +133,16 @@ pub fn classes(classes: Option<&Path>, list: &Path, specs: &[ClipSpec]) -> Resul
     }
 }
 
-/// A recording's label per frame from its clips (None where no clip covers a frame); why not,
-/// where its clips overlap or are per hand.
-fn frame_labels(clips: &[&ClipSpec], frames: usize) -> std::result::Result<Vec<Option<String>>, String> {
+/// A recording's label per frame from its clips (None where no clip covers a frame), its frame
+/// `t` being the clip list's frame `first + t`; why not, where its clips overlap or are per hand.
+pub fn frame_labels(clips: &[&ClipSpec], first: usize, frames: usize) -> std::result::Result<Vec<Option<String>>, String> {
     let mut labels: Vec<Option<String>> = vec![None; frames];
     for c in clips {
         if c.hand.is_some() {
             return Err(format!("line {} labels one hand; a frame gets one label", c.line));
         }
-        for l in labels.iter_mut().take((c.end + 1).min(frames)).skip(c.start) {
+        let (from, to) = (c.start.saturating_sub(first), (c.end + 1).saturating_sub(first).min(frames));
+        for l in labels.iter_mut().take(to).skip(from) {
             if l.is_some() {
                 return Err(format!("line {} overlaps an earlier clip", c.line));
             }
@@ -153,6 +154,19 @@ fn frame_labels(clips: &[&ClipSpec], frames: usize) -> std::result::Result<Vec<O
 
 /// Every view of one whole recording.
 pub type WholeViews = std::collections::BTreeMap<crate::dataset::ViewKey, Sequence>;
+
+/// A recording's views whole, and the clip list's frame number of its first frame.
+pub struct Whole {
+    pub views: WholeViews,
+    pub first: usize,
+}
+
+impl Whole {
+    /// Views whose first frame is the clip list's frame 0.
+    pub fn from_zero(views: WholeViews) -> Self {
+        Self { views, first: 0 }
+    }
+}
 
 /// Views of one recording, or why they could not be read.
 pub type RecordingViews = Result<std::collections::BTreeMap<crate::dataset::ViewKey, Sequence>>;
@@ -170,16 +184,16 @@ pub fn cut_views(list: &Path, s: &ClipSpec, views: &std::collections::BTreeMap<c
 /// be cut (frames outside its recording) goes to `errors`.
 ///
 /// Where `whole` gives a recording's views whole, the recording also goes to `sink` after its
-/// last clip, labelled per frame by its listed clips (the frames no clip covers, and those of
-/// a clip that cannot be cut, as the background); a recording whose clips overlap or carry a
-/// `hand` (two labels for one frame) is not kept whole: the returned notes say which and why.
+/// last clip, labelled per frame by its listed clips (the frames no clip covers as the
+/// background); a recording whose clips overlap or carry a `hand` (two labels for one frame),
+/// or whose whole views cannot be made, is not kept whole: the returned notes say which and why.
 pub fn stream_clips<R>(
     list: &Path,
     specs: &[ClipSpec],
     errors: &mut Vec<super::Skipped>,
     load: &dyn Fn(&ClipSpec) -> (std::path::PathBuf, Result<R>),
     cut: &dyn Fn(&ClipSpec, &R) -> RecordingViews,
-    whole: Option<&dyn Fn(&R) -> WholeViews>,
+    whole: Option<&dyn Fn(&R) -> Result<Whole>>,
     sink: &mut dyn super::ClipSink,
 ) -> Result<Vec<String>> {
     let mut not_whole = Vec::new();
@@ -219,16 +233,22 @@ pub fn stream_clips<R>(
         }
         if last_use[rec] == i {
             if let (Some(whole), Some(Ok(recording))) = (whole, open.remove(rec)) {
-                let views = whole(&recording);
-                match frame_labels(&of_recording[rec], views.values().next().map_or(0, Sequence::frames)) {
-                    Ok(labels) => sink.push_recording(super::RawRecording {
+                let made = whole(&recording).map_err(|e| e.to_string()).and_then(|w| {
+                    let frames = w.views.values().next().map_or(0, Sequence::frames);
+                    Ok((frame_labels(&of_recording[rec], w.first, frames)?, w))
+                });
+                match made {
+                    Ok((labels, w)) => sink.push_recording(super::RawRecording {
                         id: rec.to_string(),
                         person: Some(s.person.clone()).filter(|p| !p.is_empty()),
-                        source: format!("{} ({})", rec, list.display()),
+                        source: match w.first {
+                            0 => format!("{} ({})", rec, list.display()),
+                            f => format!("{} from its frame {f} ({})", rec, list.display()),
+                        },
                         labels,
                         background: None,
                         split: None,
-                        views,
+                        views: w.views,
                     })?,
                     Err(why) => not_whole.push(format!("{rec}: {why}")),
                 }

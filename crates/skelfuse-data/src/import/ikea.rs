@@ -16,6 +16,10 @@
 //!   exceeds 20000 px², the one whose box centre is nearest the image centre (960, 540); the box
 //!   is the keypoints' bounding box where a method writes none), then matched frame to frame by
 //!   keypoint distance. Frames where nobody matches are missing.
+//! - Each scan is also kept whole as a recording: all its frames, labelled per frame by its
+//!   segments (the frames none covers as the background), one person followed through all of
+//!   it by the same rule (chosen in its first frame with anyone in it), in its scan's split. A
+//!   scan whose segments overlap is not kept whole (the dataset's description says which).
 //! - Split: the `subset` of each scan, which is the cross-environment split (environments 4, 5
 //!   and 8 are test); validation is a seeded share of the training clips (IKEA ASM's person
 //!   ids are not in these files).
@@ -24,7 +28,7 @@
 
 use super::openpose::triples;
 use super::tracking::{follow, Candidate, PersonRule};
-use super::{natural_key, parse_error, walk, ClipSink, Parsed, RawClip, Skipped, SplitRule};
+use super::{natural_key, parse_error, walk, ClipSink, Parsed, RawClip, RawRecording, Skipped, SplitRule};
 use crate::dataset::ViewKey;
 use crate::error::{DataError, Result};
 use serde::Deserialize;
@@ -204,6 +208,7 @@ pub fn import_into(input: &Path, opts: &IkeaOptions, sink: &mut dyn ClipSink) ->
     let segs: Segments = serde_json::from_slice(&text).map_err(|e| DataError::Json { path: seg_path.clone(), source: e })?;
     let listed = opts.classes.as_deref().map(super::clip_list::read_class_list).transpose()?;
     let mut errors = Vec::new();
+    let mut not_whole: Vec<String> = Vec::new();
     let mut per_clip = BTreeMap::new();
     let mut labels = BTreeSet::new();
     for (scan, info) in &segs.database {
@@ -226,6 +231,9 @@ pub fn import_into(input: &Path, opts: &IkeaOptions, sink: &mut dyn ClipSink) ->
                 continue;
             }
         };
+        // The scan's label per frame (None: no segment covers it); None once segments overlap.
+        let mut frame_labels: Option<Vec<Option<String>>> = Some(vec![None; seq.frames.len()]);
+        let mut not_whole_why = None;
         for (k, a) in info.annotation.iter().enumerate() {
             let place = format!("database.{scan}.annotation[{k}]");
             let bad = |msg: String| Skipped { path: seg_path.clone(), reason: parse_error(&seg_path, &place, msg).to_string() };
@@ -243,6 +251,14 @@ pub fn import_into(input: &Path, opts: &IkeaOptions, sink: &mut dyn ClipSink) ->
                 errors.push(bad(format!("segment {s}..={e} lies outside the scan's {} frames", seq.frames.len())));
                 continue;
             }
+            if let Some(fl) = frame_labels.as_mut() {
+                if fl[s..=e].iter().any(Option::is_some) {
+                    not_whole_why = Some(format!("{scan}: {place} overlaps an earlier segment"));
+                    frame_labels = None;
+                } else {
+                    fl[s..=e].iter_mut().for_each(|l| *l = Some(a.label.clone()));
+                }
+            }
             let id = format!("{scan}_{s}-{e}");
             labels.insert(a.label.clone());
             per_clip.insert(id.clone(), split.to_string());
@@ -255,10 +271,33 @@ pub fn import_into(input: &Path, opts: &IkeaOptions, sink: &mut dyn ClipSink) ->
                 views: BTreeMap::from([(ViewKey::new(Part::Body, 2), clip_body(&dir, &seq, s, e, opts.person_rule)?)]),
             })?;
         }
+        match frame_labels {
+            Some(labels) => sink.push_recording(RawRecording {
+                id: scan.clone(),
+                person: None,
+                source: dir.display().to_string(),
+                labels,
+                background: None,
+                split: Some(split.to_string()),
+                views: BTreeMap::from([(ViewKey::new(Part::Body, 2), clip_body(&dir, &seq, 0, seq.frames.len() - 1, opts.person_rule)?)]),
+            })?,
+            None => not_whole.extend(not_whole_why),
+        }
     }
     Ok(Parsed {
         name: "ikea-asm".into(),
-        description: format!("IKEA ASM 2D poses ({}, camera {}), trimmed by gt_segments.json; cross-environment split", opts.method, opts.camera),
+        description: match not_whole.first() {
+            None => format!(
+                "IKEA ASM 2D poses ({}, camera {}), trimmed by gt_segments.json; cross-environment split; each scan also kept whole (one person followed through it), its frames no segment covers as the background",
+                opts.method, opts.camera
+            ),
+            Some(why) => format!(
+                "IKEA ASM 2D poses ({}, camera {}), trimmed by gt_segments.json; cross-environment split; {} scan(s) not kept whole (one label per frame needed; {why})",
+                opts.method,
+                opts.camera,
+                not_whole.len()
+            ),
+        },
         fps: 25.0,
         classes: listed.unwrap_or_else(|| labels.into_iter().collect()),
         clips: Vec::new(),

@@ -14,6 +14,11 @@
 //! - Person: each clip follows one person ([`super::tracking`]): chosen in the clip's first
 //!   frame by `person_rule` (default: the largest sum of pose keypoint scores), then matched
 //!   frame to frame by keypoint distance; a frame where nobody matches is missing.
+//! - Each recording is also kept whole (its first to its last numbered file, labelled per frame
+//!   by its clips, the frames no clip covers as the background), one person followed through
+//!   all of it by the same rule, chosen in its first frame with anyone in it; so where several
+//!   people take turns, a clip's person and the whole recording's person at the same frames can
+//!   differ.
 //! - A keypoint with score 0 is missing; others keep their score as confidence (clamped to 1).
 //! - Coordinates are pixels of an image whose size is given (`--image-size`, default 1920x1080).
 //!   Where recordings differ in size, `image_sizes` (a CSV `recording,WIDTHxHEIGHT`; recordings
@@ -96,6 +101,9 @@ pub fn parse_people(path: &Path, bytes: &[u8]) -> Result<Vec<FramePose>> {
 /// came from, and the body layout.
 #[derive(Debug, Clone)]
 pub struct Recording {
+    /// The recording's directory and name (the clip list's `recording`).
+    pub dir: PathBuf,
+    pub name: String,
     pub frames: BTreeMap<u64, (PathBuf, Vec<FramePose>)>,
     pub layout: LayoutId,
 }
@@ -172,7 +180,7 @@ pub fn read_recording(dir: &Path) -> Result<Recording> {
             }
         }
     }
-    Ok(Recording { frames, layout })
+    Ok(Recording { dir: dir.to_path_buf(), name: dir.file_name().unwrap_or_default().to_string_lossy().into_owned(), frames, layout })
 }
 
 /// Clip `s`'s views: the person [`follow`]ed through its frames, body and hands, in pixels of
@@ -187,12 +195,33 @@ pub fn clip_views(list: &Path, s: &ClipSpec, rec: &Recording, rule: PersonRule, 
             format!("frames {}..={} lie outside recording {} (its files hold frames {first}..={last})", s.start, s.end, s.recording),
         ));
     }
-    // Every frame number of the clip: its file's people, or nobody where it has no file.
-    let empty: (PathBuf, Vec<FramePose>) = (PathBuf::new(), Vec::new());
-    let frames: Vec<&(PathBuf, Vec<FramePose>)> = (s.start as u64..=s.end as u64).map(|n| rec.frames.get(&n).unwrap_or(&empty)).collect();
     if rec.frames.range(s.start as u64..=s.end as u64).next().is_none() {
         return Err(parse_error(list, at(), format!("no frame file of recording {} in frames {}..={}", s.recording, s.start, s.end)));
     }
+    views_of(rec, s.start as u64, s.end as u64, rule, size, normalize).map_err(|e| parse_error(list, at(), e))
+}
+
+/// The whole recording's views: its frames from its first to its last numbered file, one person
+/// [`follow`]ed through all of them (chosen in the first frame with anyone in it).
+pub fn whole_views(dir: &Path, rec: &Recording, rule: PersonRule, size: (u32, u32), normalize: bool) -> Result<super::clip_list::Whole> {
+    let (first, last) = rec.span();
+    let views = views_of(rec, first, last, rule, size, normalize).map_err(|e| parse_error(dir, "recording", e))?;
+    Ok(super::clip_list::Whole { views, first: first as usize })
+}
+
+/// Frames `start..=end` (file numbers) of `rec` as views of the person followed through them;
+/// an error is a message for the caller to place.
+fn views_of(
+    rec: &Recording,
+    start: u64,
+    end: u64,
+    rule: PersonRule,
+    size: (u32, u32),
+    normalize: bool,
+) -> std::result::Result<BTreeMap<ViewKey, Sequence>, String> {
+    // Every frame number: its file's people, or nobody where it has no file.
+    let empty: (PathBuf, Vec<FramePose>) = (PathBuf::new(), Vec::new());
+    let frames: Vec<&(PathBuf, Vec<FramePose>)> = (start..=end).map(|n| rec.frames.get(&n).unwrap_or(&empty)).collect();
     let cands: Vec<Vec<Candidate>> = frames.iter().map(|(_, people)| people.iter().map(|p| Candidate { triples: &p.pose, bbox: None }).collect()).collect();
     let chosen = follow(&cands, rule, size);
     let layout = rec.layout;
@@ -200,10 +229,11 @@ pub fn clip_views(list: &Path, s: &ClipSpec, rec: &Recording, rule: PersonRule, 
     let none = FramePose::default();
     for (t, ((path, people), who)) in frames.iter().zip(&chosen).enumerate() {
         let p = who.map(|i| &people[i]).unwrap_or(&none);
-        let t = s.start + t;
-        triples(path, t, "pose_keypoints_2d", &p.pose, layout.num_joints(), &mut parts[0].0, &mut parts[0].1)?;
-        triples(path, t, "hand_left_keypoints_2d", &p.left, 21, &mut parts[1].0, &mut parts[1].1)?;
-        triples(path, t, "hand_right_keypoints_2d", &p.right, 21, &mut parts[2].0, &mut parts[2].1)?;
+        let t = start as usize + t;
+        let msg = |e: DataError| e.to_string();
+        triples(path, t, "pose_keypoints_2d", &p.pose, layout.num_joints(), &mut parts[0].0, &mut parts[0].1).map_err(msg)?;
+        triples(path, t, "hand_left_keypoints_2d", &p.left, 21, &mut parts[1].0, &mut parts[1].1).map_err(msg)?;
+        triples(path, t, "hand_right_keypoints_2d", &p.right, 21, &mut parts[2].0, &mut parts[2].1).map_err(msg)?;
     }
     let space = if normalize {
         for (c, _) in parts.iter_mut() {
@@ -218,7 +248,7 @@ pub fn clip_views(list: &Path, s: &ClipSpec, rec: &Recording, rule: PersonRule, 
     };
     let t = frames.len();
     let [(bc, bk), (lc, lk), (rc, rk)] = parts;
-    let mk = |l, c, k| Sequence::new(l, space, t, c, k).map_err(|e| parse_error(list, format!("line {}", s.line), e));
+    let mk = |l, c, k| Sequence::new(l, space, t, c, k).map_err(|e| e.to_string());
     Ok(BTreeMap::from([
         (ViewKey::new(Part::Body, 2), mk(layout, bc, bk)?),
         (ViewKey::new(Part::LeftHand, 2), mk(LayoutId::MediaPipeHand21, lc, lk)?),
@@ -238,23 +268,29 @@ pub fn import_into(input: &Path, opts: &OpenPoseOptions, sink: &mut dyn super::C
     let sizes = opts.image_sizes.as_deref().map(read_image_sizes).transpose()?;
     let size_of = |rec: &str| sizes.as_ref().and_then(|m| m.get(rec).copied()).unwrap_or(opts.image_size);
     let mut errors = Vec::new();
-    stream_clips(
+    let not_whole = stream_clips(
         &opts.clip_list,
         &specs,
         &mut errors,
         &|s| {
             let dir = input.join(&s.recording);
-            let r = if dir.is_dir() { read_recording(&dir) } else { Err(parse_error(&dir, "directory", "recording directory not found")) };
+            let r = if dir.is_dir() {
+                read_recording(&dir).map(|r| Recording { name: s.recording.clone(), ..r })
+            } else {
+                Err(parse_error(&dir, "directory", "recording directory not found"))
+            };
             (dir, r)
         },
         &|s, rec| clip_views(&opts.clip_list, s, rec, opts.person_rule, size_of(&s.recording), sizes.is_some()),
-        // The person is followed per clip: no one skeleton track spans a whole recording yet.
-        None,
+        Some(&|rec: &Recording| whole_views(&rec.dir, rec, opts.person_rule, size_of(&rec.name), sizes.is_some())),
         sink,
     )?;
     Ok(Parsed {
         name: "openpose".into(),
-        description: "OpenPose 2D body (BODY_25 or COCO-18) and hands, per-frame JSON with a clip list".into(),
+        description: match not_whole.first() {
+            None => "OpenPose 2D body (BODY_25 or COCO-18) and hands, per-frame JSON with a clip list; each recording also kept whole (one person followed through it), its frames no clip covers as the background".into(),
+            Some(why) => format!("OpenPose 2D body (BODY_25 or COCO-18) and hands, per-frame JSON with a clip list; {} recording(s) not kept whole (one label per frame needed; {why})", not_whole.len()),
+        },
         fps: 30.0,
         classes: class_names,
         clips: Vec::new(),

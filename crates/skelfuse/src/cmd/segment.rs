@@ -137,14 +137,18 @@ pub fn run(a: SegmentArgs) -> Result<()> {
     let unlabelled_bg =
         || if trained.is_some() { enc.classes.last().cloned().unwrap_or_default() } else { skelfuse_data::manifest::DEFAULT_BACKGROUND.to_string() };
     let mut estimated = None;
+    let video_views =
+        |path: &Path| skelfuse_nn::video::VideoViews::of(&enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), path.display()));
     let (inputs, ds, background, fps, data) = match (&a.skeletons, &a.video) {
         (Some(path), _) => {
-            let clip = skeleton_clip(path, &read_pose_lines(path)?, &enc)?;
+            let views = video_views(path)?;
+            let clip = skeleton_clip(path, &read_pose_lines(path)?, &enc, &views, 30.0)?;
             (vec![clip], None, unlabelled_bg(), 30.0, path.clone())
         }
         (None, Some(path)) => {
-            let (poses, fps) = estimate_video(path, &enc, &a)?;
-            let clip = skeleton_clip(path, &poses, &enc)?;
+            let views = video_views(path)?;
+            let (poses, fps) = estimate_video(path, &views, &a)?;
+            let clip = skeleton_clip(path, &poses, &enc, &views, fps)?;
             estimated = Some(poses);
             (vec![clip], None, unlabelled_bg(), fps, path.clone())
         }
@@ -346,12 +350,11 @@ fn read_pose_lines(path: &Path) -> Result<Vec<FramePose>> {
 
 /// The skeletons of a video, estimated in video mode as `recognize --video` estimates them for
 /// the run's views; and the video's frame rate.
-fn estimate_video(path: &Path, enc: &skelfuse_nn::encoder::EncoderState, a: &SegmentArgs) -> Result<(Vec<FramePose>, f64)> {
+fn estimate_video(path: &Path, views: &skelfuse_nn::video::VideoViews, a: &SegmentArgs) -> Result<(Vec<FramePose>, f64)> {
     use super::pose::{Estimator, Kind};
     if !path.is_file() {
         bail!("--video {}: no such video file", path.display());
     }
-    let views = skelfuse_nn::video::VideoViews::of(enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), path.display()))?;
     let kind = match views.estimation() {
         skelfuse_nn::video::Estimation::Pose => Kind::Pose,
         skelfuse_nn::video::Estimation::Holistic => Kind::Holistic,
@@ -373,10 +376,15 @@ fn estimate_video(path: &Path, enc: &skelfuse_nn::encoder::EncoderState, a: &Seg
     Ok((poses, skelfuse_hands::frame::frame_rate(path).unwrap_or(30.0)))
 }
 
-/// Frames of `pose`/`holistic` estimates (of `path`) as one assembled clip of the run's views
-/// (as `stream` and `recognize` turn frames into windows).
-fn skeleton_clip(path: &Path, poses: &[FramePose], enc: &skelfuse_nn::encoder::EncoderState) -> Result<Input> {
-    let views = skelfuse_nn::video::VideoViews::of(enc).with_context(|| format!("the run cannot read {}", path.display()))?;
+/// Frames of `pose`/`holistic` estimates (of `path`, at `fps`) as one assembled clip of the
+/// run's views (as `stream` and `recognize` turn frames into windows).
+fn skeleton_clip(
+    path: &Path,
+    poses: &[FramePose],
+    enc: &skelfuse_nn::encoder::EncoderState,
+    views: &skelfuse_nn::video::VideoViews,
+    fps: f64,
+) -> Result<Input> {
     if poses.is_empty() {
         bail!("{}: no frames", path.display());
     }
@@ -384,7 +392,7 @@ fn skeleton_clip(path: &Path, poses: &[FramePose], enc: &skelfuse_nn::encoder::E
     let mut streamer = skelfuse_nn::stream::Streamer::new(enc.clone(), n, n)?;
     let mut whole = None;
     for (t, f) in poses.iter().enumerate() {
-        let line = views.line(f, t as f64 / 30.0).map_err(|e| anyhow::anyhow!("{} frame {} ({}): {e}", path.display(), t + 1, f.frame))?;
+        let line = views.line(f, t as f64 / fps).map_err(|e| anyhow::anyhow!("{} frame {} ({}): {e}", path.display(), t + 1, f.frame))?;
         if let Some(w) = streamer.push_line(line).with_context(|| format!("{} frame {}", path.display(), t + 1))? {
             whole = Some(w);
         }

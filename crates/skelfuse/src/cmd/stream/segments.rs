@@ -127,4 +127,26 @@ mod tests {
         assert_eq!((end[0]["segment"]["class"].as_str(), end[0]["segment"]["end_frame"].as_u64(), end[0]["source"].as_str()), (Some("b"), Some(7), Some("y")));
         assert!(s.live("z").is_null());
     }
+
+    /// Windows the mailbox dropped (here those ending at frames 31 and 39) leave no frame
+    /// unlabelled: the frames up to the next window that came take the window before the gap
+    /// (causal), and the segments still cover every frame once, in order.
+    #[test]
+    fn dropped_windows_leave_no_gap_in_the_segments() {
+        let classes: Vec<String> = ["a", "b", "bg"].map(String::from).to_vec();
+        let mut s = Segments::new(&classes, 2);
+        let (pa, pb) = ([0.9, 0.05, 0.05], [0.1, 0.8, 0.1]);
+        let mut lines = Vec::new();
+        for (end, p) in [(15, &pa), (23, &pa), (47, &pb), (55, &pb)] {
+            lines.extend(s.window("x", end, p));
+        }
+        lines.extend(s.ended(&Ended { source: "x".into(), frames: 60 }));
+        let got: Vec<(String, u64, u64)> = lines
+            .iter()
+            .map(|l| (l["segment"]["class"].as_str().unwrap().to_string(), l["segment"]["start_frame"].as_u64().unwrap(), l["segment"]["end_frame"].as_u64().unwrap()))
+            .collect();
+        // Frames 0-14 come before the first window (the run's last class); a is taken on at its
+        // second frame (16), b at its second (48); frames 24-46 take the window ending at 23.
+        assert_eq!(got, [("bg".to_string(), 0, 15), ("a".to_string(), 16, 47), ("b".to_string(), 48, 59)]);
+    }
 }
