@@ -77,12 +77,18 @@ fn render_label(text: &str, height: u32) -> Result<Pixmap> {
 impl Painter {
     /// `img` with `pose`'s skeleton ([`BODY`], [`LEFT_HAND`], [`RIGHT_HAND`]) and `label` in its top left corner.
     pub fn draw(&mut self, img: &image::RgbImage, pose: &FramePose, label: Option<&str>) -> Result<image::RgbImage> {
+        self.draw_scaled(img, pose, label, 1.0)
+    }
+
+    /// [`Painter::draw`] on `img` scaled by `scale` from the frame `pose`'s pixel coordinates
+    /// belong to.
+    pub fn draw_scaled(&mut self, img: &image::RgbImage, pose: &FramePose, label: Option<&str>, scale: f32) -> Result<image::RgbImage> {
         let (w, h) = img.dimensions();
         let rgba: Vec<u8> = img.pixels().flat_map(|p| [p.0[0], p.0[1], p.0[2], 255]).collect();
         let mut pm = Pixmap::from_vec(rgba, IntSize::from_wh(w, h).ok_or_else(|| anyhow!("an empty frame"))?).ok_or_else(|| anyhow!("a frame of {w} x {h}"))?;
         let line = (w.max(h) as f32 / 200.0).clamp(2.0, 8.0);
         if let Some(p) = &pose.pose {
-            let pts: Vec<Option<[f32; 2]>> = p.landmarks.iter().map(|l| (l[3] > VISIBLE).then_some([l[0], l[1]])).collect();
+            let pts: Vec<Option<[f32; 2]>> = p.landmarks.iter().map(|l| (l[3] > VISIBLE).then_some([l[0] * scale, l[1] * scale])).collect();
             skeleton(&mut pm, LayoutId::MediaPipePose33, &pts, BODY, line);
         }
         for hand in pose.hands.iter().flatten() {
@@ -90,7 +96,7 @@ impl Painter {
                 skelfuse_core::hands_file::HandSide::Left => LEFT_HAND,
                 skelfuse_core::hands_file::HandSide::Right => RIGHT_HAND,
             };
-            let pts: Vec<Option<[f32; 2]>> = hand.landmarks.iter().map(|l| Some([l[0], l[1]])).collect();
+            let pts: Vec<Option<[f32; 2]>> = hand.landmarks.iter().map(|l| Some([l[0] * scale, l[1] * scale])).collect();
             skeleton(&mut pm, LayoutId::MediaPipeHand21, &pts, colour, line * 0.7);
         }
         if let Some(text) = label {

@@ -320,9 +320,11 @@ fn the_live_view_of_a_playing_video_shows_the_frame_the_skeleton_and_the_class()
     for k in ["timestamp", "window", "top", "latency_ms", "dropped", "frames_dropped", "stages_ms"] {
         assert!(!first[k].is_null(), "{k} in {first}");
     }
-    for stage in ["decode", "pose", "hands", "view", "encode", "model"] {
+    for stage in ["decode", "pose", "hands", "encode", "model"] {
         assert!(first["stages_ms"][stage].as_f64().is_some_and(|v| v >= 0.0), "{stage} in {first}");
     }
+    // Nobody had the page open while the video played: no frame was drawn for it.
+    assert!(first["stages_ms"]["view"].is_null(), "{first}");
     // With --segments, the video's end decides its open segment, up to its last estimated frame.
     let segments: Vec<Value> =
         std::fs::read_to_string(&out).unwrap().lines().map(|l| serde_json::from_str::<Value>(l).unwrap()).filter(|v| v.get("segment").is_some()).collect();
@@ -347,6 +349,17 @@ fn the_live_view_of_a_playing_video_shows_the_frame_the_skeleton_and_the_class()
     assert!(body.attr("data-joints-drawn").parse::<u32>().unwrap_or(0) > 0, "{body}");
     assert!(dom.contains("frames/s") && dom.contains("pose ") && dom.contains("hands "), "the frame rate and stage latencies");
     assert!(!body.attr("data-open-segment").is_empty(), "the segment timeline: {body}");
+    assert_eq!(body.attr("data-state"), "ended", "the source's end is shown: {body}");
+    // The page fits a 1280 x 800 window and a phone's 500 px without scrolling sideways, with
+    // the frame, the bars and the statistics on screen.
+    for size in ["1280,800", "500,900"] {
+        let body = common::BodyTag::of(&browse(&[&format!("--window-size={size}"), "--dump-dom"]));
+        assert_eq!(body.attr("data-fits"), "true", "at {size}: {body}");
+        let on = body.attr("data-on-screen");
+        for part in ["camera", "bars", "stats"] {
+            assert!(on.split(' ').any(|p| p == part), "{part} on screen at {size}: {body}");
+        }
+    }
     let shot = dir.join("live.png");
     browse(&["--window-size=1300,800", &format!("--screenshot={}", shot.display())]);
     let png = image::open(&shot).unwrap().to_rgb8();

@@ -161,6 +161,9 @@ pub struct Whole {
     pub first: usize,
 }
 
+/// Makes a loaded recording's [`Whole`].
+pub type MakeWhole<'a, R> = dyn Fn(&R) -> Result<Whole> + 'a;
+
 impl Whole {
     /// Views whose first frame is the clip list's frame 0.
     pub fn from_zero(views: WholeViews) -> Self {
@@ -193,7 +196,7 @@ pub fn stream_clips<R>(
     errors: &mut Vec<super::Skipped>,
     load: &dyn Fn(&ClipSpec) -> (std::path::PathBuf, Result<R>),
     cut: &dyn Fn(&ClipSpec, &R) -> RecordingViews,
-    whole: Option<&dyn Fn(&R) -> Result<Whole>>,
+    whole: Option<&MakeWhole<'_, R>>,
     sink: &mut dyn super::ClipSink,
 ) -> Result<Vec<String>> {
     let mut not_whole = Vec::new();

@@ -6,8 +6,11 @@
 //!   `--realtime` is read as fast as it is estimated: no frame is dropped.
 //! - the estimator: pose or holistic in video mode (what the run reads), the frame line of the
 //!   run's views, the window schedule of `stream`; due windows go to the mailbox (the newest
-//!   replaces one still waiting, as for frame lines), and with `--http` each frame is drawn
-//!   (skeletons, the current class) and published as the live view's image.
+//!   replaces one still waiting, as for frame lines), and with `--http` the newest frame is
+//!   handed to the live view.
+//! - with `--http`, the live view: while a page is connected, the newest frame scaled down to
+//!   640 px wide, its skeletons and the current class drawn, JPEG-encoded at the lowest CPU
+//!   priority, at most 15 a second and no faster than the page fetches them.
 //! - this thread: the model, one window at a time; predictions printed as `stream` prints them.
 
 use super::live::Live;
@@ -140,18 +143,42 @@ impl ViewSlot {
         self.cv.notify_all();
     }
 
-    /// The newest frame not yet drawn; None once closed and drawn.
-    fn take(&self) -> Option<Shown> {
+    /// The newest frame not yet drawn, once `watching` says a page is connected; once closed,
+    /// the last frame not yet drawn (whether watched or not, for a page opened later), then None.
+    fn take_when(&self, watching: impl Fn() -> bool) -> Option<Shown> {
         let mut g = self.slot.lock().unwrap_or_else(|e| e.into_inner());
         loop {
-            if let Some(s) = g.0.take() {
-                return Some(s);
+            if g.1 || (g.0.is_some() && watching()) {
+                return g.0.take();
             }
-            if g.1 {
-                return None;
-            }
-            g = self.cv.wait(g).unwrap_or_else(|e| e.into_inner());
+            // Nobody notifies this slot when a page connects: look again shortly.
+            g = self.cv.wait_timeout(g, Duration::from_millis(50)).unwrap_or_else(|e| e.into_inner()).0;
         }
+    }
+}
+
+/// Widest live-view frame drawn, px: larger frames are scaled down to it before drawing and
+/// JPEG encoding (the page shows them no larger).
+pub const VIEW_WIDTH: u32 = 640;
+
+/// `img` scaled down to at most [`VIEW_WIDTH`] wide, and the factor its pixels were scaled by.
+fn for_view(img: &image::RgbImage) -> (std::borrow::Cow<'_, image::RgbImage>, f32) {
+    let (w, h) = img.dimensions();
+    if w <= VIEW_WIDTH {
+        return (std::borrow::Cow::Borrowed(img), 1.0);
+    }
+    let scale = VIEW_WIDTH as f32 / w as f32;
+    let nh = ((h as f32 * scale).round() as u32).max(1);
+    (std::borrow::Cow::Owned(image::imageops::thumbnail(img, VIEW_WIDTH, nh)), scale)
+}
+
+/// Gives the calling thread the lowest CPU priority, so that the live view only gets the time
+/// estimation and the model leave (Linux: a thread's nice value is its own).
+fn lowest_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: setpriority has no memory effects; `who` 0 is the calling thread on Linux.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, 0, 19);
     }
 }
 
@@ -342,15 +369,19 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
                 run
             })
         };
-        // The live view's frames, drawn on a thread of their own from the newest estimated frame,
-        // at most `VIEW_FPS` a second (the page needs no more, and the estimator never waits).
+        // The live view's frames, drawn on a thread of their own at the lowest priority, from
+        // the newest estimated frame scaled down to `VIEW_WIDTH`, only while a page is
+        // connected, at most `VIEW_FPS` a second and once the page has fetched the last one: the
+        // estimator never waits, and nothing is drawn for nobody.
         let viewer = live.clone().map(|live| {
             let (view, stages, queue, source) = (view.clone(), stages.clone(), queue.clone(), source.clone());
             scope.spawn(move || -> Result<()> {
+                lowest_priority();
                 let mut painter = Painter::default();
-                while let Some(s) = view.take() {
+                while let Some(s) = view.take_when(|| live.watching()) {
                     let t0 = Instant::now();
-                    let drawn = painter.draw(&s.img, &s.pose, s.label.as_deref())?;
+                    let (small, scale) = for_view(&s.img);
+                    let drawn = painter.draw_scaled(&small, &s.pose, s.label.as_deref(), scale)?;
                     let mut jpeg = Vec::new();
                     image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 80).encode_image(&drawn)?;
                     live.set_image(jpeg);
@@ -361,6 +392,7 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &ske
                         st.json(queue.dropped())
                     };
                     live.merge(&json!({"source": source, "image": s.index + 1, "video": video, "frame": s.frame}));
+                    live.wait_fetched(Duration::from_secs(1));
                     std::thread::sleep(Duration::from_secs_f64(1.0 / VIEW_FPS).saturating_sub(t0.elapsed()));
                 }
                 Ok(())

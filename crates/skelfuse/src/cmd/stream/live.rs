@@ -32,6 +32,10 @@ struct State {
     fields: serde_json::Map<String, Value>,
     /// The latest camera frame, JPEG.
     image: Option<Arc<Vec<u8>>>,
+    /// How many camera frames were set, and how many of them had been fetched when the last
+    /// `GET /frame.jpg` came.
+    images_set: u64,
+    images_fetched: u64,
     viewers: usize,
 }
 
@@ -67,7 +71,29 @@ impl Live {
 
     /// Makes `jpeg` the latest camera frame.
     pub fn set_image(&self, jpeg: Vec<u8>) {
-        self.lock().image = Some(Arc::new(jpeg));
+        let mut s = self.lock();
+        s.image = Some(Arc::new(jpeg));
+        s.images_set += 1;
+    }
+
+    /// Whether a page (an `/events` subscriber) is connected.
+    pub fn watching(&self) -> bool {
+        self.lock().viewers > 0
+    }
+
+    /// Waits up to `timeout` until the latest camera frame has been fetched, or nobody watches:
+    /// frames are drawn at the rate the page asks for them.
+    pub fn wait_fetched(&self, timeout: Duration) {
+        let s = self.lock();
+        let _ = self.0 .1.wait_timeout_while(s, timeout, |s| s.viewers > 0 && s.images_fetched < s.images_set);
+    }
+
+    /// The latest camera frame, counted as fetched.
+    fn fetch_image(&self) -> Option<Arc<Vec<u8>>> {
+        let mut s = self.lock();
+        s.images_fetched = s.images_set;
+        self.0 .1.notify_all();
+        s.image.clone()
     }
 
     /// Waits up to `timeout` for an event newer than `seen`.
@@ -155,6 +181,7 @@ pub fn spawn(addr: &str, enc: &EncoderState, live: Live) -> Result<std::net::Soc
                     std::thread::spawn(move || {
                         events(&live, w);
                         live.lock().viewers -= 1;
+                        live.0 .1.notify_all();
                     });
                 }
                 "/" | "/index.html" => {
@@ -162,7 +189,7 @@ pub fn spawn(addr: &str, enc: &EncoderState, live: Live) -> Result<std::net::Soc
                     let _ = req.respond(tiny_http::Response::from_string(PAGE).with_header(h));
                 }
                 "/frame.jpg" => {
-                    let image = live.lock().image.clone();
+                    let image = live.fetch_image();
                     match image {
                         Some(jpeg) => {
                             let h = tiny_http::Header::from_bytes("Content-Type", "image/jpeg").expect("a valid header");

@@ -44,7 +44,9 @@ pub struct StreamArgs {
     #[arg(long)]
     pub token_file: Option<PathBuf>,
     /// Also serve a live view on this loopback address (e.g. 127.0.0.1:8080): a page with the
-    /// current skeletons, the top classes and latency, updated from every stream received.
+    /// current skeletons, the top classes and latency, updated from every stream received; from
+    /// a camera or video, the current frame drawn, only while a page is open (scaled to 640 px
+    /// wide, at most 15 frames/s, at the lowest CPU priority).
     #[arg(long)]
     pub http: Option<String>,
     /// With --http and stdin, --video or --camera input: seconds to keep the live view up after
@@ -138,8 +140,10 @@ pub fn run(a: StreamArgs) -> Result<()> {
         eprintln!("live view on http://{bound}/");
     }
     if a.camera.is_some() || a.video.is_some() {
-        camera::run(&a, &enc, &model, a.http.is_some().then(|| live.clone()))?;
-        return linger(&a);
+        let r = camera::run(&a, &enc, &model, a.http.is_some().then(|| live.clone()));
+        ended(&a, &live, &r);
+        linger(&a)?;
+        return r;
     }
     let reader = server::spawn_reader(settings, mailbox.clone());
     let stdout = std::io::stdout();
@@ -180,8 +184,20 @@ pub fn run(a: StreamArgs) -> Result<()> {
             }
         }
     }
-    reader.join().map_err(|_| anyhow::anyhow!("the reader thread panicked"))??;
-    linger(&a)
+    let r = reader.join().map_err(|_| anyhow::anyhow!("the reader thread panicked")).and_then(|r| r);
+    ended(&a, &live, &r);
+    linger(&a)?;
+    r
+}
+
+/// With --http: tells the live page that the input has ended, or why it stopped.
+fn ended(a: &StreamArgs, live: &live::Live, r: &Result<()>) {
+    if a.http.is_some() {
+        live.merge(&match r {
+            Ok(()) => serde_json::json!({"state": "ended", "message": ""}),
+            Err(e) => serde_json::json!({"state": "error", "message": format!("{e:#}")}),
+        });
+    }
 }
 
 /// With --http and --http-linger: the input has ended; keeps the live view up for a while

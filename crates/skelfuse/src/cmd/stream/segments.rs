@@ -143,7 +143,13 @@ mod tests {
         lines.extend(s.ended(&Ended { source: "x".into(), frames: 60 }));
         let got: Vec<(String, u64, u64)> = lines
             .iter()
-            .map(|l| (l["segment"]["class"].as_str().unwrap().to_string(), l["segment"]["start_frame"].as_u64().unwrap(), l["segment"]["end_frame"].as_u64().unwrap()))
+            .map(|l| {
+                (
+                    l["segment"]["class"].as_str().unwrap().to_string(),
+                    l["segment"]["start_frame"].as_u64().unwrap(),
+                    l["segment"]["end_frame"].as_u64().unwrap(),
+                )
+            })
             .collect();
         // Frames 0-14 come before the first window (the run's last class); a is taken on at its
         // second frame (16), b at its second (48); frames 24-46 take the window ending at 23.
