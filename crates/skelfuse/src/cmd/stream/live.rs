@@ -48,11 +48,12 @@ impl Live {
         self.0 .0.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Makes `event` the latest; wakes the subscribers.
+    /// Makes `event` the latest (what [`Live::merge`] patches next); wakes the subscribers.
     pub fn publish(&self, event: &Value) {
         let mut s = self.lock();
         s.seq += 1;
         s.last = Some(event.to_string());
+        s.fields = event.as_object().cloned().unwrap_or_default();
         self.0 .1.notify_all();
     }
 
@@ -212,4 +213,24 @@ pub fn spawn(addr: &str, enc: &EncoderState, live: Live) -> Result<std::net::Soc
         }
     });
     Ok(bound)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A patch (the source's end, a camera frame's fields) keeps the fields of the prediction
+    /// published before it, whichever way that was published.
+    #[test]
+    fn a_merge_keeps_the_fields_of_the_event_published_before_it() {
+        let live = Live::default();
+        live.publish(&json!({"top": [{"class": "a"}], "source": "stdin"}));
+        live.merge(&json!({"state": "ended"}));
+        let (_, latest) = live.next(0, Duration::from_millis(1)).unwrap();
+        let v: Value = serde_json::from_str(&latest).unwrap();
+        assert_eq!(v, json!({"top": [{"class": "a"}], "source": "stdin", "state": "ended"}));
+        live.publish(&json!({"top": []}));
+        let (_, latest) = live.next(0, Duration::from_millis(1)).unwrap();
+        assert_eq!(serde_json::from_str::<Value>(&latest).unwrap(), json!({"top": []}), "a published event replaces the last");
+    }
 }
