@@ -4,6 +4,7 @@
 #   SKELFUSE_TORCH_VENV  the venv (default ~/.cache/skelfuse/venv)
 #   SKELFUSE_TORCH_SPEC  what pip installs (default torch==2.13.0)
 #   SKELFUSE_ORT_SPEC    the ONNX Runtime wheel (default onnxruntime==1.24.4)
+#   SKELFUSE_ONNX_SPEC   the onnx package `skelfuse export --format onnx` writes with (default onnx==1.24.0)
 # The Python checks (versions, library paths) run once: their answers are cached in
 # $SKELFUSE_TORCH_VENV/skelfuse-env.sh, keyed by the specs and by the modification times of the
 # venv's site-packages and of the torch and onnxruntime packages in it, so that any pip install
@@ -11,13 +12,14 @@
 SKELFUSE_TORCH_VENV="${SKELFUSE_TORCH_VENV:-$HOME/.cache/skelfuse/venv}"
 SKELFUSE_TORCH_SPEC="${SKELFUSE_TORCH_SPEC:-torch==2.13.0}"
 SKELFUSE_ORT_SPEC="${SKELFUSE_ORT_SPEC:-onnxruntime==1.24.4}"
+SKELFUSE_ONNX_SPEC="${SKELFUSE_ONNX_SPEC:-onnx==1.24.0}"
 _skelfuse_cache="$SKELFUSE_TORCH_VENV/skelfuse-env.sh"
 # What the cached answers depend on (empty where the venv is not there).
 _skelfuse_key() {
   local site
   for site in "$SKELFUSE_TORCH_VENV"/lib/python3*/site-packages; do
     [ -d "$site" ] || return 0
-    echo "$SKELFUSE_TORCH_SPEC $SKELFUSE_ORT_SPEC $(stat -c %Y "$site" "$site/torch" "$site/onnxruntime" 2>/dev/null | tr '\n' ' ')"
+    echo "$SKELFUSE_TORCH_SPEC $SKELFUSE_ORT_SPEC $SKELFUSE_ONNX_SPEC $(stat -c %Y "$site" "$site/torch" "$site/onnxruntime" 2>/dev/null | tr '\n' ' ')"
   done
 }
 _skelfuse_want_key="$(_skelfuse_key)"
@@ -38,6 +40,10 @@ if [ -z "$_skelfuse_want_key" ] || [ "$_skelfuse_have_key" != "$_skelfuse_want_k
   if ! "$SKELFUSE_TORCH_VENV/bin/python" -c "import onnxruntime, sys; sys.exit(0 if onnxruntime.__version__ == '${SKELFUSE_ORT_SPEC#onnxruntime==}' else 1)" 2>/dev/null; then
     echo "installing $SKELFUSE_ORT_SPEC into $SKELFUSE_TORCH_VENV (once)" >&2
     "$SKELFUSE_TORCH_VENV/bin/pip" install -q --no-cache-dir "$SKELFUSE_ORT_SPEC"
+  fi
+  if ! "$SKELFUSE_TORCH_VENV/bin/python" -c "import onnx, sys; sys.exit(0 if onnx.__version__ == '${SKELFUSE_ONNX_SPEC#onnx==}' else 1)" 2>/dev/null; then
+    echo "installing $SKELFUSE_ONNX_SPEC into $SKELFUSE_TORCH_VENV (once; for skelfuse export --format onnx)" >&2
+    "$SKELFUSE_TORCH_VENV/bin/pip" install -q --no-cache-dir "$SKELFUSE_ONNX_SPEC"
   fi
   SKELFUSE_TORCH_LIB="$("$SKELFUSE_TORCH_VENV/bin/python" -c 'import os, torch; print(os.path.join(os.path.dirname(torch.__file__), "lib"))')"
   SKELFUSE_ORT_LIB="$("$SKELFUSE_TORCH_VENV/bin/python" -c 'import glob, os, onnxruntime; print(sorted(glob.glob(os.path.join(os.path.dirname(onnxruntime.__file__), "capi", "libonnxruntime.so*")))[0])')"

@@ -97,19 +97,24 @@ impl SessionPool {
     }
 }
 
+/// The process's one ONNX Runtime environment, from the library at `$ORT_DYLIB_PATH`.
 #[cfg(feature = "ort")]
-fn ort_session(path: &Path, shape: [usize; 4], sessions: usize) -> Result<Plan> {
+fn ort_env() -> Result<&'static ort::environment::Environment> {
     use std::sync::OnceLock;
-    // One ONNX Runtime environment for the whole process.
     static ENV: OnceLock<std::result::Result<ort::environment::Environment, Option<String>>> = OnceLock::new();
     let env = ENV.get_or_init(|| {
         let lib = std::env::var_os("ORT_DYLIB_PATH").ok_or(None)?;
         ort::init_from(&lib).map_err(|e| Some(format!("{}: {e}", std::path::Path::new(&lib).display())))?.build().map_err(|e| Some(e.to_string()))
     });
-    let env = env.as_ref().map_err(|e| match e {
+    env.as_ref().map_err(|e| match e {
         None => HandsError::NoOrtLibrary,
         Some(msg) => HandsError::Inference(msg.clone()),
-    })?;
+    })
+}
+
+#[cfg(feature = "ort")]
+fn ort_session(path: &Path, shape: [usize; 4], sessions: usize) -> Result<Plan> {
+    let env = ort_env()?;
     let bad = |e: String| HandsError::Model { path: path.to_path_buf(), msg: e };
     let mut pool = Vec::with_capacity(sessions.max(1));
     for _ in 0..sessions.max(1) {
@@ -289,5 +294,105 @@ impl Models {
         let out = self.run_landmark_raw(input).map_err(|e| HandsError::Inference(format!("landmark model: {e}")))?;
         let [l, p, h, w] = self.lm_outputs;
         Ok(LandmarkOutput { landmarks: out[l].clone(), presence: out[p][0], handedness: out[h][0], world: out[w].clone() })
+    }
+}
+
+/// Any ONNX model with float inputs and outputs (a run exported by `skelfuse export --format
+/// onnx`), on ONNX Runtime or tract; inputs are given in the model's input order.
+pub struct Network {
+    plan: NetworkPlan,
+    path: PathBuf,
+}
+
+enum NetworkPlan {
+    #[cfg(feature = "tract")]
+    Tract(std::sync::Arc<TypedRunnableModel>),
+    #[cfg(feature = "ort")]
+    Ort(std::sync::Mutex<ort::session::Session>),
+    #[cfg(not(any(feature = "tract", feature = "ort")))]
+    #[allow(dead_code)]
+    None(std::convert::Infallible),
+}
+
+/// One output: its shape and its values in row-major order.
+pub type Output = (Vec<usize>, Vec<f32>);
+
+impl Network {
+    /// Loads `path` on `runtime`. tract plans for fixed input shapes: `shapes` gives each
+    /// input's (ONNX Runtime takes any batch the model allows, and ignores them).
+    pub fn load(path: &Path, runtime: Runtime, shapes: &[Vec<usize>]) -> Result<Self> {
+        if !path.exists() {
+            return Err(HandsError::Model { path: path.to_path_buf(), msg: "no such ONNX file".into() });
+        }
+        let bad = |e: String| HandsError::Model { path: path.to_path_buf(), msg: e };
+        let _ = (&bad, shapes);
+        let plan = match runtime {
+            #[cfg(feature = "tract")]
+            Runtime::Tract => {
+                let mut m = tract_onnx::onnx().model_for_path(path).map_err(|e| bad(format!("{e:#}")))?;
+                for (i, s) in shapes.iter().enumerate() {
+                    m = m.with_input_fact(i, f32::fact(s).into()).map_err(|e| bad(format!("{e:#}")))?;
+                }
+                NetworkPlan::Tract(m.into_optimized().and_then(|m| m.into_runnable()).map_err(|e| bad(format!("{e:#}")))?)
+            }
+            #[cfg(not(feature = "tract"))]
+            Runtime::Tract => return Err(HandsError::TractNotBuilt),
+            #[cfg(feature = "ort")]
+            Runtime::Ort => {
+                let builder = ort::session::Session::builder(ort_env()?).map_err(|e| bad(e.to_string()))?;
+                let mut builder = builder.with_intra_op_spinning(false).map_err(|e| bad(e.to_string()))?;
+                let session = builder.commit_from_file(path).map_err(|e| bad(e.to_string()))?;
+                NetworkPlan::Ort(std::sync::Mutex::new(session))
+            }
+            #[cfg(not(feature = "ort"))]
+            Runtime::Ort => return Err(HandsError::OrtNotBuilt),
+        };
+        Ok(Self { plan, path: path.to_path_buf() })
+    }
+
+    /// Runs the model on `inputs` (each a shape and its values, in the model's input order);
+    /// every output, in the model's output order.
+    pub fn run(&self, inputs: &[(Vec<usize>, Vec<f32>)]) -> Result<Vec<Output>> {
+        let bad = |e: String| HandsError::Model { path: self.path.clone(), msg: e };
+        let _ = (&bad, inputs);
+        match &self.plan {
+            #[cfg(feature = "tract")]
+            NetworkPlan::Tract(plan) => {
+                let xs: TVec<TValue> = inputs
+                    .iter()
+                    .map(|(shape, data)| Ok(tract_ndarray::ArrayD::from_shape_vec(shape.clone(), data.clone())?.into_tvalue()))
+                    .collect::<TractResult<_>>()
+                    .map_err(|e| bad(format!("{e:#}")))?;
+                let out = plan.run(xs).map_err(|e| bad(format!("{e:#}")))?;
+                out.iter()
+                    .map(|t| {
+                        let v = t.to_plain_array_view::<f32>().map_err(|e| bad(format!("{e:#}")))?;
+                        Ok((v.shape().to_vec(), v.iter().copied().collect()))
+                    })
+                    .collect()
+            }
+            #[cfg(feature = "ort")]
+            NetworkPlan::Ort(session) => {
+                let mut session = session.lock().unwrap_or_else(|e| e.into_inner());
+                let names: Vec<String> = session.inputs().iter().map(|i| i.name().to_string()).collect();
+                if names.len() != inputs.len() {
+                    return Err(bad(format!("{} inputs given, the model has {} ({})", inputs.len(), names.len(), names.join(", "))));
+                }
+                let mut values: Vec<(String, ort::session::SessionInputValue)> = Vec::new();
+                for (name, (shape, data)) in names.into_iter().zip(inputs) {
+                    let t = ort::value::Tensor::from_array((shape.clone(), data.clone())).map_err(|e| bad(e.to_string()))?;
+                    values.push((name, t.into()));
+                }
+                let out = session.run(values).map_err(|e| bad(e.to_string()))?;
+                out.iter()
+                    .map(|(_, v)| {
+                        let (shape, data) = v.try_extract_tensor::<f32>().map_err(|e| bad(e.to_string()))?;
+                        Ok((shape.iter().map(|&d| d as usize).collect(), data.to_vec()))
+                    })
+                    .collect()
+            }
+            #[cfg(not(any(feature = "tract", feature = "ort")))]
+            NetworkPlan::None(never) => match *never {},
+        }
     }
 }

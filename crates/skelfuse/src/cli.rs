@@ -82,7 +82,7 @@ pub enum Command {
     /// it: hand_recrop and the hand landmark model), as JSON lines that `import pose` reads (and
     /// `import --hands` too); a set of recordings with --videos.
     Holistic(cmd::pose::PoseArgs),
-    /// Export a dataset to another toolkit's format (PYSKL / MMAction2 pickle).
+    /// Export a dataset to another toolkit's format (PYSKL / MMAction2 pickle), or a run's model as ONNX.
     Export(cmd::export::ExportArgs),
     /// List the built-in joint layouts, or print one (or a layout file) as a layout TOML file
     /// to start a custom layout from.
