@@ -302,6 +302,8 @@ impl Models {
 pub struct Network {
     plan: NetworkPlan,
     path: PathBuf,
+    /// The model's metadata (`metadata_props`).
+    pub metadata: std::collections::BTreeMap<String, String>,
 }
 
 enum NetworkPlan {
@@ -320,16 +322,22 @@ pub type Output = (Vec<usize>, Vec<f32>);
 impl Network {
     /// Loads `path` on `runtime`. tract plans for fixed input shapes: `shapes` gives each
     /// input's (ONNX Runtime takes any batch the model allows, and ignores them).
-    pub fn load(path: &Path, runtime: Runtime, shapes: &[Vec<usize>]) -> Result<Self> {
+    ///
+    /// `threads`: ONNX Runtime's threads for one run (None: its default, every core).
+    pub fn load(path: &Path, runtime: Runtime, shapes: &[Vec<usize>], threads: Option<usize>) -> Result<Self> {
         if !path.exists() {
             return Err(HandsError::Model { path: path.to_path_buf(), msg: "no such ONNX file".into() });
         }
         let bad = |e: String| HandsError::Model { path: path.to_path_buf(), msg: e };
-        let _ = (&bad, shapes);
+        let _ = (&bad, shapes, threads);
+        let mut metadata = std::collections::BTreeMap::new();
         let plan = match runtime {
             #[cfg(feature = "tract")]
             Runtime::Tract => {
-                let mut m = tract_onnx::onnx().model_for_path(path).map_err(|e| bad(format!("{e:#}")))?;
+                let onnx = tract_onnx::onnx();
+                let proto = onnx.proto_model_for_path(path).map_err(|e| bad(format!("{e:#}")))?;
+                metadata.extend(proto.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())));
+                let mut m = onnx.model_for_proto_model(&proto).map_err(|e| bad(format!("{e:#}")))?;
                 for (i, s) in shapes.iter().enumerate() {
                     m = m.with_input_fact(i, f32::fact(s).into()).map_err(|e| bad(format!("{e:#}")))?;
                 }
@@ -341,13 +349,32 @@ impl Network {
             Runtime::Ort => {
                 let builder = ort::session::Session::builder(ort_env()?).map_err(|e| bad(e.to_string()))?;
                 let mut builder = builder.with_intra_op_spinning(false).map_err(|e| bad(e.to_string()))?;
+                if let Some(n) = threads {
+                    builder = builder.with_intra_threads(n.max(1)).map_err(|e| bad(e.to_string()))?;
+                }
                 let session = builder.commit_from_file(path).map_err(|e| bad(e.to_string()))?;
+                {
+                    let meta = session.metadata().map_err(|e| bad(e.to_string()))?;
+                    for k in meta.custom_keys().map_err(|e| bad(e.to_string()))? {
+                        if let Some(v) = meta.custom(&k) {
+                            metadata.insert(k, v);
+                        }
+                    }
+                }
                 NetworkPlan::Ort(std::sync::Mutex::new(session))
             }
             #[cfg(not(feature = "ort"))]
             Runtime::Ort => return Err(HandsError::OrtNotBuilt),
         };
-        Ok(Self { plan, path: path.to_path_buf() })
+        Ok(Self { plan, path: path.to_path_buf(), metadata })
+    }
+
+    /// The metadata (`metadata_props`) of the ONNX file at `path`, read by tract without
+    /// planning the model (tract plans for fixed input shapes, which the metadata may give).
+    #[cfg(feature = "tract")]
+    pub fn tract_metadata(path: &Path) -> Result<std::collections::BTreeMap<String, String>> {
+        let proto = tract_onnx::onnx().proto_model_for_path(path).map_err(|e| HandsError::Model { path: path.to_path_buf(), msg: format!("{e:#}") })?;
+        Ok(proto.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())).collect())
     }
 
     /// Runs the model on `inputs` (each a shape and its values, in the model's input order);

@@ -107,6 +107,60 @@ fn assert_same_windows(a: &[Value], b: &[Value]) {
     }
 }
 
+/// Same windows, same top classes, probabilities within `tol`.
+fn assert_close_windows(a: &[Value], b: &[Value], tol: f64) {
+    assert_eq!(a.len(), b.len(), "window counts");
+    for (x, y) in a.iter().zip(b) {
+        for k in ["first_frame", "last_frame", "frames", "time"] {
+            assert_eq!(x[k], y[k], "{k}: {x} vs {y}");
+        }
+        let (tx, ty) = (x["top"].as_array().unwrap(), y["top"].as_array().unwrap());
+        assert_eq!(tx.len(), ty.len());
+        for (p, q) in tx.iter().zip(ty) {
+            assert_eq!(p["class"], q["class"], "{x} vs {y}");
+            let d = (p["probability"].as_f64().unwrap() - q["probability"].as_f64().unwrap()).abs();
+            assert!(d <= tol, "probability differs by {d}: {x} vs {y}");
+        }
+    }
+}
+
+/// The run exported as ONNX recognizes the video as libtorch does, on ONNX Runtime and on tract
+/// (the same windows and classes, probabilities within 1e-4); a model.onnx of other weights, or
+/// none, is refused naming the file and what to do.
+#[test]
+fn an_exported_run_recognizes_a_video_on_onnx_runtime_and_tract_as_on_libtorch() {
+    let Some(s) = setup() else { return };
+    if std::env::var_os("SKELFUSE_PYTHON").is_none() {
+        skelfuse_core::testing::skip("the ONNX runtimes: SKELFUSE_PYTHON (the torch venv's Python) is not set; scripts/dev sets it");
+        return;
+    }
+    let run = s.dir.join("run-bisindo7-onnx");
+    let _ = std::fs::remove_dir_all(&run);
+    std::fs::create_dir_all(&run).unwrap();
+    for f in std::fs::read_dir(&s.bisindo_run).unwrap().flatten() {
+        std::fs::copy(f.path(), run.join(f.file_name())).unwrap();
+    }
+    let _ = std::fs::remove_file(run.join("model.onnx"));
+    let (v, r) = (s.video.to_str().unwrap(), run.to_str().unwrap());
+    let err = fails(&["recognize", "--run", r, "--video", v, "--model-runtime", "ort", "--quiet"]);
+    assert!(err.contains("model.onnx: no such file") && err.contains("skelfuse export --run"), "{err}");
+    ok(&["export", "--run", r, "--format", "onnx"]);
+    let args = |rt: &'static str| vec!["recognize", "--run", r, "--video", v, "--window", "16", "--stride", "8", "--model-runtime", rt, "--quiet"];
+    let torch = lines(&ok(&args("torch")));
+    assert_eq!(torch.len(), 6);
+    for rt in ["ort", "tract"] {
+        assert_close_windows(&torch, &lines(&ok(&args(rt))), 1e-4);
+    }
+    // A model.onnx written from other weights (here: the run trained on, after its export).
+    let best = run.join("best.safetensors");
+    let mut bytes = std::fs::read(&best).unwrap();
+    let n = bytes.len();
+    bytes[n - 1] ^= 1;
+    std::fs::write(&best, bytes).unwrap();
+    let err = fails(&["recognize", "--run", r, "--video", v, "--model-runtime", "tract", "--quiet"]);
+    assert!(err.contains("model.onnx") && err.contains("other weights") && err.contains("export it again"), "{err}");
+}
+
 /// `recognize --video` and `recognize --skeletons` on `holistic`'s lines of the same video.
 fn video_and_skeletons_agree(s: &Setup, run: &Path, tag: &str) -> Vec<Value> {
     let (v, r) = (s.video.to_str().unwrap(), run.to_str().unwrap());

@@ -201,7 +201,7 @@ fn onnx(a: &ExportArgs) -> Result<()> {
     let torch_logits: Vec<f32> = Vec::<f32>::try_from(torch_logits.contiguous().view([-1]))?;
     let net_inputs: Vec<(Vec<usize>, Vec<f32>)> =
         batch.iter().map(|t| Ok((t.size().iter().map(|&d| d as usize).collect(), Vec::<f32>::try_from(t.contiguous().view([-1]))?))).collect::<Result<_>>()?;
-    let net = skelfuse_hands::runtime::Network::load(&partial, skelfuse_hands::runtime::Runtime::Ort, &[])?;
+    let net = skelfuse_hands::runtime::Network::load(&partial, skelfuse_hands::runtime::Runtime::Ort, &[], None)?;
     let outs = net.run(&net_inputs)?;
     let ort_logits = &outs.first().context("the ONNX graph has no output")?.1;
     if torch_logits.iter().any(|v| !v.is_finite()) {

@@ -2,6 +2,7 @@
 //! here.
 
 pub mod bench;
+pub mod classifier;
 pub mod demo;
 pub mod encode;
 pub mod eval;

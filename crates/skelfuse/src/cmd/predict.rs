@@ -1,8 +1,8 @@
 //! `skelfuse predict`: a run's best model on one clip (or a window of it).
 
+use super::classifier::{Classifier, RuntimeArg};
 use anyhow::{bail, Result};
 use clap::Args;
-use skelfuse_nn::model::Model;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -28,17 +28,20 @@ pub struct PredictArgs {
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
+    /// What runs the run's model: torch (its checkpoint on libtorch), ort or tract (its
+    /// model.onnx, written by `skelfuse export --format onnx`); auto: libtorch. (`--runtime` is
+    /// the pose and hand models'.)
+    #[arg(long, value_enum, default_value_t = RuntimeArg::Auto)]
+    pub model_runtime: RuntimeArg,
 }
 
 /// The class probabilities for one sample's images `[C, H, W]`.
-pub fn probabilities(model: &Model, images: Vec<tch::Tensor>) -> Result<Vec<f32>> {
-    let batch: Vec<tch::Tensor> = images.into_iter().map(|t| t.unsqueeze(0)).collect();
-    let probs = tch::no_grad(|| model.forward_t(&batch, false))?.softmax(-1, tch::Kind::Float).squeeze_dim(0);
-    Ok(Vec::<f32>::try_from(probs)?)
+pub fn probabilities(model: &Classifier, images: Vec<tch::Tensor>) -> Result<Vec<f32>> {
+    model.probabilities(images)
 }
 
 /// The `top` most probable classes (at least one) for one sample's images `[C, H, W]`.
-pub fn ranked(model: &Model, classes: &[String], images: Vec<tch::Tensor>, top: usize) -> Result<Vec<(String, f32)>> {
+pub fn ranked(model: &Classifier, classes: &[String], images: Vec<tch::Tensor>, top: usize) -> Result<Vec<(String, f32)>> {
     Ok(top_of(&probabilities(model, images)?, classes, top))
 }
 
@@ -50,7 +53,7 @@ pub fn top_of(p: &[f32], classes: &[String], top: usize) -> Vec<(String, f32)> {
 }
 
 pub fn run(a: PredictArgs) -> Result<()> {
-    let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, tch::Device::Cpu)?;
+    let (enc, model) = Classifier::load(&a.run, a.model_runtime, None)?;
     let ds = super::open(&a.data)?;
     skelfuse_nn::train::check_views(&ds, &enc)?;
     let i = ds.find_clip(&a.clip)?;

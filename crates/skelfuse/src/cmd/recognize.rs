@@ -33,6 +33,11 @@ pub struct RecognizeArgs {
     /// Frames per window.
     #[arg(long, default_value_t = 48)]
     pub window: usize,
+    /// What runs the run's model: torch (its checkpoint on libtorch), ort or tract (its
+    /// model.onnx, written by `skelfuse export --format onnx`); auto: libtorch. (`--runtime` is
+    /// the pose and hand models'.)
+    #[arg(long, value_enum, default_value_t = super::classifier::RuntimeArg::Auto)]
+    pub model_runtime: super::classifier::RuntimeArg,
     /// Predict every K frames, the first time once --window frames have come.
     #[arg(long, default_value_t = 8)]
     pub stride: usize,
@@ -110,7 +115,7 @@ impl Windows {
 /// Due windows to lines: the model and where lines go.
 struct Predictor<'a> {
     enc: &'a skelfuse_nn::encoder::EncoderState,
-    model: &'a skelfuse_nn::model::Model,
+    model: &'a super::classifier::Classifier,
     top: usize,
     out: Output,
     /// The latest window's top class and probability, for the overlay.
@@ -180,7 +185,8 @@ impl Predictor<'_> {
 const AHEAD: usize = 4;
 
 pub fn run(a: RecognizeArgs) -> Result<()> {
-    let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, tch::Device::Cpu)?;
+    // Beside the estimation of a video, ONNX Runtime gets one thread (as libtorch does below).
+    let (enc, model) = super::classifier::Classifier::load(&a.run, a.model_runtime, a.skeletons.is_none().then_some(1))?;
     let views = VideoViews::of(&enc).with_context(|| format!("run {}", a.run.display()))?;
     let streamer = Streamer::new(enc.clone(), a.window, a.stride)?;
     if let Some(fps) = a.fps {

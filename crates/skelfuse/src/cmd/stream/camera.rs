@@ -281,7 +281,7 @@ fn input(a: &StreamArgs) -> Result<(VideoFrames, Option<f64>, String)> {
 /// Holistic's frames in flight live (see `Holistic::ahead`).
 pub const LIVE_AHEAD: usize = 2;
 
-pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &skelfuse_nn::model::Model, live: Option<Live>) -> Result<()> {
+pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &crate::cmd::classifier::Classifier, live: Option<Live>) -> Result<()> {
     let views = VideoViews::of(enc).with_context(|| format!("run {}", a.run.display()))?;
     let mut streamer = Streamer::new(enc.clone(), a.window, a.stride)?;
     anyhow::ensure!(a.frame_queue > 0, "--frame-queue must be at least 1");

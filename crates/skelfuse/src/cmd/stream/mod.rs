@@ -49,6 +49,11 @@ pub struct StreamArgs {
     /// wide, at most 15 frames/s, at the lowest CPU priority).
     #[arg(long)]
     pub http: Option<String>,
+    /// What runs the run's model: torch (its checkpoint on libtorch), ort or tract (its
+    /// model.onnx, written by `skelfuse export --format onnx`); auto: libtorch. (`--runtime` is
+    /// the pose and hand models'.)
+    #[arg(long, value_enum, default_value_t = crate::cmd::classifier::RuntimeArg::Auto)]
+    pub model_runtime: crate::cmd::classifier::RuntimeArg,
     /// With --http and stdin, --video or --camera input: seconds to keep the live view up after
     /// the input ends.
     #[arg(long, requires = "http")]
@@ -101,7 +106,9 @@ pub struct StreamArgs {
 }
 
 pub fn run(a: StreamArgs) -> Result<()> {
-    let (_, enc, model) = skelfuse_nn::train::load_run(&a.run, tch::Device::Cpu)?;
+    // Beside a camera's or video's estimation, ONNX Runtime gets one thread (as libtorch does).
+    let live_frames = a.camera.is_some() || a.video.is_some();
+    let (enc, model) = super::classifier::Classifier::load(&a.run, a.model_runtime, live_frames.then_some(1))?;
     // Validate the window settings once, before any input.
     skelfuse_nn::stream::Streamer::new(enc.clone(), a.window, a.stride)?;
     let token = match &a.token_file {
