@@ -247,27 +247,28 @@ fn openpose_frame(t: usize, body25: bool) -> serde_json::Value {
     ]})
 }
 
+/// Recordings r1, r2, r3 of OpenPose frames `frames` under `d/in`, and the clip list
+/// `d/clips.csv` made of `clips` for each (`{r}` replaced by the recording's name); the
+/// options that import them.
+fn openpose_recordings(d: &Path, frames: std::ops::Range<usize>, body25: bool, clips: &str) -> openpose::OpenPoseOptions {
+    let mut list = String::new();
+    for r in ["r1", "r2", "r3"] {
+        for t in frames.clone() {
+            let f = d.join("in").join(r).join(format!("{r}_{t:012}_keypoints.json"));
+            std::fs::create_dir_all(f.parent().unwrap()).unwrap();
+            std::fs::write(f, openpose_frame(t, body25).to_string()).unwrap();
+        }
+        list += &clips.replace("{r}", r);
+    }
+    std::fs::write(d.join("clips.csv"), list).unwrap();
+    openpose::OpenPoseOptions { clip_list: d.join("clips.csv"), classes: None, image_size: (1280, 720), image_sizes: None, person_rule: PersonRule::Confident }
+}
+
 #[test]
 fn openpose_body25_and_coco18_with_hands() {
     for body25 in [true, false] {
         let d = temp(&format!("op{body25}"));
-        let mut list = String::new();
-        for r in ["r1", "r2", "r3"] {
-            for t in 0..12 {
-                let f = d.join("in").join(r).join(format!("{r}_{t:012}_keypoints.json"));
-                std::fs::create_dir_all(f.parent().unwrap()).unwrap();
-                std::fs::write(f, openpose_frame(t, body25).to_string()).unwrap();
-            }
-            list += &format!("{r},0,5,wave,person_{r}\n{r},6,11,point,person_{r}\n");
-        }
-        std::fs::write(d.join("clips.csv"), list).unwrap();
-        let opts = openpose::OpenPoseOptions {
-            clip_list: d.join("clips.csv"),
-            classes: None,
-            image_size: (1280, 720),
-            image_sizes: None,
-            person_rule: PersonRule::Confident,
-        };
+        let opts = openpose_recordings(&d, 0..12, body25, "{r},0,5,wave,person_{r}\n{r},6,11,point,person_{r}\n");
         let imported = finish(openpose::import(&d.join("in"), &opts).unwrap(), &ImportOptions::default()).unwrap();
         let s = summarize(&imported.dataset);
         assert_eq!(s.clips, 6);
@@ -509,23 +510,7 @@ fn openpose_recordings_of_different_sizes_are_normalized_by_their_own() {
 fn openpose_recordings_are_kept_whole_from_their_first_numbered_file() {
     use skelfuse_data::import::import_streaming;
     let d = temp("op-whole");
-    let mut list = String::new();
-    for r in ["r1", "r2", "r3"] {
-        for t in 300..312 {
-            let f = d.join("in").join(r).join(format!("{r}_{t:012}_keypoints.json"));
-            std::fs::create_dir_all(f.parent().unwrap()).unwrap();
-            std::fs::write(f, openpose_frame(t, true).to_string()).unwrap();
-        }
-        list += &format!("{r},302,305,wave,person_{r}\n{r},308,311,point,person_{r}\n");
-    }
-    std::fs::write(d.join("clips.csv"), list).unwrap();
-    let opts = openpose::OpenPoseOptions {
-        clip_list: d.join("clips.csv"),
-        classes: None,
-        image_size: (1280, 720),
-        image_sizes: None,
-        person_rule: PersonRule::Confident,
-    };
+    let opts = openpose_recordings(&d, 300..312, true, "{r},302,305,wave,person_{r}\n{r},308,311,point,person_{r}\n");
     let imported =
         import_streaming(&d.join("ds"), false, &ImportOptions::default(), None, None, None, &mut |s| openpose::import_into(&d.join("in"), &opts, s)).unwrap();
     let ds = &imported.dataset;

@@ -92,19 +92,7 @@ fn lines(text: &str) -> Vec<Value> {
 
 /// Same windows, same top classes, probabilities within 1e-5.
 fn assert_same_windows(a: &[Value], b: &[Value]) {
-    assert_eq!(a.len(), b.len(), "window counts");
-    for (x, y) in a.iter().zip(b) {
-        for k in ["first_frame", "last_frame", "frames", "time"] {
-            assert_eq!(x[k], y[k], "{k}: {x} vs {y}");
-        }
-        let (tx, ty) = (x["top"].as_array().unwrap(), y["top"].as_array().unwrap());
-        assert_eq!(tx.len(), ty.len());
-        for (p, q) in tx.iter().zip(ty) {
-            assert_eq!(p["class"], q["class"], "{x} vs {y}");
-            let d = (p["probability"].as_f64().unwrap() - q["probability"].as_f64().unwrap()).abs();
-            assert!(d <= 1e-5, "probability differs by {d}: {x} vs {y}");
-        }
-    }
+    assert_close_windows(a, b, 1e-5)
 }
 
 /// Same windows, same top classes, probabilities within `tol`.
