@@ -2,7 +2,8 @@
 //! from a run, the file checked by the PyPI `onnxruntime` wheel as a user of it would run it
 //! (tests/fixtures/onnxruntime_logits.py: inputs and value range from the file's metadata)
 //! against skelfuse's libtorch forward pass of the run's weights (`skelfuse forward`) on the
-//! same input, logits within 1e-4; and the refusals (an unfinished run, a diverged one).
+//! same input, logits within 1e-4; and the refusals (an unfinished run, a diverged one, an
+//! ONNX Runtime library that is not there).
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -118,6 +119,18 @@ fn an_unfinished_or_diverged_run_is_not_exported() {
     let err = fails(&["export", "--run", r, "--format", "onnx"]);
     assert!(err.contains("diverged") && err.contains("the training loss reached inf"), "{err}");
     assert!(!run.join("model.onnx").exists(), "nothing written");
+    std::fs::write(run.join("results.json"), &results).unwrap();
+    // An exported run, and an ONNX Runtime library that is not there.
+    ok(&["export", "--run", r, "--format", "onnx"]);
+    let out = common::bin()
+        .args(["predict", "--run", r, "--data", data.to_str().unwrap(), "--clip", "#0", "--model-runtime", "ort"])
+        .env("ORT_DYLIB_PATH", dir.join("no-such-libonnxruntime.so"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("no-such-libonnxruntime.so") && err.contains("--model-runtime tract"), "{err}");
+    let said = ok(&["predict", "--run", r, "--data", data.to_str().unwrap(), "--clip", "#0", "--model-runtime", "tract", "--json"]);
+    assert!(said.contains("\"top\""), "{said}");
     let err = fails(&["export", "--format", "onnx"]);
     assert!(err.contains("needs --run"), "{err}");
     let err = fails(&["export", "--data", data.to_str().unwrap()]);

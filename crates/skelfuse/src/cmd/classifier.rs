@@ -53,7 +53,14 @@ impl Classifier {
             Runtime::Tract => input_shapes(&path, &Network::tract_metadata(&path)?)?,
             _ => Vec::new(),
         };
-        let net = Network::load(&path, rt, &shapes, threads).with_context(|| format!("loading {}", path.display()))?;
+        let net = Network::load(&path, rt, &shapes, threads).with_context(|| match rt {
+            Runtime::Ort => format!(
+                "loading {} on ONNX Runtime (its library: $ORT_DYLIB_PATH, the libonnxruntime.so of the PyPI onnxruntime wheel, \
+                 onnxruntime/capi/; or --model-runtime tract, which needs none)",
+                path.display()
+            ),
+            Runtime::Tract => format!("loading {} on tract", path.display()),
+        })?;
         check_belongs(&path, &net.metadata, run, &enc)?;
         Ok((enc, Classifier::Onnx(net)))
     }
