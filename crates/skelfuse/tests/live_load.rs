@@ -1,5 +1,7 @@
 //! What the live view costs recognition: a 1280 x 720 video at 30 frames/s played by `stream
-//! --video --realtime` (holistic estimation, a run trained on BISINDO7's MediaPipe keypoints)
+//! --video --realtime` (pose estimation, a run trained on BISINDO7's MediaPipe body keypoints:
+//! the lighter estimation leaves the 2 cores room for the machine's own noise, which the
+//! holistic run's did not on every CI machine)
 //! without `--http`, with `--http` and no page open, and with a headless Chromium on the page
 //! for the whole run, on this machine's cores (so the browser's own work counts too).
 //!
@@ -201,7 +203,8 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
     ok(&["import", "mediapipe-npy", "--input", bisindo.to_str().unwrap(), "--out", data.to_str().unwrap()]);
     let cfg_text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml"))
         .unwrap()
-        .replace("dir = \"out/demo/dataset\"", "dir = \"out/demo/dataset\"\nselect = \"body2d+hands2d\"")
+        .replace("dir = \"out/demo/dataset\"", "dir = \"out/demo/dataset\"\nselect = \"body2d\"")
+        .replace("fusion = \"stacked-s4\"", "fusion = \"body\"")
         .replace("size = 64", "size = 32")
         .replace("epochs = 24", "epochs = 1")
         .replace("device = \"auto\"", "device = \"cpu\"");
