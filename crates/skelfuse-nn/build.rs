@@ -5,6 +5,10 @@
 use std::path::PathBuf;
 
 fn main() {
+    // Without libtorch (the `torch` feature off) there is nothing to build.
+    if std::env::var_os("CARGO_FEATURE_TORCH").is_none() {
+        return;
+    }
     println!("cargo:rerun-if-changed=csrc/fused_adam.cpp");
     println!("cargo:rerun-if-changed=csrc/compute.cpp");
     println!("cargo:rerun-if-env-changed=LIBTORCH_CXX11_ABI");

@@ -369,6 +369,11 @@ impl Network {
         Ok(Self { plan, path: path.to_path_buf(), metadata })
     }
 
+    /// The ONNX file it was loaded from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// The metadata (`metadata_props`) of the ONNX file at `path`, read by tract without
     /// planning the model (tract plans for fixed input shapes, which the metadata may give).
     #[cfg(feature = "tract")]

@@ -13,7 +13,7 @@
 //! under the other.
 
 use crate::error::{NnError, Result};
-use serde::{Deserialize, Serialize};
+pub use crate::settings::AdamImpl;
 use std::collections::BTreeMap;
 use std::os::raw::{c_char, c_int};
 use tch::{Kind, Tensor};
@@ -35,41 +35,6 @@ extern "C" {
         err: *mut c_char,
         errlen: c_int,
     ) -> c_int;
-}
-
-/// How the Adam step is computed (`optim.adam` in a training config).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum AdamImpl {
-    /// One libtorch `_fused_adam_` call for all parameters.
-    #[default]
-    Fused,
-    /// Separate tch ops for each parameter tensor.
-    PerTensor,
-}
-
-impl AdamImpl {
-    pub const NAMES: &'static [&'static str] = &["fused", "per-tensor"];
-}
-
-impl std::fmt::Display for AdamImpl {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            AdamImpl::Fused => "fused",
-            AdamImpl::PerTensor => "per-tensor",
-        })
-    }
-}
-
-impl std::str::FromStr for AdamImpl {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        match s {
-            "fused" => Ok(AdamImpl::Fused),
-            "per-tensor" => Ok(AdamImpl::PerTensor),
-            _ => Err(format!("unknown Adam implementation {s:?}; valid: {}", AdamImpl::NAMES.join(", "))),
-        }
-    }
 }
 
 #[derive(Debug)]

@@ -141,7 +141,7 @@ pub fn window_latency(
         let t0 = Instant::now();
         let images = enc.encode_window(ds, clip, start, window)?;
         let t1 = Instant::now();
-        let batch: Vec<Tensor> = images.iter().map(|t| t.unsqueeze(0)).collect();
+        let batch: Vec<Tensor> = crate::encoder::tensors(&images).iter().map(|t| t.unsqueeze(0)).collect();
         let p = tch::no_grad(|| model.forward_t(&batch, false))?.softmax(-1, Kind::Float);
         let _ = p.double_value(&[0, 0]);
         if k > 0 {

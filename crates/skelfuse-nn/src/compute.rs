@@ -10,7 +10,7 @@
 //! no loss scaling.
 
 use crate::error::{NnError, Result};
-use serde::{Deserialize, Serialize};
+pub use crate::settings::{MemoryFormat, Precision};
 use std::os::raw::{c_char, c_int};
 use tch::{Device, Tensor};
 
@@ -20,95 +20,6 @@ extern "C" {
     fn skelfuse_bf16_native(cuda: c_int) -> c_int;
     fn skelfuse_channels_last(t: *const torch_sys::C_tensor, err: *mut c_char, errlen: c_int) -> *mut torch_sys::C_tensor;
     fn skelfuse_empty_pinned(sizes: *const i64, n: c_int, err: *mut c_char, errlen: c_int) -> *mut torch_sys::C_tensor;
-}
-
-/// The precision of the forward pass (`precision` in a training config).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Precision {
-    /// Everything in float32.
-    #[default]
-    Fp32,
-    /// bfloat16 autocast of the forward pass and the loss; weights, gradients and the optimizer
-    /// stay float32.
-    Bf16,
-}
-
-impl Precision {
-    pub const NAMES: &'static [&'static str] = &["fp32", "bf16"];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Precision::Fp32 => "fp32",
-            Precision::Bf16 => "bf16",
-        }
-    }
-
-    pub fn is_default(&self) -> bool {
-        *self == Precision::Fp32
-    }
-}
-
-impl std::fmt::Display for Precision {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Precision {
-    type Err = NnError;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "fp32" => Ok(Precision::Fp32),
-            "bf16" => Ok(Precision::Bf16),
-            other => Err(NnError::Config(format!("unknown precision {other:?}; valid: fp32, bf16"))),
-        }
-    }
-}
-
-/// The memory format of image batches and 4-D (convolution) weights (`memory_format` in a
-/// training config). Numbers are the same either way up to float rounding; channels-last lets
-/// cuDNN and oneDNN pick faster convolution kernels.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum MemoryFormat {
-    /// `[N, C, H, W]` rows (libtorch's default).
-    #[default]
-    Contiguous,
-    /// `[N, H, W, C]` in memory (`torch.channels_last`).
-    ChannelsLast,
-}
-
-impl MemoryFormat {
-    pub const NAMES: &'static [&'static str] = &["contiguous", "channels-last"];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            MemoryFormat::Contiguous => "contiguous",
-            MemoryFormat::ChannelsLast => "channels-last",
-        }
-    }
-
-    pub fn is_default(&self) -> bool {
-        *self == MemoryFormat::Contiguous
-    }
-}
-
-impl std::fmt::Display for MemoryFormat {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for MemoryFormat {
-    type Err = NnError;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "contiguous" => Ok(MemoryFormat::Contiguous),
-            "channels-last" => Ok(MemoryFormat::ChannelsLast),
-            other => Err(NnError::Config(format!("unknown memory format {other:?}; valid: contiguous, channels-last"))),
-        }
-    }
 }
 
 fn cuda_flag(device: Device) -> c_int {

@@ -2,12 +2,11 @@
 //! architecture, the device and the selection are values parsed once, with one spelling in
 //! TOML, on the command line, in run ids and in JSON.
 
-use crate::adam::AdamImpl;
-use crate::compute::{MemoryFormat, Precision};
 use crate::error::{NnError, Result};
-pub use crate::init::InitRule;
-use crate::model::Arch;
 use crate::schedule::OneCycle;
+use crate::settings::Arch;
+pub use crate::settings::InitRule;
+use crate::settings::{AdamImpl, MemoryFormat, Precision};
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::{Fusion, ValueRange};
 use skelfuse_data::windows::WindowSpec;
@@ -120,6 +119,7 @@ impl DeviceChoice {
 
     /// The libtorch device; [`NnError::NoCuda`] for `cuda` where libtorch sees no GPU. `cuda`
     /// and `auto` load libtorch's CUDA libraries first ([`crate::compute::load_cuda`]).
+    #[cfg(feature = "torch")]
     pub fn resolve(self) -> Result<tch::Device> {
         if self != DeviceChoice::Cpu {
             crate::compute::load_cuda();

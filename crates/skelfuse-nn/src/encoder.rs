@@ -4,11 +4,14 @@
 use crate::config::TrainConfig;
 use crate::error::Result;
 use serde::{Deserialize, Serialize};
-use skelfuse_core::encode::{encode, EncodeConfig, Fusion, ValueRange};
+use skelfuse_core::encode::{encode, EncodeConfig, EncodedImage, Fusion, ValueRange};
 use skelfuse_core::normalize::NormStats;
-use skelfuse_data::encoding::{image_channels, split_clips, ClipEncoder};
+#[cfg(feature = "torch")]
+use skelfuse_data::encoding::split_clips;
+use skelfuse_data::encoding::{image_channels, ClipEncoder};
 use skelfuse_data::{Dataset, Selection, ViewInfo, ViewKey};
 use std::collections::BTreeMap;
+#[cfg(feature = "torch")]
 use tch::Tensor;
 
 /// The encoder state a run keeps, so evaluation and prediction encode exactly as training did.
@@ -27,14 +30,14 @@ pub struct EncoderState {
 }
 
 impl EncoderState {
-    /// Encodes clip `i` of `ds` into one `[C, H, W]` tensor per image.
-    pub fn encode_clip(&self, ds: &Dataset, i: usize) -> Result<Vec<Tensor>> {
+    /// Encodes clip `i` of `ds`: one `[C, H, W]` image per model input.
+    pub fn encode_clip(&self, ds: &Dataset, i: usize) -> Result<Vec<EncodedImage>> {
         self.encode(&ds.clip(i, self.selection)?)
     }
 
     /// Encodes frames `start..start + len` of clip `i` of `ds` (a window of a recorded clip,
     /// cut from the stored views before the hand placement, as a live stream sees it).
-    pub fn encode_window(&self, ds: &Dataset, i: usize, start: usize, len: usize) -> Result<Vec<Tensor>> {
+    pub fn encode_window(&self, ds: &Dataset, i: usize, start: usize, len: usize) -> Result<Vec<EncodedImage>> {
         let mut clip = ds.clip_raw(i, self.selection)?;
         let cut = |s: &skelfuse_core::Sequence| s.slice(start, start + len);
         clip.body = cut(&clip.body)?;
@@ -43,12 +46,12 @@ impl EncoderState {
         self.encode(&skelfuse_data::dataset::assemble(clip, self.selection)?)
     }
 
-    /// Encodes an assembled clip into one `[C, H, W]` tensor per image.
-    pub fn encode(&self, clip: &skelfuse_core::Clip) -> Result<Vec<Tensor>> {
-        let images = encode(clip, &self.stats, &self.encode)?;
-        Ok(images.iter().map(|im| Tensor::from_slice(&im.data).view([im.channels as i64, im.height as i64, im.width as i64])).collect())
+    /// Encodes an assembled clip: one `[C, H, W]` image per model input.
+    pub fn encode(&self, clip: &skelfuse_core::Clip) -> Result<Vec<EncodedImage>> {
+        Ok(encode(clip, &self.stats, &self.encode)?)
     }
 
+    #[cfg(feature = "torch")]
     /// Encodes the clips of `split`: one `[N, C, H, W]` tensor per image, and the labels.
     /// Clips are encoded on `threads` threads (0: as many as the machine has), each writing its
     /// clips' rows of the output tensors directly
@@ -85,13 +88,21 @@ impl EncoderState {
     }
 
     /// [`Self::encode_split_with`] on every core.
+    #[cfg(feature = "torch")]
     pub fn encode_split(&self, ds: &Dataset, split: &str) -> Result<(Vec<Tensor>, Vec<usize>)> {
         self.encode_split_with(ds, split, 0)
     }
 }
 
+/// One sample's images as `[C, H, W]` tensors.
+#[cfg(feature = "torch")]
+pub fn tensors(images: &[EncodedImage]) -> Vec<Tensor> {
+    images.iter().map(|im| Tensor::from_slice(&im.data).view([im.channels as i64, im.height as i64, im.width as i64])).collect()
+}
+
 /// Fresh contiguous CPU float tensors `[n, C, H, W]`, one per image shape, and the elements of
 /// one image (`C * H * W`) of each: what encoding writes straight into.
+#[cfg(feature = "torch")]
 pub(crate) fn empty_images(shapes: &[(usize, usize, usize)], n: usize, pin: bool) -> Result<(Vec<Tensor>, Vec<usize>)> {
     let tensors = shapes
         .iter()
@@ -114,6 +125,7 @@ pub(crate) fn empty_images(shapes: &[(usize, usize, usize)], n: usize, pin: bool
 /// else may read or write the tensors while the slices live.
 // The slices point into libtorch's storage, which `&Tensor` does not guard (see # Safety).
 #[allow(clippy::mut_from_ref)]
+#[cfg(feature = "torch")]
 pub(crate) unsafe fn image_buffers<'a>(tensors: &'a [Tensor], sizes: &[usize], n: usize) -> Vec<&'a mut [f32]> {
     tensors.iter().zip(sizes).map(|(t, &size)| unsafe { std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, size * n) }).collect()
 }

@@ -26,8 +26,21 @@ pub enum NnError {
     /// A run directory that already holds a run was given to a fresh training.
     #[error("{0} already holds a run")]
     RunExists(PathBuf),
+    #[cfg(feature = "torch")]
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
+    /// A run without its exported model (`model.onnx`), which the ONNX runtimes read.
+    #[error("{0}: no such file: the run is not exported as ONNX")]
+    NotExported(PathBuf),
+    /// A run's `model.onnx` that is not the run's (what differs).
+    #[error("{path}: {why}")]
+    StaleExport { path: PathBuf, why: String },
+    /// A GPU asked of the ONNX runtimes, which compute on the CPU here.
+    #[error("the ONNX runtimes of exported runs compute on the CPU here")]
+    OnnxOnCuda,
+    /// An exported model (`model.onnx`) that did not load or run on its runtime.
+    #[error("{what}: {source}")]
+    Runtime { what: String, source: skelfuse_hands::HandsError },
     /// libtorch refused the fused Adam step (its message).
     #[error("fused Adam step (libtorch _fused_adam_): {0}")]
     FusedAdam(String),

@@ -21,7 +21,7 @@
 //! Without network access, the error names the file to fetch elsewhere and where to put it.
 
 use crate::error::{NnError, Result};
-use crate::model::Arch;
+use crate::settings::Arch;
 use hf_hub::api::sync::ApiBuilder;
 use hf_hub::{Cache, Repo, RepoType};
 use sha2::{Digest, Sha256};

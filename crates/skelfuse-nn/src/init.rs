@@ -21,6 +21,7 @@
 //! on every run. A variable no rule names is an error: every parameter has its rule.
 
 use crate::error::{NnError, Result};
+pub use crate::settings::InitRule;
 use std::collections::BTreeMap;
 use tch::nn::VarStore;
 use tch::Tensor;
@@ -129,45 +130,6 @@ fn draw(t: &mut Tensor, rule: Rule) {
 pub enum Scheme {
     Torchvision,
     Timm,
-}
-
-/// How a fresh model's weights are drawn (`model.init` in a training config, `train --init`):
-/// `pytorch` (the default), the torchvision / timm rules of the module docs, or `tch`, tch's
-/// layer defaults (what RESULTS.md's runs used).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum InitRule {
-    Tch,
-    #[default]
-    Pytorch,
-}
-
-impl InitRule {
-    pub const NAMES: &'static [&'static str] = &["tch", "pytorch"];
-
-    pub fn is_default(&self) -> bool {
-        *self == InitRule::Pytorch
-    }
-}
-
-impl std::str::FromStr for InitRule {
-    type Err = NnError;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "tch" => Ok(InitRule::Tch),
-            "pytorch" => Ok(InitRule::Pytorch),
-            other => Err(NnError::Config(format!("unknown init {other:?}; valid: tch, pytorch"))),
-        }
-    }
-}
-
-impl std::fmt::Display for InitRule {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            InitRule::Tch => "tch",
-            InitRule::Pytorch => "pytorch",
-        })
-    }
 }
 
 /// Redraws every variable of `vs` by `scheme`'s rules (see the module docs).

@@ -4,74 +4,13 @@ use crate::compute::{self, MemoryFormat, Precision};
 use crate::error::{NnError, Result};
 use crate::init::{self, InitRule, Scheme};
 use crate::resnet::{ResNet, ResNetConfig};
+pub use crate::settings::Arch;
 use crate::swin::{split_patch_embed, SwinConfig, SwinV2};
 use crate::weights::{self, LoadReport};
-use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tch::nn::{self, ModuleT};
 
 use tch::{Device, Tensor};
-
-/// Supported architectures (names as in torchvision / timm).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Arch {
-    Resnet18,
-    Resnet50,
-    #[serde(rename = "swinv2_t")]
-    Swinv2T,
-}
-
-impl Arch {
-    /// Every spelling (what `--help` and a parse error list).
-    pub const NAMES: &'static [&'static str] = &["resnet18", "resnet50", "swinv2_t"];
-
-    pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "resnet18" => Ok(Arch::Resnet18),
-            "resnet50" => Ok(Arch::Resnet50),
-            "swinv2_t" => Ok(Arch::Swinv2T),
-            other => Err(NnError::Config(format!("unknown architecture {other:?}; valid: resnet18, resnet50, swinv2_t"))),
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Arch::Resnet18 => "resnet18",
-            Arch::Resnet50 => "resnet50",
-            Arch::Swinv2T => "swinv2_t",
-        }
-    }
-
-    /// Whether `name` is a first-convolution weight (input channels adapt there).
-    pub fn is_first_conv(self, name: &str) -> bool {
-        match self {
-            Arch::Resnet18 | Arch::Resnet50 => name == "conv1.weight",
-            Arch::Swinv2T => name.starts_with("patch_embed.proj") && name.ends_with("weight"),
-        }
-    }
-
-    /// The classifier weight, whose first dimension is the class count.
-    pub fn head_weight(self) -> &'static str {
-        match self {
-            Arch::Swinv2T => "head.fc.weight",
-            _ => "fc.weight",
-        }
-    }
-}
-
-impl std::fmt::Display for Arch {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Arch {
-    type Err = NnError;
-    fn from_str(s: &str) -> Result<Self> {
-        Arch::parse(s)
-    }
-}
 
 /// A model on its own variable store.
 pub struct Model {

@@ -118,7 +118,7 @@ pub struct RefineInfo {
 
 /// Where a run keeps its refinement stage.
 pub fn paths(run: &Path) -> (PathBuf, PathBuf) {
-    (run.join("refine.safetensors"), run.join("refine.json"))
+    crate::run_dir::RunDir::new(run).refinement()
 }
 
 impl Refiner {

@@ -16,10 +16,10 @@ use crate::encoder::EncoderState;
 use crate::error::{NnError, Result};
 use crate::metrics::Metrics;
 use serde::{Deserialize, Serialize};
+#[cfg(feature = "torch")]
 use skelfuse_core::io::write_atomic;
 use std::fmt;
 use std::path::{Path, PathBuf};
-use tch::Tensor;
 
 /// A run directory's paths.
 #[derive(Debug, Clone)]
@@ -60,6 +60,16 @@ impl RunDir {
 
     pub fn results(&self) -> PathBuf {
         self.0.join("results.json")
+    }
+
+    /// The run exported as ONNX (`skelfuse export --format onnx`).
+    pub fn model_onnx(&self) -> PathBuf {
+        self.0.join("model.onnx")
+    }
+
+    /// The refinement stage's weights and settings (`skelfuse refine`).
+    pub fn refinement(&self) -> (PathBuf, PathBuf) {
+        (self.0.join("refine.safetensors"), self.0.join("refine.json"))
     }
 
     /// The resolved config (`config.toml`).
@@ -178,6 +188,7 @@ pub struct Results {
     pub max_steps: Option<usize>,
 }
 
+#[cfg(feature = "torch")]
 pub(crate) fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
     write_atomic(path, serde_json::to_string_pretty(v).expect("serializes").as_bytes()).map_err(|e| NnError::Io { path: path.to_path_buf(), source: e })
 }
@@ -188,9 +199,18 @@ pub(crate) fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> 
 }
 
 /// Writes named tensors as safetensors through a temporary file.
-pub(crate) fn save_tensors(path: &Path, tensors: &[(String, Tensor)]) -> Result<()> {
+#[cfg(feature = "torch")]
+pub(crate) fn save_tensors(path: &Path, tensors: &[(String, tch::Tensor)]) -> Result<()> {
     let tmp = path.with_extension("safetensors.tmp");
-    let refs: Vec<(&str, &Tensor)> = tensors.iter().map(|(k, t)| (k.as_str(), t)).collect();
-    Tensor::write_safetensors(&refs, &tmp)?;
+    let refs: Vec<(&str, &tch::Tensor)> = tensors.iter().map(|(k, t)| (k.as_str(), t)).collect();
+    tch::Tensor::write_safetensors(&refs, &tmp)?;
     std::fs::rename(&tmp, path).map_err(|e| NnError::Io { path: path.to_path_buf(), source: e })
+}
+
+/// The sha256 of a file's bytes, in hex (what an exported model records of the weights it was
+/// written from).
+pub fn sha256_file(path: &Path) -> Result<String> {
+    use sha2::Digest;
+    let bytes = std::fs::read(path).map_err(|e| NnError::Io { path: path.to_path_buf(), source: e })?;
+    Ok(sha2::Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
 }

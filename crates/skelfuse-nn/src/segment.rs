@@ -13,16 +13,15 @@
 //! `min_segment` frames ([`skelfuse_core::segmentation::remove_short_segments`] offline,
 //! [`skelfuse_core::segmentation::debounce`] online, which looks at no later frame).
 
+use crate::classifier::Classifier;
 use crate::encoder::EncoderState;
 use crate::error::{NnError, Result};
-use crate::model::Model;
 use serde::Serialize;
 use skelfuse_core::encode::{encode, EncodedImage};
 use skelfuse_core::segmentation::{debounce, remove_short_segments};
 use skelfuse_core::{Clip, Sequence};
 use skelfuse_data::windows::WindowLabel;
 use std::time::Instant;
-use tch::{Kind, Tensor};
 
 /// How a recording is labelled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -102,11 +101,16 @@ fn cut(clip: &Clip, start: usize, len: usize) -> Result<Clip> {
 
 /// The softmax probabilities `[windows][classes]` of the windows at `starts` of `clip` (a
 /// whole recording, assembled under the run's selection).
-pub fn window_probabilities(model: &Model, enc: &EncoderState, clip: &Clip, starts: &[usize], opts: &SegmentOptions) -> Result<(Vec<Vec<f32>>, SegmentTiming)> {
+pub fn window_probabilities(
+    model: &Classifier,
+    enc: &EncoderState,
+    clip: &Clip,
+    starts: &[usize],
+    opts: &SegmentOptions,
+) -> Result<(Vec<Vec<f32>>, SegmentTiming)> {
     let mut timing = SegmentTiming { windows: starts.len(), ..SegmentTiming::default() };
     let mut out = Vec::with_capacity(starts.len());
     let threads = crate::encoder::encoding_threads(opts.threads).max(1);
-    let device = model.vs.device();
     for batch in starts.chunks(opts.batch.max(1)) {
         let t0 = Instant::now();
         let per = batch.len().div_ceil(threads);
@@ -125,20 +129,10 @@ pub fn window_probabilities(model: &Model, enc: &EncoderState, clip: &Clip, star
         for part in encoded {
             windows.extend(part?);
         }
-        let images = windows[0].len();
-        let xs: Vec<Tensor> = (0..images)
-            .map(|k| {
-                let (c, h, w) = (windows[0][k].channels, windows[0][k].height, windows[0][k].width);
-                let data: Vec<f32> = windows.iter().flat_map(|im| im[k].data.iter().copied()).collect();
-                crate::compute::to_device(&Tensor::from_slice(&data).view([batch.len() as i64, c as i64, h as i64, w as i64]), device)
-            })
-            .collect();
+        let xs = crate::classifier::batch(&windows);
         timing.encode_s += t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
-        let probs = tch::no_grad(|| model.forward_t(&xs, false))?.softmax(-1, Kind::Float).to_device(tch::Device::Cpu);
-        let classes = probs.size()[1] as usize;
-        let flat: Vec<f32> = Vec::<f32>::try_from(probs.contiguous().view([-1]))?;
-        out.extend(flat.chunks(classes).map(<[f32]>::to_vec));
+        out.extend(model.probabilities(&xs)?);
         timing.model_s += t1.elapsed().as_secs_f64();
     }
     Ok((out, timing))
@@ -310,14 +304,14 @@ impl OnlineSegmenter {
 }
 
 /// Labels every frame of `clip` (a whole recording, assembled under the run's selection).
-pub fn segment_clip(model: &Model, enc: &EncoderState, clip: &Clip, fallback: usize, opts: &SegmentOptions) -> Result<(FrameLabels, SegmentTiming)> {
+pub fn segment_clip(model: &Classifier, enc: &EncoderState, clip: &Clip, fallback: usize, opts: &SegmentOptions) -> Result<(FrameLabels, SegmentTiming)> {
     let (probs, timing) = clip_probabilities(model, enc, clip, opts)?;
     Ok((labels_of(&probs, fallback, opts), timing))
 }
 
 /// The per-frame probabilities of `clip` (a whole recording, assembled under the run's
 /// selection), before labelling.
-pub fn clip_probabilities(model: &Model, enc: &EncoderState, clip: &Clip, opts: &SegmentOptions) -> Result<(Vec<Option<Vec<f32>>>, SegmentTiming)> {
+pub fn clip_probabilities(model: &Classifier, enc: &EncoderState, clip: &Clip, opts: &SegmentOptions) -> Result<(Vec<Option<Vec<f32>>>, SegmentTiming)> {
     let frames = clip.body.frames();
     let starts = window_starts(frames, opts).map_err(|e| NnError::Config(format!("{}: {e}", clip.id)))?;
     let (probs, timing) = window_probabilities(model, enc, clip, &starts, opts)?;

@@ -18,8 +18,8 @@
 
 use crate::config::TrainConfig;
 use crate::error::{NnError, Result};
-use crate::model::Arch;
 use crate::run_dir::{EpochRecord, Results, RunDir, RunStatus};
+use crate::settings::Arch;
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::Fusion;
 use skelfuse_data::Selection;

@@ -11,6 +11,7 @@
 //! with the metrics of an uninterrupted run. The files are those of [`RunDir`].
 
 use crate::adam::Adam;
+pub use crate::classifier::{check_views, eval_batch, open_data, run_labels};
 use crate::compute;
 use crate::config::TrainConfig;
 use crate::encoder::{encoder_state, EncoderState};
@@ -71,36 +72,6 @@ pub fn evaluate(model: &Model, ds: &Dataset, enc: &EncoderState, clips: &[usize]
     let pred: Vec<i64> = if labels.is_empty() { Vec::new() } else { Vec::<i64>::try_from(probs.argmax(-1, false))? };
     let pred: Vec<usize> = pred.into_iter().map(|p| p as usize).collect();
     Ok((Metrics::compute(&labels, &pred, classes), probs))
-}
-
-/// The labels of `clips` of `ds` as the run's class indices, matched by class name (a dataset
-/// imported on its own may order or hold its classes differently); a class the run does not know
-/// is an error naming the clip.
-pub fn run_labels(ds: &Dataset, enc: &EncoderState, clips: &[usize]) -> Result<Vec<usize>> {
-    clips
-        .iter()
-        .map(|&i| {
-            let c = &ds.manifest.clips[i];
-            let name = &ds.manifest.classes[c.label];
-            enc.classes.iter().position(|k| k == name).ok_or_else(|| {
-                NnError::Config(format!("clip {}: class {name:?} is not one of the run's {} classes ({})", c.id, enc.classes.len(), enc.classes.join(", ")))
-            })
-        })
-        .collect()
-}
-
-/// Refuses a dataset whose views differ in layout from those the run was trained on.
-pub fn check_views(ds: &Dataset, enc: &EncoderState) -> Result<()> {
-    for (key, info) in &enc.views {
-        match ds.manifest.views.get(key) {
-            None => return Err(NnError::Config(format!("the dataset has no {key} view, which the run reads ({})", info.layout))),
-            Some(v) if v.layout != info.layout => {
-                return Err(NnError::Config(format!("the dataset's {key} view is {}, the run was trained on {}", v.layout, info.layout)));
-            }
-            Some(_) => {}
-        }
-    }
-    Ok(())
 }
 
 /// Trains from scratch into `run` (which must not hold a run yet) or, with `resume`, continues
@@ -310,16 +281,6 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
     Ok(results)
 }
 
-/// The dataset in `dir` as the run config `data` reads it: as it is, or the windows of its
-/// recordings where the config trains on windows.
-pub fn open_data(data: &crate::config::DataConfig, dir: &Path) -> Result<Dataset> {
-    let ds = Dataset::open(dir)?;
-    match &data.windows {
-        Some(w) => Ok(ds.windows(w, dir)?),
-        None => Ok(ds),
-    }
-}
-
 /// Loads a run's config, encoder and best model (computing in the run's precision and memory
 /// format where `device` can).
 pub fn load_run(run: &Path, device: Device) -> Result<(TrainConfig, EncoderState, Model)> {
@@ -353,16 +314,4 @@ pub fn evaluate_run_split(run: &Path, ds: &Dataset, split: &str, model: Option<&
     }
     check_views(ds, &enc)?;
     Ok(evaluate(&best, ds, &enc, &clips, eval_batch(ds, &enc, &clips, cfg.optim.batch_size)?, LoaderConfig::for_device(device))?.0)
-}
-
-/// Input bytes an evaluation batch may hold beyond the training batch.
-const EVAL_BATCH_BYTES: usize = 16 << 20;
-
-/// Clips per evaluation batch: the training batch, or more (up to 32) while the batch's encoded
-/// input stays within 16 MiB, so that evaluating at the paper's image sizes needs no more memory
-/// than a training step while small images are still evaluated 32 at a time.
-pub fn eval_batch(ds: &Dataset, enc: &EncoderState, clips: &[usize], train_batch: usize) -> Result<usize> {
-    let Some(&first) = clips.first() else { return Ok(train_batch.max(1)) };
-    let bytes: usize = enc.image_shapes(ds, first)?.iter().map(|(c, h, w)| 4 * c * h * w).sum();
-    Ok(train_batch.max((EVAL_BATCH_BYTES / bytes.max(1)).min(32)).max(1))
 }

@@ -54,7 +54,7 @@ proptest! {
                 let offline = enc.encode_window(ds, clip, t + 1 - window, window).unwrap();
                 prop_assert_eq!(live.len(), offline.len());
                 for (a, b) in live.iter().zip(&offline) {
-                    prop_assert!(a.equal(b), "window ending at frame {} differs", t);
+                    prop_assert!(a == b, "window ending at frame {} differs", t);
                 }
             }
         }
@@ -115,7 +115,7 @@ fn split_encoding_is_the_same_on_any_number_of_threads_and_equals_clip_encoding(
             }
         }
         for (k, &i) in train.iter().enumerate() {
-            for (img, split) in enc.encode_clip(ds, i).unwrap().iter().zip(&one) {
+            for (img, split) in skelfuse_nn::encoder::tensors(&enc.encode_clip(ds, i).unwrap()).iter().zip(&one) {
                 assert!(img.equal(&split.get(k as i64)), "{fusion}: clip {i}");
             }
         }

@@ -6,10 +6,9 @@ use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand, ValueEnum};
 use skelfuse_core::encode::{Fusion, ValueRange};
 use skelfuse_data::Selection;
-use skelfuse_nn::adam::AdamImpl;
-use skelfuse_nn::compute::{MemoryFormat, Precision};
 use skelfuse_nn::config::DeviceChoice;
-use skelfuse_nn::model::Arch;
+#[cfg(feature = "torch")]
+use skelfuse_nn::settings::{AdamImpl, Arch, MemoryFormat, Precision};
 
 pub use skelfuse_data::import::cli::{layout_arg, rewrite_import_format};
 
@@ -31,6 +30,7 @@ pub(crate) fn selection() -> impl TypedValueParser<Value = Selection> {
     named(Selection::NAMES)
 }
 
+#[cfg(feature = "torch")]
 pub(crate) fn arch() -> impl TypedValueParser<Value = Arch> {
     named(Arch::NAMES)
 }
@@ -39,14 +39,17 @@ pub(crate) fn device() -> impl TypedValueParser<Value = DeviceChoice> {
     named(DeviceChoice::NAMES)
 }
 
+#[cfg(feature = "torch")]
 pub(crate) fn adam_impl() -> impl TypedValueParser<Value = AdamImpl> {
     named(AdamImpl::NAMES)
 }
 
+#[cfg(feature = "torch")]
 pub(crate) fn precision() -> impl TypedValueParser<Value = Precision> {
     named(Precision::NAMES)
 }
 
+#[cfg(feature = "torch")]
 pub(crate) fn memory_format() -> impl TypedValueParser<Value = MemoryFormat> {
     named(MemoryFormat::NAMES)
 }

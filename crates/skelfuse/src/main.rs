@@ -97,6 +97,9 @@ fn hint(err: &anyhow::Error) -> Option<&'static str> {
                     return Some("evaluate it with a run trained elsewhere: eval --run RUN --data DIR --split test, or predict --run RUN --data DIR")
                 }
                 NnError::NoCuda => return Some("--device cuda needs a libtorch that sees a GPU; use --device cpu or auto"),
+                NnError::NotExported(_) => return Some("write it on the training machine first: skelfuse export --run RUN --format onnx"),
+                NnError::StaleExport { .. } => return Some("export it again: skelfuse export --run RUN --format onnx"),
+                NnError::OnnxOnCuda => return Some("pass --device cpu (or auto) with --model-runtime ort or tract"),
                 _ => {}
             }
         }

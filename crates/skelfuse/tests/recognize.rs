@@ -113,8 +113,9 @@ fn assert_close_windows(a: &[Value], b: &[Value], tol: f64) {
 }
 
 /// The run exported as ONNX recognizes the video as libtorch does, on ONNX Runtime and on tract
-/// (the same windows and classes, probabilities within 1e-4); a model.onnx of other weights, or
-/// none, is refused naming the file and what to do.
+/// (the same windows and classes, probabilities within 1e-4) and evaluates to the same metrics,
+/// also from the deploy build, which links no libtorch; a model.onnx of other weights, or none,
+/// is refused naming the file and what to do.
 #[test]
 fn an_exported_run_recognizes_a_video_on_onnx_runtime_and_tract_as_on_libtorch() {
     let Some(s) = setup() else { return };
@@ -138,6 +139,42 @@ fn an_exported_run_recognizes_a_video_on_onnx_runtime_and_tract_as_on_libtorch()
     assert_eq!(torch.len(), 6);
     for rt in ["ort", "tract"] {
         assert_close_windows(&torch, &lines(&ok(&args(rt))), 1e-4);
+    }
+    // eval on the run's test split: the same metrics on every runtime.
+    let data = s.dir.join("bisindo7");
+    let eval = |program: Option<&Path>, rt: &str| -> Value {
+        let a = ["eval", "--run", r, "--data", data.to_str().unwrap(), "--json", "--model-runtime", rt];
+        serde_json::from_str(&program.map_or_else(|| ok(&a), |p| common::ok_with(p, &a))).unwrap()
+    };
+    let torch_eval = eval(None, "torch");
+    assert!(torch_eval["samples"].as_u64().unwrap() > 0, "{torch_eval}");
+    for rt in ["ort", "tract"] {
+        let e = eval(None, rt);
+        for k in ["samples", "top1", "macc", "per_class", "confusion"] {
+            assert_eq!(e[k], torch_eval[k], "eval --model-runtime {rt}: {k}");
+        }
+    }
+    // The deploy build (no libtorch): links none, runs the exported run as libtorch does, and
+    // says what it leaves out.
+    if let Some(deploy) = common::deploy_bin() {
+        let main = deploy.with_file_name("skelfuse-main");
+        let o = std::process::Command::new("ldd").arg(&main).output().expect("ldd runs");
+        let linked = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success() && !linked.contains("libtorch") && !linked.contains("libc10"), "{} links: {linked}", main.display());
+        let mut a = args("auto");
+        a.truncate(a.len() - 3);
+        a.push("--quiet");
+        assert_close_windows(&torch, &lines(&common::ok_with(&deploy, &a)), 1e-4);
+        let e = eval(Some(&deploy), "auto");
+        for k in ["samples", "top1", "macc", "per_class", "confusion"] {
+            assert_eq!(e[k], torch_eval[k], "the deploy build's eval: {k}");
+        }
+        let o = std::process::Command::new(&deploy).args(["train", "--config", "x.toml"]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains("`skelfuse train` needs libtorch") && err.contains("deploy build"), "{err}");
+        let o = std::process::Command::new(&deploy).args(["recognize", "--run", r, "--video", v, "--model-runtime", "torch", "--quiet"]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains("needs libtorch"), "{err}");
     }
     // A model.onnx written from other weights (here: the run trained on, after its export).
     let best = run.join("best.safetensors");

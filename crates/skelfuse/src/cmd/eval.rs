@@ -1,7 +1,10 @@
 //! `skelfuse eval`: a run's best model on a split.
 
-use anyhow::{Context, Result};
+#[cfg(feature = "torch")]
+use super::classifier::RuntimeArg;
+use anyhow::{bail, Context, Result};
 use clap::Args;
+use skelfuse_nn::config::DeviceChoice;
 use skelfuse_nn::run_dir::RunDir;
 use std::path::PathBuf;
 
@@ -21,6 +24,8 @@ pub struct EvalArgs {
     /// Print the metrics as JSON.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub model: super::classifier::ModelRuntimeArgs,
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
@@ -28,8 +33,21 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let cfg = rd.read_config()?;
     let classes = rd.read_encoder()?.classes;
     let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
-    let ds = skelfuse_nn::train::open_data(&cfg.data, &data).with_context(|| format!("cannot read the dataset in {}", data.display()))?;
-    let m = skelfuse_nn::train::evaluate_run_split(&a.run, &ds, &a.split, None)?;
+    let ds = skelfuse_nn::classifier::open_data(&cfg.data, &data).with_context(|| format!("cannot read the dataset in {}", data.display()))?;
+    let m = match a.model.model_runtime {
+        // libtorch: through the training's input pipeline and compute settings.
+        #[cfg(feature = "torch")]
+        RuntimeArg::Auto | RuntimeArg::Torch => skelfuse_nn::train::evaluate_run_split(&a.run, &ds, &a.split, None)?,
+        runtime => {
+            let (enc, model) = super::classifier::load(&a.run, runtime, DeviceChoice::Cpu, None)?;
+            let clips = skelfuse_data::encoding::split_clips(&ds, &a.split);
+            if clips.is_empty() {
+                bail!("split {:?} has no clips", a.split);
+            }
+            skelfuse_nn::classifier::check_views(&ds, &enc)?;
+            model.evaluate(&ds, &enc, &clips, skelfuse_nn::classifier::eval_batch(&ds, &enc, &clips, cfg.optim.batch_size)?)?
+        }
+    };
     if a.json {
         println!(
             "{}",

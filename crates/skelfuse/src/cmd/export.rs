@@ -2,12 +2,17 @@
 //! run's model as ONNX.
 
 use crate::cli::named;
-use anyhow::{bail, Context, Result};
+#[cfg(feature = "torch")]
+use anyhow::Context;
+use anyhow::{bail, Result};
 use clap::Args;
 use clap::ValueEnum;
+#[cfg(feature = "torch")]
 use serde_json::json;
 use skelfuse_data::Selection;
-use std::path::{Path, PathBuf};
+#[cfg(feature = "torch")]
+use std::path::Path;
+use std::path::PathBuf;
 
 /// Formats `export` writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -67,12 +72,15 @@ fn pyskl(a: &ExportArgs) -> Result<()> {
     Ok(())
 }
 
+#[cfg(feature = "torch")]
 /// The writer of the ONNX graph (run in the torch venv's Python).
 const EXPORT_SCRIPT: &str = include_str!("export_onnx.py");
 
+#[cfg(feature = "torch")]
 /// Largest difference between the ONNX graph on ONNX Runtime and libtorch allowed on export.
 pub const EXPORT_TOLERANCE: f32 = 1e-4;
 
+#[cfg(feature = "torch")]
 /// The python of the venv whose torch/lib this skelfuse was built against.
 fn default_python() -> PathBuf {
     if let Some(p) = std::env::var_os("SKELFUSE_PYTHON") {
@@ -83,16 +91,10 @@ fn default_python() -> PathBuf {
     lib.ancestors().nth(5).map(|v| v.join("bin/python")).filter(|p| p.exists()).unwrap_or_else(|| PathBuf::from("python3"))
 }
 
-/// SHA-256 of a file, hex.
-pub fn sha256_file(path: &Path) -> Result<String> {
-    use sha2::Digest;
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    Ok(sha2::Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
-}
-
+#[cfg(feature = "torch")]
 /// A window of the run's views (48 frames of a slow sine motion) encoded as the run encodes:
-/// its images, one `[C, H, W]` tensor each.
-pub fn example_images(enc: &skelfuse_nn::encoder::EncoderState) -> Result<Vec<tch::Tensor>> {
+/// its images.
+fn example_images(enc: &skelfuse_nn::encoder::EncoderState) -> Result<Vec<skelfuse_core::encode::EncodedImage>> {
     use skelfuse_core::{Part, Sequence};
     let frames = 48;
     let sel = enc.selection;
@@ -117,9 +119,11 @@ pub fn example_images(enc: &skelfuse_nn::encoder::EncoderState) -> Result<Vec<tc
     Ok(enc.encode(&skelfuse_data::dataset::assemble(clip, sel)?)?)
 }
 
+#[cfg(feature = "torch")]
 /// A temporary folder of this process, removed when dropped.
 struct Scratch(PathBuf);
 
+#[cfg(feature = "torch")]
 impl Scratch {
     fn new() -> Result<Self> {
         let p = std::env::temp_dir().join(format!("skelfuse-export-{}", std::process::id()));
@@ -133,12 +137,14 @@ impl Scratch {
     }
 }
 
+#[cfg(feature = "torch")]
 impl Drop for Scratch {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 
+#[cfg(feature = "torch")]
 fn onnx(a: &ExportArgs) -> Result<()> {
     let Some(run) = a.run.as_ref() else { bail!("export --format onnx needs --run RUN (the run whose model to write)") };
     let rd = skelfuse_nn::run_dir::RunDir::new(run);
@@ -153,7 +159,7 @@ fn onnx(a: &ExportArgs) -> Result<()> {
     }
     let (cfg, enc, model) = skelfuse_nn::train::load_run(run, tch::Device::Cpu).with_context(|| format!("loading the run {}", run.display()))?;
     let out = a.out.clone().unwrap_or_else(|| run.join("model.onnx"));
-    let images = example_images(&enc).context("encoding an example window of the run's views")?;
+    let images = skelfuse_nn::encoder::tensors(&example_images(&enc).context("encoding an example window of the run's views")?);
     let names: Vec<&str> = enc.encode.fusion.image_names().to_vec();
     let shapes: Vec<Vec<i64>> = images.iter().map(|t| t.size()).collect();
     let padded = match cfg.model.arch {
@@ -174,7 +180,7 @@ fn onnx(a: &ExportArgs) -> Result<()> {
         "skelfuse.inputs": serde_json::to_string(&inputs)?,
         "skelfuse.value_range": serde_json::to_string(&range)?,
         "skelfuse.encoder": serde_json::to_string(&enc)?,
-        "skelfuse.weights_sha256": sha256_file(&weights)?,
+        "skelfuse.weights_sha256": skelfuse_nn::run_dir::sha256_file(&weights)?,
         "skelfuse.run": run.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
     });
     let dir = Scratch::new()?;
@@ -230,4 +236,13 @@ fn onnx(a: &ExportArgs) -> Result<()> {
         bytes.len() as f64 / 1e6
     );
     Ok(())
+}
+
+#[cfg(not(feature = "torch"))]
+fn onnx(a: &ExportArgs) -> Result<()> {
+    let run = a.run.as_ref().map_or_else(|| "RUN".into(), |r| r.display().to_string());
+    bail!(
+        "export --format onnx writes the graph from the run's checkpoint with libtorch, which this build (the deploy build) leaves out: \
+         export on the training machine (skelfuse export --run {run} --format onnx) and copy the run folder with its model.onnx"
+    )
 }

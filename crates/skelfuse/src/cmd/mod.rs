@@ -1,28 +1,38 @@
 //! One module per command; each exposes `run(args)`. Helpers used by several commands live
 //! here.
 
+#[cfg(feature = "torch")]
 pub mod bench;
 pub mod classifier;
+#[cfg(feature = "torch")]
 pub mod demo;
 pub mod encode;
 pub mod eval;
 pub mod export;
+#[cfg(feature = "torch")]
 pub mod forward;
 pub mod hands;
 pub mod import;
 pub mod inspect;
 pub mod layouts;
+#[cfg(not(feature = "torch"))]
+mod needs_torch;
+#[cfg(not(feature = "torch"))]
+pub use needs_torch::{bench, demo, forward, refine, sweep, train};
 pub mod pose;
 pub mod predict;
 pub mod recognize;
 pub mod recordings;
+#[cfg(feature = "torch")]
 pub mod refine;
 pub mod replay;
 pub mod report;
 pub mod segment;
 pub mod stream;
+#[cfg(feature = "torch")]
 pub mod sweep;
 pub mod synth;
+#[cfg(feature = "torch")]
 pub mod train;
 
 use anyhow::{Context, Result};
@@ -49,11 +59,13 @@ pub fn json_lines<T: serde::Serialize>(items: &[T]) -> Result<String> {
     Ok(text)
 }
 
+#[cfg(feature = "torch")]
 /// The demo's training config, `configs/demo.toml`, built in.
 pub fn demo_config() -> skelfuse_nn::config::TrainConfig {
     skelfuse_nn::config::TrainConfig::from_toml_str(include_str!("../../../../configs/demo.toml")).expect("the built-in config parses")
 }
 
+#[cfg(feature = "torch")]
 /// `configs/synthetic-small.toml` (the longer `demo --full`, and the benchmarks'), built in.
 pub fn builtin_config() -> skelfuse_nn::config::TrainConfig {
     skelfuse_nn::config::TrainConfig::from_toml_str(include_str!("../../../../configs/synthetic-small.toml")).expect("the built-in config parses")

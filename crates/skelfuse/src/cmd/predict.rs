@@ -1,8 +1,9 @@
 //! `skelfuse predict`: a run's best model on one clip (or a window of it).
 
-use super::classifier::{Classifier, RuntimeArg};
+use super::classifier::Classifier;
 use anyhow::{bail, Result};
 use clap::Args;
+use skelfuse_core::encode::EncodedImage;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -28,21 +29,13 @@ pub struct PredictArgs {
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
-    /// What runs the run's model: torch (its checkpoint on libtorch), ort or tract (its
-    /// model.onnx, written by `skelfuse export --format onnx`); auto: libtorch. (`--runtime` is
-    /// the pose and hand models'.)
-    #[arg(long, value_enum, default_value_t = RuntimeArg::Auto)]
-    pub model_runtime: RuntimeArg,
+    #[command(flatten)]
+    pub model: crate::cmd::classifier::ModelRuntimeArgs,
 }
 
-/// The class probabilities for one sample's images `[C, H, W]`.
-pub fn probabilities(model: &Classifier, images: Vec<tch::Tensor>) -> Result<Vec<f32>> {
-    model.probabilities(images)
-}
-
-/// The `top` most probable classes (at least one) for one sample's images `[C, H, W]`.
-pub fn ranked(model: &Classifier, classes: &[String], images: Vec<tch::Tensor>, top: usize) -> Result<Vec<(String, f32)>> {
-    Ok(top_of(&probabilities(model, images)?, classes, top))
+/// The `top` most probable classes (at least one) for one sample's images.
+pub fn ranked(model: &Classifier, classes: &[String], images: &[EncodedImage], top: usize) -> Result<Vec<(String, f32)>> {
+    Ok(top_of(&model.probabilities_of(images)?, classes, top))
 }
 
 /// The `top` most probable of `classes` (at least one) by `p`.
@@ -53,9 +46,9 @@ pub fn top_of(p: &[f32], classes: &[String], top: usize) -> Vec<(String, f32)> {
 }
 
 pub fn run(a: PredictArgs) -> Result<()> {
-    let (enc, model) = Classifier::load(&a.run, a.model_runtime, None)?;
+    let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, skelfuse_nn::config::DeviceChoice::Cpu, None)?;
     let ds = super::open(&a.data)?;
-    skelfuse_nn::train::check_views(&ds, &enc)?;
+    skelfuse_nn::classifier::check_views(&ds, &enc)?;
     let i = ds.find_clip(&a.clip)?;
     let images = match a.start {
         Some(start) => {
@@ -68,7 +61,7 @@ pub fn run(a: PredictArgs) -> Result<()> {
         }
         None => enc.encode_clip(&ds, i)?,
     };
-    let top = ranked(&model, &enc.classes, images, a.top)?;
+    let top = ranked(&model, &enc.classes, &images, a.top)?;
     let id = &ds.manifest.clips[i].id;
     if a.json {
         let t: Vec<_> = top.iter().map(|(c, p)| serde_json::json!({"class": c, "probability": p})).collect();

@@ -4,7 +4,7 @@
 //! windows are cut as `stream` cuts them, and each window's top classes are one JSON line.
 
 use super::pose::{EstimationArgs, Estimator, Kind};
-use super::predict::{probabilities, top_of};
+use super::predict::top_of;
 use crate::overlay::{Painter, VideoWriter};
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -33,11 +33,8 @@ pub struct RecognizeArgs {
     /// Frames per window.
     #[arg(long, default_value_t = 48)]
     pub window: usize,
-    /// What runs the run's model: torch (its checkpoint on libtorch), ort or tract (its
-    /// model.onnx, written by `skelfuse export --format onnx`); auto: libtorch. (`--runtime` is
-    /// the pose and hand models'.)
-    #[arg(long, value_enum, default_value_t = super::classifier::RuntimeArg::Auto)]
-    pub model_runtime: super::classifier::RuntimeArg,
+    #[command(flatten)]
+    pub model: crate::cmd::classifier::ModelRuntimeArgs,
     /// Predict every K frames, the first time once --window frames have come.
     #[arg(long, default_value_t = 8)]
     pub stride: usize,
@@ -132,7 +129,7 @@ enum Output {
 
 impl Predictor<'_> {
     fn predict(&mut self, d: Due) -> Result<()> {
-        let probs = probabilities(self.model, self.enc.encode(&d.window.clip)?)?;
+        let probs = self.model.probabilities_of(&self.enc.encode(&d.window.clip)?)?;
         let top = top_of(&probs, &self.enc.classes, self.top);
         self.current = top.first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
         self.windows += 1;
@@ -186,7 +183,7 @@ const AHEAD: usize = 4;
 
 pub fn run(a: RecognizeArgs) -> Result<()> {
     // Beside the estimation of a video, ONNX Runtime gets one thread (as libtorch does below).
-    let (enc, model) = super::classifier::Classifier::load(&a.run, a.model_runtime, a.skeletons.is_none().then_some(1))?;
+    let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, skelfuse_nn::config::DeviceChoice::Cpu, a.skeletons.is_none().then_some(1))?;
     let views = VideoViews::of(&enc).with_context(|| format!("run {}", a.run.display()))?;
     let streamer = Streamer::new(enc.clone(), a.window, a.stride)?;
     if let Some(fps) = a.fps {
@@ -230,7 +227,7 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
         let est = Estimator::load(&a.estimation, kind, a.threads, true, Estimator::video_sessions(kind))?;
         // The estimation keeps the cores busy; libtorch's own thread pool beside it would
         // oversubscribe them.
-        tch::set_num_threads(1);
+        skelfuse_nn::classifier::one_torch_thread();
         let name = input.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let total = source.known_len().map(|n| n as u64).or_else(|| skelfuse_hands::recordings::frame_count(input));
         let bar = super::recordings::bar("recognize", a.quiet, total.unwrap_or(0));

@@ -59,6 +59,7 @@ pub fn run(a: RefineArgs) -> Result<()> {
     let t0 = Instant::now();
     let device = a.device.resolve()?;
     let (cfg, enc, model) = skelfuse_nn::train::load_run(&a.run, device)?;
+    let model = skelfuse_nn::classifier::Classifier::Torch(Box::new(model));
     let Some(trained) = cfg.data.windows else {
         bail!("the run {} was trained on clips: a refinement stage refines a run trained on windows of recordings ([data] windows), whose last class is the background", a.run.display());
     };

@@ -68,9 +68,11 @@ pub struct SegmentArgs {
     /// Windows per forward pass.
     #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u64).range(1..))]
     pub batch: u64,
-    /// Device of the model.
+    /// Device of the model (libtorch's; the ONNX runtimes compute on the CPU).
     #[arg(long, value_parser = device(), default_value = "cpu")]
     pub device: DeviceChoice,
+    #[command(flatten)]
+    pub model: super::classifier::ModelRuntimeArgs,
     /// Replace the outputs of an earlier segmentation in --out.
     #[arg(long)]
     pub force: bool,
@@ -88,19 +90,10 @@ pub struct SegmentArgs {
     pub quiet: bool,
 }
 
-/// One labelled recording: its id, true and predicted class per frame (run class indices; a
-/// background frame of a run without a background class gets the index after its classes).
-struct Labelled {
-    id: String,
-    truth: Option<Vec<usize>>,
-    pred: FrameLabels,
-}
-
-pub fn run(a: SegmentArgs) -> Result<()> {
-    let t_all = Instant::now();
-    let device = a.device.resolve()?;
-    let (cfg, enc, model) = skelfuse_nn::train::load_run(&a.run, device)?;
-    let refiner = match skelfuse_nn::refine::Refiner::load(&a.run, device)? {
+/// The run's refinement stage where offline segmentation uses it.
+#[cfg(feature = "torch")]
+fn refiner(a: &SegmentArgs, enc: &skelfuse_nn::encoder::EncoderState) -> Result<Option<Refiner>> {
+    Ok(match Refiner::load(&a.run, a.device.resolve()?)? {
         Some(_) if a.no_refine => None,
         Some(_) if a.online => {
             eprintln!("note: the run's refinement stage looks at later frames; --online segments without it");
@@ -115,7 +108,49 @@ pub fn run(a: SegmentArgs) -> Result<()> {
             )
         }
         found => found.map(|(r, _)| r),
-    };
+    })
+}
+
+#[cfg(feature = "torch")]
+use skelfuse_nn::refine::Refiner;
+
+/// A build without libtorch has no refinement stage to run: it refuses a run with one unless
+/// told to leave it out.
+#[cfg(not(feature = "torch"))]
+enum Refiner {}
+
+#[cfg(not(feature = "torch"))]
+impl Refiner {
+    fn refine(&self, _: &[Vec<f32>]) -> Result<Vec<Vec<f32>>> {
+        match *self {}
+    }
+}
+
+#[cfg(not(feature = "torch"))]
+fn refiner(a: &SegmentArgs, _: &skelfuse_nn::encoder::EncoderState) -> Result<Option<Refiner>> {
+    let (_, info) = skelfuse_nn::run_dir::RunDir::new(&a.run).refinement();
+    if info.exists() && !a.no_refine && !a.online {
+        bail!(
+            "{}: the run has a refinement stage, which runs on libtorch, and this build (the deploy build) has none: pass --no-refine to segment without it, or segment with the default build",
+            info.display()
+        );
+    }
+    Ok(None)
+}
+
+/// One labelled recording: its id, true and predicted class per frame (run class indices; a
+/// background frame of a run without a background class gets the index after its classes).
+struct Labelled {
+    id: String,
+    truth: Option<Vec<usize>>,
+    pred: FrameLabels,
+}
+
+pub fn run(a: SegmentArgs) -> Result<()> {
+    let t_all = Instant::now();
+    let cfg = skelfuse_nn::run_dir::RunDir::new(&a.run).read_config()?;
+    let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, a.device, None)?;
+    let refiner = refiner(&a, &enc)?;
     let trained = cfg.data.windows;
     let window = match (a.window, trained) {
         (Some(w), _) => w as usize,
@@ -156,7 +191,7 @@ pub fn run(a: SegmentArgs) -> Result<()> {
             let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
             let ds = super::open(&data)?;
             ds.require_recordings(&data, "segment")?;
-            skelfuse_nn::train::check_views(&ds, &enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), data.display()))?;
+            skelfuse_nn::classifier::check_views(&ds, &enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), data.display()))?;
             let recs = ds.split_recordings(&a.split);
             if recs.is_empty() {
                 let splits: std::collections::BTreeSet<&str> = ds.manifest.recordings.iter().map(|r| r.split.as_str()).collect();

@@ -114,3 +114,24 @@ pub fn check_in_browser(page: &Path, images: usize) {
     assert!(shot.exists(), "no screenshot written");
     let _ = std::fs::remove_dir_all(&profile);
 }
+
+/// The deploy build's `skelfuse` (no libtorch): `$SKELFUSE_DEPLOY_BIN`, else
+/// target/deploy/skelfuse as scripts/deploy-build.sh writes it; None, after a skip, where it is
+/// not built (under CI its absence fails).
+pub fn deploy_bin() -> Option<PathBuf> {
+    let p = std::env::var_os("SKELFUSE_DEPLOY_BIN")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/deploy/skelfuse"));
+    if p.exists() {
+        return Some(p);
+    }
+    skelfuse_core::testing::skip(&format!("the deploy build: no {} (scripts/dev scripts/deploy-build.sh builds it)", p.display()));
+    None
+}
+
+/// Runs `program` with `args`, asserts success, returns stdout.
+pub fn ok_with(program: &Path, args: &[&str]) -> String {
+    let out = Command::new(program).args(args).output().expect("the program runs");
+    assert!(out.status.success(), "{} {args:?} failed: {}", program.display(), String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}

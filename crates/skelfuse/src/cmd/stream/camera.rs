@@ -18,7 +18,7 @@ use super::segments::Segments;
 use super::server::{Ended, Job, Mailbox};
 use super::StreamArgs;
 use crate::cmd::pose::{Estimator, Kind};
-use crate::cmd::predict::{probabilities, top_of};
+use crate::cmd::predict::top_of;
 use crate::overlay::Painter;
 use anyhow::{bail, Context, Result};
 use serde_json::{json, Value};
@@ -298,7 +298,7 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &cra
     }
     // The estimation keeps the cores busy; libtorch's own thread pool beside it would
     // oversubscribe them.
-    tch::set_num_threads(1);
+    skelfuse_nn::classifier::one_torch_thread();
     let (frames, fps, source) = input(a)?;
     let queue = Arc::new(FrameQueue { state: Default::default(), cv: Condvar::new(), capacity: a.frame_queue, lossless });
     let stages = Arc::new(Mutex::new(Stages::default()));
@@ -406,7 +406,7 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &cra
             let t0 = Instant::now();
             let images = enc.encode(&job.window.clip)?;
             let t1 = Instant::now();
-            let probs = probabilities(model, images)?;
+            let probs = model.probabilities_of(&images)?;
             let top = top_of(&probs, &enc.classes, a.top);
             let label = top.first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
             let video = {

@@ -6,7 +6,7 @@ mod live;
 mod segments;
 mod server;
 
-use super::predict::{probabilities, top_of};
+use super::predict::top_of;
 use anyhow::{Context, Result};
 use clap::Args;
 use server::{Mailbox, ReaderSettings};
@@ -49,11 +49,8 @@ pub struct StreamArgs {
     /// wide, at most 15 frames/s, at the lowest CPU priority).
     #[arg(long)]
     pub http: Option<String>,
-    /// What runs the run's model: torch (its checkpoint on libtorch), ort or tract (its
-    /// model.onnx, written by `skelfuse export --format onnx`); auto: libtorch. (`--runtime` is
-    /// the pose and hand models'.)
-    #[arg(long, value_enum, default_value_t = crate::cmd::classifier::RuntimeArg::Auto)]
-    pub model_runtime: crate::cmd::classifier::RuntimeArg,
+    #[command(flatten)]
+    pub model: crate::cmd::classifier::ModelRuntimeArgs,
     /// With --http and stdin, --video or --camera input: seconds to keep the live view up after
     /// the input ends.
     #[arg(long, requires = "http")]
@@ -108,7 +105,7 @@ pub struct StreamArgs {
 pub fn run(a: StreamArgs) -> Result<()> {
     // Beside a camera's or video's estimation, ONNX Runtime gets one thread (as libtorch does).
     let live_frames = a.camera.is_some() || a.video.is_some();
-    let (enc, model) = super::classifier::Classifier::load(&a.run, a.model_runtime, live_frames.then_some(1))?;
+    let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, skelfuse_nn::config::DeviceChoice::Cpu, live_frames.then_some(1))?;
     // Validate the window settings once, before any input.
     skelfuse_nn::stream::Streamer::new(enc.clone(), a.window, a.stride)?;
     let token = match &a.token_file {
@@ -157,7 +154,7 @@ pub fn run(a: StreamArgs) -> Result<()> {
     let mut predictions = 0u64;
     let mut segments = a.segments.then(|| segments::Segments::new(&enc.classes, a.min_segment));
     while let Some((job, dropped)) = segments::next_window(&mailbox, &mut segments)? {
-        let probs = probabilities(&model, enc.encode(&job.window.clip)?)?;
+        let probs = model.probabilities_of(&enc.encode(&job.window.clip)?)?;
         let top: Vec<_> = top_of(&probs, &enc.classes, a.top).into_iter().map(|(c, p)| serde_json::json!({"class": c, "probability": p})).collect();
         let out = serde_json::json!({
             "timestamp": job.window.last_timestamp,

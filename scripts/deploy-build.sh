@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The deploy build: the `skelfuse` binary without libtorch (`--no-default-features --features
+# deploy`: exported runs on ONNX Runtime, the pose, holistic and hand models, the live page),
+# copied with its program into DIR (default target/deploy/: skelfuse, skelfuse-main), and checked
+# to link no libtorch. It shares the target folder and every dependency build with the default
+# build; target/release/skelfuse is the deploy build until the next default build or test run.
+#
+# Usage: scripts/dev scripts/deploy-build.sh [DIR]   (scripts/dev names the venv's ONNX Runtime as
+# the launcher's default; on the target machine set ORT_DYLIB_PATH instead)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+out=${1:-target/deploy}
+cargo build --release --locked -p skelfuse --no-default-features --features deploy
+mkdir -p "$out"
+for b in skelfuse skelfuse-main; do
+  cp target/release/$b "$out/.$b.tmp"
+  mv "$out/.$b.tmp" "$out/$b"
+done
+if ldd "$out/skelfuse-main" | grep -E 'libtorch|libc10'; then
+  echo "deploy-build: $out/skelfuse-main links libtorch" >&2
+  exit 1
+fi
+echo "deploy build in $out: $(du -sh "$out" | cut -f1) (skelfuse-main $(du -h "$out/skelfuse-main" | cut -f1)), no libtorch"
