@@ -10,7 +10,17 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-target/deploy}
-cargo build --release --locked -p skelfuse --no-default-features --features deploy
+# Its code apart from the default build's (`cfg(not(feature = "torch"))`) is linted nowhere else:
+# a warning fails it.
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+rc=0
+cargo build --release --locked -p skelfuse --no-default-features --features deploy 2>&1 | tee "$log" || rc=$?
+[ "$rc" = 0 ] || exit "$rc"
+if grep -q '^warning' "$log"; then
+  echo "deploy-build: the build has warnings (above)" >&2
+  exit 1
+fi
 mkdir -p "$out"
 for b in skelfuse skelfuse-main; do
   cp target/release/$b "$out/.$b.tmp"

@@ -65,10 +65,12 @@ impl Classifier {
                 return Ok((enc, Classifier::Torch(Box::new(model))));
             }
             #[cfg(not(feature = "torch"))]
-            ModelRuntime::Torch => return Err(NnError::Config(format!(
+            ModelRuntime::Torch => {
+                return Err(NnError::Config(format!(
                 "{}: running a run's checkpoint needs libtorch, which this build (the deploy build) leaves out; run its model.onnx on ONNX Runtime or tract",
                 run.display()
-            ))),
+            )))
+            }
             #[cfg(not(feature = "torch"))]
             ModelRuntime::Auto => None,
             ModelRuntime::Ort => Some(Runtime::Ort),
@@ -228,15 +230,17 @@ fn input_shapes(path: &Path, meta: &BTreeMap<String, String>) -> Result<Vec<Vec<
         .collect()
 }
 
-/// Refuses a model.onnx written from other weights or another encoder than the run's (another
-/// run's file, or this run's before it was trained on).
+/// Refuses a model.onnx written from other weights (where the run folder has its checkpoint) or
+/// another encoder than the run's (another run's file, or this run's before it was trained on).
 fn check_belongs(path: &Path, meta: &BTreeMap<String, String>, run: &Path, enc: &EncoderState) -> Result<()> {
     let stale = |why: String| NnError::StaleExport { path: path.to_path_buf(), why };
     let (Some(sha), Some(encoder)) = (meta.get("skelfuse.weights_sha256"), meta.get("skelfuse.encoder")) else {
         return Err(stale("no skelfuse metadata (not written by skelfuse export)".into()));
     };
+    // A deployed copy of a run may leave its checkpoint behind; where it is there, it must be
+    // what the file was written from.
     let best = RunDir::new(run).best();
-    if *sha != sha256_file(&best)? {
+    if best.exists() && *sha != sha256_file(&best)? {
         return Err(stale(format!("written from other weights than {} (another run's, or an older checkpoint of this one)", best.display())));
     }
     let theirs: EncoderState = serde_json::from_str(encoder).map_err(|e| stale(format!("skelfuse.encoder: {e}")))?;

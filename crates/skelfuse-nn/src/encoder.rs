@@ -51,6 +51,34 @@ impl EncoderState {
         Ok(encode(clip, &self.stats, &self.encode)?)
     }
 
+    /// A window of the run's views (48 frames of a slow sine motion) encoded as the run encodes:
+    /// its images (what an export checks its graph on, and what a benchmark times).
+    pub fn example_window(&self) -> Result<Vec<EncodedImage>> {
+        use skelfuse_core::{Part, Sequence};
+        let frames = 48;
+        let sel = self.selection;
+        let seq = |part: Part, dims: usize, phase: f32| -> Result<Option<Sequence>> {
+            let Some(info) = self.views.get(&ViewKey::new(part, dims)) else { return Ok(None) };
+            let (j, d) = (info.layout.num_joints(), info.space.dims());
+            let scale = match info.space {
+                skelfuse_core::CoordSpace::ImagePixels { width, .. } => width as f32 / 4.0,
+                skelfuse_core::CoordSpace::Camera { .. } => 500.0,
+                _ => 0.2,
+            };
+            let coords: Vec<f32> =
+                (0..frames * j * d).map(|i| scale * (1.0 + 0.5 * ((i / (j * d)) as f32 * 0.1 + phase + (i % (j * d)) as f32 * 0.7).sin())).collect();
+            Ok(Some(Sequence::new(info.layout, info.space, frames, coords, vec![1.0; frames * j])?))
+        };
+        let body = seq(Part::Body, sel.body_dims, 0.0)?.ok_or_else(|| crate::NnError::Config("the run's encoder has no body view".into()))?;
+        let (left, right) = match sel.hand_dims {
+            Some(d) => (seq(Part::LeftHand, d, 1.0)?, seq(Part::RightHand, d, 2.0)?),
+            None => (None, None),
+        };
+        let clip =
+            skelfuse_core::Clip { id: "example".into(), label: 0, person: String::new(), source: String::new(), body, left_hand: left, right_hand: right };
+        self.encode(&skelfuse_data::dataset::assemble(clip, sel)?)
+    }
+
     #[cfg(feature = "torch")]
     /// Encodes the clips of `split`: one `[N, C, H, W]` tensor per image, and the labels.
     /// Clips are encoded on `threads` threads (0: as many as the machine has), each writing its

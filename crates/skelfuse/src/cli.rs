@@ -125,6 +125,9 @@ pub enum Command {
     /// on synthetic data; prints JSON. With --save, also writes the model and the last input
     /// for a PyTorch reference run (bench/stream_latency.py).
     BenchStream(cmd::bench::BenchStreamArgs),
+    /// Time a run's model at batch 1 on one of its runtimes (libtorch, or its model.onnx on ONNX
+    /// Runtime or tract), on an encoded window of its views; prints JSON (bench/deploy.py).
+    BenchModel(cmd::bench_model::BenchModelArgs),
     /// Time training steps of a model on random input (device check, benchmarks); prints JSON.
     BenchStep(cmd::bench::BenchStepArgs),
     /// Time the input side of training on a dataset: encoding throughput, or one epoch's input

@@ -61,6 +61,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::BenchStep(a) => cmd::bench::step(a),
         Command::BenchPipeline(a) => cmd::bench::pipeline(a),
         Command::BenchStream(a) => cmd::bench::stream(a),
+        Command::BenchModel(a) => cmd::bench_model::run(a),
         Command::Stream(a) => cmd::stream::run(a),
         Command::Sweep(a) => cmd::sweep::run(a),
         Command::Hands(a) => cmd::hands::run(a),

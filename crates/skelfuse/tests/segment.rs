@@ -155,6 +155,66 @@ fn a_window_run_is_segmented_offline_and_online_into_frames_segments_metrics_and
     }
 }
 
+/// The window run exported as ONNX segments the recordings on ONNX Runtime and tract, and from
+/// the deploy build (no libtorch), into the frames and metrics libtorch gives; the deploy build
+/// refuses a run with a refinement stage it cannot run, unless told to leave it out.
+#[test]
+fn an_exported_window_run_segments_on_the_onnx_runtimes_as_on_libtorch() {
+    if std::env::var_os("SKELFUSE_PYTHON").is_none() {
+        skelfuse_core::testing::skip("exporting a run: SKELFUSE_PYTHON (the torch venv's Python) is not set; scripts/dev sets it");
+        return;
+    }
+    let (data, trained) = setup();
+    let run = scratch().join("run-onnx");
+    copy_dataset(trained, &run);
+    let r = run.to_str().unwrap();
+    ok(&["export", "--run", r, "--format", "onnx"]);
+    let test: Vec<String> = read_json(&data.join("manifest.json"))["recordings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|x| x["split"] == "test")
+        .map(|x| x["id"].as_str().unwrap().to_string())
+        .collect();
+    let deploy = common::deploy_bin();
+    for online in [false, true] {
+        let segment = |program: Option<&Path>, runtime: &str| -> (Value, Vec<String>) {
+            let out = scratch().join(format!("seg-{runtime}-{online}-{}", program.is_some()));
+            let _ = std::fs::remove_dir_all(&out);
+            let mut a = vec!["segment", "--run", r, "--out", out.to_str().unwrap(), "--model-runtime", runtime];
+            if online {
+                a.push("--online");
+            }
+            match program {
+                Some(p) => common::ok_with(p, &a),
+                None => ok(&a),
+            };
+            let frames = test.iter().map(|id| std::fs::read_to_string(out.join(format!("{id}.frames.txt"))).unwrap()).collect();
+            (read_json(&out.join("metrics.json")), frames)
+        };
+        let (torch, torch_frames) = segment(None, "torch");
+        let mut others = vec![("ort", segment(None, "ort")), ("tract", segment(None, "tract"))];
+        if let Some(d) = &deploy {
+            others.push(("the deploy build", segment(Some(d), "auto")));
+        }
+        for (name, (m, frames)) in others {
+            assert!(frames == torch_frames, "{name} (online {online}): other frame labels than libtorch");
+            for k in ["mof", "edit", "f1@10", "f1@25", "f1@50"] {
+                assert_eq!(m[k], torch[k], "{name} (online {online}): {k}");
+            }
+        }
+    }
+    if let Some(d) = &deploy {
+        std::fs::write(run.join("refine.json"), "{}").unwrap();
+        let out = scratch().join("seg-deploy-refined");
+        let _ = std::fs::remove_dir_all(&out);
+        let o = std::process::Command::new(d).args(["segment", "--run", r, "--out", out.to_str().unwrap()]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains("refinement stage") && err.contains("--no-refine") && !out.exists(), "{err}");
+        common::ok_with(d, &["segment", "--run", r, "--out", out.to_str().unwrap(), "--no-refine"]);
+    }
+}
+
 #[test]
 fn segment_refuses_bad_input_and_writes_nothing() {
     let (data, run) = setup();

@@ -92,34 +92,6 @@ fn default_python() -> PathBuf {
 }
 
 #[cfg(feature = "torch")]
-/// A window of the run's views (48 frames of a slow sine motion) encoded as the run encodes:
-/// its images.
-fn example_images(enc: &skelfuse_nn::encoder::EncoderState) -> Result<Vec<skelfuse_core::encode::EncodedImage>> {
-    use skelfuse_core::{Part, Sequence};
-    let frames = 48;
-    let sel = enc.selection;
-    let seq = |part: Part, dims: usize, phase: f32| -> Result<Option<Sequence>> {
-        let Some(info) = enc.views.get(&skelfuse_data::ViewKey::new(part, dims)) else { return Ok(None) };
-        let (j, d) = (info.layout.num_joints(), info.space.dims());
-        let scale = match info.space {
-            skelfuse_core::CoordSpace::ImagePixels { width, .. } => width as f32 / 4.0,
-            skelfuse_core::CoordSpace::Camera { .. } => 500.0,
-            _ => 0.2,
-        };
-        let coords: Vec<f32> =
-            (0..frames * j * d).map(|i| scale * (1.0 + 0.5 * ((i / (j * d)) as f32 * 0.1 + phase + (i % (j * d)) as f32 * 0.7).sin())).collect();
-        Ok(Some(Sequence::new(info.layout, info.space, frames, coords, vec![1.0; frames * j])?))
-    };
-    let body = seq(Part::Body, sel.body_dims, 0.0)?.context("the run's encoder has no body view")?;
-    let (left, right) = match sel.hand_dims {
-        Some(d) => (seq(Part::LeftHand, d, 1.0)?, seq(Part::RightHand, d, 2.0)?),
-        None => (None, None),
-    };
-    let clip = skelfuse_core::Clip { id: "example".into(), label: 0, person: String::new(), source: String::new(), body, left_hand: left, right_hand: right };
-    Ok(enc.encode(&skelfuse_data::dataset::assemble(clip, sel)?)?)
-}
-
-#[cfg(feature = "torch")]
 /// A temporary folder of this process, removed when dropped.
 struct Scratch(PathBuf);
 
@@ -159,7 +131,7 @@ fn onnx(a: &ExportArgs) -> Result<()> {
     }
     let (cfg, enc, model) = skelfuse_nn::train::load_run(run, tch::Device::Cpu).with_context(|| format!("loading the run {}", run.display()))?;
     let out = a.out.clone().unwrap_or_else(|| run.join("model.onnx"));
-    let images = skelfuse_nn::encoder::tensors(&example_images(&enc).context("encoding an example window of the run's views")?);
+    let images = skelfuse_nn::encoder::tensors(&enc.example_window().context("encoding an example window of the run's views")?);
     let names: Vec<&str> = enc.encode.fusion.image_names().to_vec();
     let shapes: Vec<Vec<i64>> = images.iter().map(|t| t.size()).collect();
     let padded = match cfg.model.arch {

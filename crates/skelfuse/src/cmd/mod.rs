@@ -3,6 +3,7 @@
 
 #[cfg(feature = "torch")]
 pub mod bench;
+pub mod bench_model;
 pub mod classifier;
 #[cfg(feature = "torch")]
 pub mod demo;
