@@ -81,7 +81,7 @@ def main():
     ort_lib = os.path.realpath(os.environ.get("ORT_DYLIB_PATH", ""))
     if not os.path.isfile(ort_lib):
         sys.exit("ORT_DYLIB_PATH names no ONNX Runtime library: run under scripts/dev")
-    venv = os.path.dirname(os.path.dirname(os.path.realpath(sys.executable)))
+    venv = sys.prefix
     torch_pkg = next(os.path.join(d, "torch") for d in sys.path if os.path.isdir(os.path.join(d, "torch", "lib")))
     os.makedirs(a.out, exist_ok=True)
     data = os.path.join(a.out, "data")

@@ -22,8 +22,11 @@ if grep -q '^warning' "$log"; then
   exit 1
 fi
 mkdir -p "$out"
+# Copied without their symbol tables (a fifth of the program's size; backtraces keep function
+# names only where the build has them).
 for b in skelfuse skelfuse-main; do
   cp target/release/$b "$out/.$b.tmp"
+  if command -v strip >/dev/null; then strip "$out/.$b.tmp"; fi
   mv "$out/.$b.tmp" "$out/$b"
 done
 if ldd "$out/skelfuse-main" | grep -E 'libtorch|libc10'; then

@@ -187,6 +187,13 @@ impl Classifier {
     }
 }
 
+/// The `top` most probable of `classes` (at least one) by their probabilities `p`.
+pub fn top_of(p: &[f32], classes: &[String], top: usize) -> Vec<(String, f32)> {
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by(|&x, &y| p[y].total_cmp(&p[x]));
+    order.into_iter().take(top.max(1)).map(|k| (classes[k].clone(), p[k])).collect()
+}
+
 /// libtorch's intra-op pool to one thread (where other work keeps the cores busy); nothing in a
 /// build without libtorch.
 pub fn one_torch_thread() {

@@ -47,6 +47,8 @@ pub enum NnError {
     #[error("{0}")]
     Data(#[from] skelfuse_data::DataError),
     #[error("{0}")]
+    Stream(#[from] crate::stream::StreamError),
+    #[error("{0}")]
     Core(#[from] skelfuse_core::CoreError),
     #[error("{path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },

@@ -24,6 +24,8 @@
 //! - [`loader`] (torch): the streaming input pipeline (batches encoded ahead on worker threads).
 //! - [`train`] (torch): the training loop, evaluation, resume, loading a run.
 //! - [`refine`] (torch): the temporal refinement stage over a run's per-frame probabilities.
+//! - [`recognizer`]: pose / holistic frames to classified windows (`recognize`, Python's
+//!   `Recognizer`).
 //! - [`stream`]: live frames, ring buffer, windows encoded as in training.
 //! - [`segment`]: every frame of a continuous recording labelled from its windows, smoothed.
 //! - [`sweep`]: grids of runs and their Table-1-style summary.
@@ -48,6 +50,7 @@ pub mod metrics;
 pub mod model;
 #[cfg(feature = "torch")]
 pub mod pth;
+pub mod recognizer;
 #[cfg(feature = "torch")]
 pub mod refine;
 #[cfg(feature = "torch")]

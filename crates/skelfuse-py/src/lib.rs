@@ -385,6 +385,74 @@ fn lines<T: serde::Serialize>(frames: &[T]) -> PyResult<String> {
     Ok(text)
 }
 
+/// An exported run (its `model.onnx`) on ONNX Runtime or tract: pose / holistic frames in, the
+/// windows of `skelfuse recognize` out (`skelfuse_nn::recognizer`).
+#[pyclass(frozen, module = "skelfuse._skelfuse")]
+struct NativeRecognizer {
+    inner: std::sync::Mutex<skelfuse_nn::recognizer::Recognizer>,
+    top: usize,
+}
+
+fn nn_err(e: skelfuse_nn::NnError) -> PyErr {
+    SkelfuseError::new_err(e.to_string())
+}
+
+#[pymethods]
+impl NativeRecognizer {
+    #[new]
+    #[pyo3(signature = (run, runtime, window, stride, fps, top))]
+    fn new(run: PathBuf, runtime: &str, window: usize, stride: usize, fps: f64, top: usize) -> PyResult<Self> {
+        use skelfuse_nn::classifier::ModelRuntime;
+        let rt = match runtime {
+            "auto" => ModelRuntime::Auto,
+            "ort" => ModelRuntime::Ort,
+            "tract" => ModelRuntime::Tract,
+            other => return Err(PyValueError::new_err(format!("runtime {other:?}: auto, ort or tract"))),
+        };
+        let r = skelfuse_nn::recognizer::Recognizer::load(&run, rt, None, window, stride, fps).map_err(nn_err)?;
+        Ok(Self { inner: std::sync::Mutex::new(r), top })
+    }
+
+    /// The next frame (a `pose` / `holistic` line); the window it completes, as a line.
+    fn push(&self, py: Python<'_>, line: &str) -> PyResult<Option<String>> {
+        let f: skelfuse_core::pose_file::FramePose =
+            serde_json::from_str(line).map_err(|e| PyValueError::new_err(format!("not a pose or holistic frame: {e}")))?;
+        py.detach(|| {
+            let mut r = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+            let w = r.push(&f).map_err(nn_err)?;
+            Ok(w.map(|w| w.to_json(&r.encoder().classes, self.top).to_string()))
+        })
+    }
+
+    /// What runs the model: "ort" or "tract".
+    #[getter]
+    fn runtime(&self) -> &'static str {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner()).classifier().runtime_name()
+    }
+
+    /// The estimation that gives the run's views: "pose", or "holistic" where it reads hands.
+    #[getter]
+    fn estimation(&self) -> &'static str {
+        let r = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        match skelfuse_nn::video::VideoViews::of(r.encoder()).map(|v| v.estimation()) {
+            Ok(skelfuse_nn::video::Estimation::Holistic) => "holistic",
+            _ => "pose",
+        }
+    }
+
+    /// The run's classes.
+    #[getter]
+    fn classes(&self) -> Vec<String> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner()).encoder().classes.clone()
+    }
+}
+
+/// A video's frame rate (ffprobe), where it gives one.
+#[pyfunction]
+fn video_frame_rate(path: PathBuf) -> Option<f64> {
+    skelfuse_hands::frame::frame_rate(&path)
+}
+
 /// MediaPipe Pose, or Holistic's body and hands, as `skelfuse pose` / `skelfuse holistic` run
 /// them; frames as JSON lines of `skelfuse_core::pose_file`.
 #[pyclass(frozen, module = "skelfuse._skelfuse")]
@@ -581,6 +649,8 @@ fn _skelfuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<NativeDataset>()?;
     m.add_class::<NativeHands>()?;
     m.add_class::<NativePose>()?;
+    m.add_class::<NativeRecognizer>()?;
+    m.add_function(wrap_pyfunction!(video_frame_rate, m)?)?;
     m.add_function(wrap_pyfunction!(synth, m)?)?;
     m.add_function(wrap_pyfunction!(import_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(default_models_dir, m)?)?;

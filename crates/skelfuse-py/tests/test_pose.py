@@ -83,16 +83,24 @@ def test_bad_input_is_refused(tmp_path):
         skelfuse.PoseEstimator(min_detection_confidence=2.0)
 
 
-def test_recognize_yields_the_windows_of_the_command(frames, bisindo7, tmp_path):
-    """skelfuse.recognize on a run trained on BISINDO7 (MediaPipe keypoints) gives the lines
-    of `skelfuse recognize`, window by window; its errors name what is wrong."""
+@pytest.fixture(scope="module")
+def tiny_run(bisindo7, tmp_path_factory):
+    """A run trained here (one epoch) on BISINDO7's MediaPipe keypoints: body and hands 2D."""
     need(BIN.exists(), f"the skelfuse binary at {BIN} (cargo build --release)")
+    tmp = tmp_path_factory.mktemp("tiny-run")
     cfg = (REPO / "configs" / "synthetic-small.toml").read_text()
     cfg = cfg.replace('dir = "out/demo/dataset"', 'dir = "out/demo/dataset"\nselect = "body2d+hands2d"')
     cfg = cfg.replace("size = 64", "size = 32").replace("epochs = 24", "epochs = 1").replace('device = "auto"', 'device = "cpu"')
-    (tmp_path / "tiny.toml").write_text(cfg)
-    run = tmp_path / "run"
-    subprocess.run([str(BIN), "train", "--config", str(tmp_path / "tiny.toml"), "--data", str(bisindo7), "--out", str(run), "--quiet"], check=True, capture_output=True)
+    (tmp / "tiny.toml").write_text(cfg)
+    run = tmp / "run"
+    subprocess.run([str(BIN), "train", "--config", str(tmp / "tiny.toml"), "--data", str(bisindo7), "--out", str(run), "--quiet"], check=True, capture_output=True)
+    return run
+
+
+def test_recognize_yields_the_windows_of_the_command(frames, tiny_run, tmp_path):
+    """skelfuse.recognize on a run trained on BISINDO7 (MediaPipe keypoints) gives the lines
+    of `skelfuse recognize`, window by window; its errors name what is wrong."""
+    run = tiny_run
     got = list(skelfuse.recognize(run, frames=frames, window=8, stride=2, binary=BIN))
     out = subprocess.run([str(BIN), "recognize", "--run", str(run), "--frames", str(frames), "--window", "8", "--stride", "2", "--quiet"],
                          check=True, capture_output=True, text=True).stdout
@@ -104,3 +112,45 @@ def test_recognize_yields_the_windows_of_the_command(frames, bisindo7, tmp_path)
         list(skelfuse.recognize(run, tmp_path / "missing.mp4", binary=BIN))
     with pytest.raises(ValueError):
         list(skelfuse.recognize(run, binary=BIN))
+
+
+def assert_close_windows(got, want, tol=1e-4):
+    assert [(w["first_frame"], w["last_frame"], w["frames"], w["time"]) for w in got] == [(w["first_frame"], w["last_frame"], w["frames"], w["time"]) for w in want]
+    for g, w in zip(got, want):
+        assert [c["class"] for c in g["top"]] == [c["class"] for c in w["top"]]
+        assert max(abs(a["probability"] - b["probability"]) for a, b in zip(g["top"], w["top"])) <= tol
+
+
+def test_an_exported_run_recognizes_in_process_as_the_command_on_libtorch(frames, tiny_run, tmp_path):
+    """Recognizer runs the run's model.onnx in this process (ONNX Runtime, tract): the windows
+    of `skelfuse recognize` on libtorch, from frames, pushed estimates and skeleton lines;
+    skelfuse.recognize takes it for an exported run; a run without model.onnx is refused."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    with pytest.raises(skelfuse.SkelfuseError, match="not exported as ONNX"):
+        skelfuse.Recognizer(run)
+    subprocess.run([str(BIN), "export", "--run", str(run), "--format", "onnx"], check=True, capture_output=True)
+    out = subprocess.run([str(BIN), "recognize", "--run", str(run), "--frames", str(frames), "--window", "8", "--stride", "2", "--model-runtime", "torch", "--quiet"],
+                         check=True, capture_output=True, text=True).stdout
+    want = [json.loads(line) for line in out.splitlines()]
+    assert [w["first_frame"] for w in want] == [0, 2, 4]
+    for runtime in ["ort", "tract"]:
+        rec = skelfuse.Recognizer(run, window=8, stride=2, runtime=runtime)
+        assert rec.runtime == runtime and rec.estimation == "holistic" and len(rec.classes) > 1
+        assert_close_windows(list(rec.recognize(frames=frames)), want)
+    # Estimates pushed one by one, and the same as skeleton lines.
+    estimates = skelfuse.HolisticEstimator().estimate_video(frames)
+    rec = skelfuse.Recognizer(run, window=8, stride=2)
+    pushed = [w for w in (rec.push(e) for e in estimates) if w is not None]
+    assert_close_windows(pushed, want)
+    lines = tmp_path / "holistic.jsonl"
+    lines.write_text("".join(json.dumps(e) + "\n" for e in estimates))
+    assert_close_windows(list(rec.recognize(skeletons=lines)), want)
+    # skelfuse.recognize: in process for an exported run (no binary named).
+    assert_close_windows(list(skelfuse.recognize(run, frames=frames, window=8, stride=2)), want)
+    with pytest.raises(ValueError, match="not a pose or holistic frame"):
+        rec.push("{}")
+    with pytest.raises(skelfuse.SkelfuseError, match="no such video file"):
+        list(rec.recognize(tmp_path / "missing.mp4"))

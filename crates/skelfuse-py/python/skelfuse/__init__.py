@@ -33,6 +33,7 @@ __all__ = [
     "PoseEstimator",
     "HolisticEstimator",
     "recognize",
+    "Recognizer",
     "Hand",
     "FrameHands",
     "ImportReport",
@@ -499,6 +500,117 @@ class HolisticEstimator(PoseEstimator):
     _holistic = True
 
 
+def _onnxruntime_library() -> None:
+    """Points ``ORT_DYLIB_PATH`` at the ``onnxruntime`` wheel's library where it names none and
+    the wheel is installed (ONNX Runtime is loaded from that path)."""
+    if os.environ.get("ORT_DYLIB_PATH"):
+        return
+    import importlib.util
+
+    spec = importlib.util.find_spec("onnxruntime")
+    if spec is None or not spec.submodule_search_locations:
+        return
+    capi = Path(list(spec.submodule_search_locations)[0]) / "capi"
+    libs = sorted(capi.glob("libonnxruntime.so*")) + sorted(capi.glob("libonnxruntime*.dylib")) + sorted(capi.glob("onnxruntime.dll"))
+    if libs:
+        os.environ["ORT_DYLIB_PATH"] = os.fspath(libs[0])
+
+
+class Recognizer:
+    """A run exported as ONNX (``skelfuse export --run RUN --format onnx``, on the training
+    machine) recognizing actions inside this process: no libtorch, no subprocess. Frames are pose
+    or holistic estimates, dicts as :class:`PoseEstimator` / :class:`HolisticEstimator` give them
+    (or lines of ``skelfuse pose`` / ``holistic``); each completed window is a dict as ``skelfuse
+    recognize`` prints it: ``{"first_frame", "last_frame", "frames", "time", "top": [{"class",
+    "probability"}, ...]}``, the same windows and classes, and probabilities within 1e-4 of the
+    command's on libtorch.
+
+    ``runtime``: ``"ort"`` (ONNX Runtime: the library ``ORT_DYLIB_PATH`` names, else the
+    ``onnxruntime`` wheel's where it is installed), ``"tract"`` (pure Rust) or ``"auto"``
+    (ONNX Runtime where its library loads, else tract). ``window``, ``stride``, ``top`` and
+    ``fps`` as ``skelfuse recognize``'s options (``fps``: of the frames pushed; for a video
+    its own frame rate by default, else 30). ``models`` and ``pose_runtime``: the pose and
+    hand models for :meth:`recognize` of a video or frames, as :class:`PoseEstimator`'s
+    ``models`` and ``runtime``."""
+
+    def __init__(
+        self,
+        run: PathLike,
+        *,
+        window: int = 48,
+        stride: int = 8,
+        top: int = 3,
+        fps: Optional[float] = None,
+        runtime: str = "auto",
+        models: Optional[PathLike] = None,
+        pose_runtime: Optional[str] = None,
+    ):
+        if runtime in ("auto", "ort"):
+            _onnxruntime_library()
+        self._args = (os.fspath(run), runtime, int(window), int(stride), int(top))
+        self._fps = fps
+        self._models = models
+        self._pose_runtime = pose_runtime
+        self._native = self._new(30.0 if fps is None else float(fps))
+
+    def _new(self, fps: float) -> Any:
+        run, runtime, window, stride, top = self._args
+        return _skelfuse.NativeRecognizer(run, runtime, window, stride, fps, top)
+
+    @property
+    def runtime(self) -> str:
+        """What runs the model: "ort" or "tract"."""
+        return self._native.runtime
+
+    @property
+    def estimation(self) -> str:
+        """The estimation the run's views come from: "pose", or "holistic" where it reads hands."""
+        return self._native.estimation
+
+    @property
+    def classes(self) -> List[str]:
+        """The run's classes."""
+        return list(self._native.classes)
+
+    def push(self, frame: Union[Mapping[str, Any], str]) -> Optional[Dict[str, Any]]:
+        """The next frame (a dict, or a JSON line); the window it completes, if one is due."""
+        line = frame if isinstance(frame, str) else json.dumps(frame)
+        out = self._native.push(line)
+        return None if out is None else json.loads(out)
+
+    def recognize(
+        self,
+        video: Optional[PathLike] = None,
+        *,
+        frames: Optional[PathLike] = None,
+        skeletons: Optional[PathLike] = None,
+    ) -> Iterator[Dict[str, Any]]:
+        """The windows of a video file, a folder of frames, or the lines of ``skelfuse pose`` /
+        ``holistic`` (``skeletons``), from their first frame (the frames pushed before are
+        left out). A video or frames are estimated in video mode first, as ``skelfuse
+        recognize`` estimates them."""
+        inputs = [p for p in (video, frames, skeletons) if p is not None]
+        if len(inputs) != 1:
+            raise ValueError("give exactly one of video, frames or skeletons")
+        fps = self._fps
+        if fps is None and video is not None:
+            fps = _skelfuse.video_frame_rate(os.fspath(video))
+        self._native = self._new(30.0 if fps is None else float(fps))
+        if skeletons is not None:
+            with open(skeletons) as f:
+                estimates: Iterable[Any] = [line for line in f if line.strip()]
+        else:
+            est_cls = HolisticEstimator if self.estimation == "holistic" else PoseEstimator
+            source = video if video is not None else frames
+            if video is not None and not Path(video).is_file():
+                raise SkelfuseError(f"{os.fspath(video)}: no such video file")
+            estimates = est_cls(self._models, self._pose_runtime).estimate_video(source)
+        for e in estimates:
+            w = self.push(e)
+            if w is not None:
+                yield w
+
+
 def _skelfuse_command(binary: Optional[PathLike]) -> str:
     """The skelfuse command: ``binary``, else ``$SKELFUSE_BIN``, else ``skelfuse`` on the PATH."""
     import shutil
@@ -532,11 +644,17 @@ def recognize(
     "last_frame", "frames", "time": [start, end] (seconds), "top": [{"class", "probability"},
     ...]}``.
 
-    The model runs in the ``skelfuse`` command (this package holds no libtorch): ``binary``,
-    else ``$SKELFUSE_BIN``, else ``skelfuse`` on the PATH. Its error (a video that does not
-    decode, a run whose views a video cannot give) is raised as :class:`SkelfuseError` with the
-    command's message."""
+    A run exported as ONNX (its ``model.onnx``) runs in this process on ONNX Runtime or tract
+    (:class:`Recognizer`) unless ``binary`` is given; otherwise the model runs in the
+    ``skelfuse`` command (this package holds no libtorch): ``binary``, else ``$SKELFUSE_BIN``,
+    else ``skelfuse`` on the PATH. Its error (a video that does not decode, a run whose views a
+    video cannot give) is raised as :class:`SkelfuseError` with the command's message."""
     import subprocess
+
+    if binary is None and (Path(run) / "model.onnx").exists():
+        rec = Recognizer(run, window=window, stride=stride, top=top, fps=fps, models=models, pose_runtime=runtime)
+        yield from rec.recognize(video, frames=frames, skeletons=skeletons)
+        return
 
     inputs = [(flag, p) for flag, p in (("--video", video), ("--frames", frames), ("--skeletons", skeletons)) if p is not None]
     if len(inputs) != 1:

@@ -38,12 +38,7 @@ pub fn ranked(model: &Classifier, classes: &[String], images: &[EncodedImage], t
     Ok(top_of(&model.probabilities_of(images)?, classes, top))
 }
 
-/// The `top` most probable of `classes` (at least one) by `p`.
-pub fn top_of(p: &[f32], classes: &[String], top: usize) -> Vec<(String, f32)> {
-    let mut order: Vec<usize> = (0..p.len()).collect();
-    order.sort_by(|&x, &y| p[y].total_cmp(&p[x]));
-    order.into_iter().take(top.max(1)).map(|k| (classes[k].clone(), p[k])).collect()
-}
+pub use skelfuse_nn::classifier::top_of;
 
 pub fn run(a: PredictArgs) -> Result<()> {
     let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, skelfuse_nn::config::DeviceChoice::Cpu, None)?;

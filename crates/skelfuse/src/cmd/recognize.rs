@@ -4,14 +4,13 @@
 //! windows are cut as `stream` cuts them, and each window's top classes are one JSON line.
 
 use super::pose::{EstimationArgs, Estimator, Kind};
-use super::predict::top_of;
 use crate::overlay::{Painter, VideoWriter};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use skelfuse_core::pose_file::FramePose;
 use skelfuse_hands::recordings::Source;
-use skelfuse_nn::stream::Streamer;
-use skelfuse_nn::video::{Estimation, VideoViews};
+use skelfuse_nn::recognizer::{Due, Windows};
+use skelfuse_nn::video::Estimation;
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
 
@@ -78,37 +77,6 @@ pub struct RecognizeArgs {
     pub quiet: bool,
 }
 
-/// Frames to due windows: the run's views, the streamer and the frames' names.
-struct Windows {
-    streamer: Streamer,
-    views: VideoViews,
-    window: usize,
-    fps: f64,
-    names: std::collections::VecDeque<String>,
-}
-
-/// A window due for prediction, with its first and last frames' positions and names.
-struct Due {
-    first: usize,
-    last: usize,
-    names: [String; 2],
-    window: skelfuse_nn::stream::Window,
-}
-
-impl Windows {
-    /// Frame `t`; the window it completes, if one is due.
-    fn push(&mut self, t: usize, f: &FramePose) -> Result<Option<Due>> {
-        let line = self.views.line(f, t as f64 / self.fps).map_err(anyhow::Error::msg)?;
-        self.names.push_back(f.frame.clone());
-        if self.names.len() > self.window {
-            self.names.pop_front();
-        }
-        let Some(window) = self.streamer.push_line(line).with_context(|| format!("frame {} ({})", t + 1, f.frame))? else { return Ok(None) };
-        let names = [self.names.front().cloned().unwrap_or_default(), self.names.back().cloned().unwrap_or_default()];
-        Ok(Some(Due { first: t + 1 - self.names.len(), last: t, names, window }))
-    }
-}
-
 /// Due windows to lines: the model and where lines go.
 struct Predictor<'a> {
     enc: &'a skelfuse_nn::encoder::EncoderState,
@@ -129,21 +97,14 @@ enum Output {
 
 impl Predictor<'_> {
     fn predict(&mut self, d: Due) -> Result<()> {
-        let probs = self.model.probabilities_of(&self.enc.encode(&d.window.clip)?)?;
-        let top = top_of(&probs, &self.enc.classes, self.top);
-        self.current = top.first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
+        let w = skelfuse_nn::recognizer::classify(self.enc, self.model, d)?;
+        let probs = &w.probabilities;
+        self.current = w.top(&self.enc.classes, 1).first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
         self.windows += 1;
-        let line = serde_json::json!({
-            "first_frame": d.first,
-            "last_frame": d.last,
-            "frames": d.names,
-            "time": [d.window.first_timestamp, d.window.last_timestamp],
-            "top": top.iter().map(|(c, p)| serde_json::json!({"class": c, "probability": p})).collect::<Vec<_>>(),
-        })
-        .to_string();
+        let line = w.to_json(&self.enc.classes, self.top).to_string();
         self.emit(&line)?;
         if let Some(seg) = &mut self.segmenter {
-            let decided = seg.push_window(d.last, &probs);
+            let decided = seg.push_window(w.last_frame, probs);
             self.emit_segments(decided)?;
         }
         Ok(())
@@ -184,8 +145,6 @@ const AHEAD: usize = 4;
 pub fn run(a: RecognizeArgs) -> Result<()> {
     // Beside the estimation of a video, ONNX Runtime gets one thread (as libtorch does below).
     let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, skelfuse_nn::config::DeviceChoice::Cpu, a.skeletons.is_none().then_some(1))?;
-    let views = VideoViews::of(&enc).with_context(|| format!("run {}", a.run.display()))?;
-    let streamer = Streamer::new(enc.clone(), a.window, a.stride)?;
     if let Some(fps) = a.fps {
         anyhow::ensure!(fps.is_finite() && fps > 0.0, "--fps {fps}: a positive frame rate");
     }
@@ -194,7 +153,7 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
     // From the first frame's decoding on (the models are loaded).
     let mut t0 = std::time::Instant::now();
     let mut how = "skeleton lines".to_string();
-    let mut windows = Windows { streamer, views, window: a.window, fps, names: Default::default() };
+    let mut windows = Windows::new(&enc, a.window, a.stride, fps).with_context(|| format!("run {}", a.run.display()))?;
     let segmenter = a.segments.then(|| skelfuse_nn::segment::OnlineSegmenter::new(a.min_segment, enc.classes.len() - 1));
     let mut rec = Predictor { enc: &enc, model: &model, top: a.top, out, current: None, windows: 0, segmenter };
     let mut frames = 0usize;
@@ -220,7 +179,7 @@ pub fn run(a: RecognizeArgs) -> Result<()> {
             bail!("--video {}: no such video file", input.display());
         }
         let source = Source::of(input)?;
-        let kind = match windows.views.estimation() {
+        let kind = match windows.views().estimation() {
             Estimation::Pose => Kind::Pose,
             Estimation::Holistic => Kind::Holistic,
         };
