@@ -2,7 +2,8 @@
 //! from a run, the file checked by the PyPI `onnxruntime` wheel as a user of it would run it
 //! (tests/fixtures/onnxruntime_logits.py: inputs and value range from the file's metadata)
 //! against skelfuse's libtorch forward pass of the run's weights (`skelfuse forward`) on the
-//! same input, logits within 1e-4; and the refusals (an unfinished run, a diverged one, an
+//! same input, logits within 1e-4, and a clip's probabilities on skelfuse's ONNX Runtime and
+//! tract as on libtorch; and the refusals (an unfinished run, a diverged one, an
 //! ONNX Runtime library that is not there).
 
 use serde_json::Value;
@@ -94,6 +95,25 @@ fn every_architecture_exports_to_onnx_and_onnxruntime_agrees_with_libtorch() {
         let diff = a.iter().zip(&b).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
         assert!(diff <= 1e-4, "{arch} {fusion}: onnxruntime and libtorch logits differ by {diff}");
         eprintln!("{arch} {fusion}: onnxruntime against libtorch within {diff:e}");
+        // skelfuse's own runtimes of the file: a clip's probabilities on ONNX Runtime and tract
+        // as on libtorch.
+        let predict = |rt: &str| -> Vec<(String, f64)> {
+            let a =
+                ["predict", "--run", run.to_str().unwrap(), "--data", data.to_str().unwrap(), "--clip", "#0", "--top", "100", "--json", "--model-runtime", rt];
+            let v: Value = serde_json::from_str(&ok(&a)).unwrap();
+            let mut top: Vec<(String, f64)> =
+                v["top"].as_array().unwrap().iter().map(|c| (c["class"].as_str().unwrap().to_string(), c["probability"].as_f64().unwrap())).collect();
+            top.sort_by(|x, y| x.0.cmp(&y.0));
+            top
+        };
+        let torch = predict("torch");
+        for rt in ["ort", "tract"] {
+            let theirs = predict(rt);
+            assert_eq!(theirs.len(), torch.len());
+            for ((c, p), (_, q)) in theirs.iter().zip(&torch) {
+                assert!((p - q).abs() <= 1e-4, "{arch} {fusion}: {rt} gives {c} {p}, libtorch {q}");
+            }
+        }
     }
 }
 

@@ -214,31 +214,44 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
     let _ = std::fs::remove_dir_all(&run);
     ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"]);
 
-    // Two rounds of the three, interleaved, each setting's latencies pooled: one play's median
-    // moves by about 10 % from one play to the next here.
-    let frames = 12 * 30;
+    // Rounds of the three, interleaved, each setting's latencies pooled: one play's median moves
+    // by about 10 % from one play to the next here, and a noisy machine can push two rounds
+    // past the bounds below; where two rounds miss them, two more are played and the four are
+    // judged together (the bounds themselves stay).
+    let frames: u64 = 12 * 30;
     let mut plays: [Vec<Played>; 3] = Default::default();
-    for round in 0..2 {
-        plays[0].push(play(&run, &video, &dir, &format!("alone{round}"), false, None));
-        plays[1].push(play(&run, &video, &dir, &format!("unwatched{round}"), true, None));
-        plays[2].push(play(&run, &video, &dir, &format!("watched{round}"), true, Some(&chromium)));
-    }
-    let pooled = |k: usize| Played {
+    let pooled = |plays: &[Vec<Played>; 3], k: usize| Played {
         estimated: plays[k].iter().map(|p| p.estimated).sum(),
         dropped: plays[k].iter().map(|p| p.dropped).sum(),
         latencies: plays[k].iter().flat_map(|p| p.latencies.iter().copied()).collect(),
         after_a_view: plays[k].iter().map(|p| p.after_a_view).sum(),
     };
-    let (alone, unwatched, watched) = (pooled(0), pooled(1), pooled(2));
+    let within = |alone: &Played, unwatched: &Played, watched: &Played, rounds: u64| {
+        unwatched.dropped <= alone.dropped.max(rounds / 2)
+            && unwatched.median() <= 1.1 * alone.median()
+            && watched.dropped as f64 <= 0.02 * (rounds * frames) as f64
+            && watched.median() <= 1.5 * alone.median()
+    };
+    let mut rounds: u64 = 0;
+    while rounds < 4 {
+        plays[0].push(play(&run, &video, &dir, &format!("alone{rounds}"), false, None));
+        plays[1].push(play(&run, &video, &dir, &format!("unwatched{rounds}"), true, None));
+        plays[2].push(play(&run, &video, &dir, &format!("watched{rounds}"), true, Some(&chromium)));
+        rounds += 1;
+        if rounds == 2 && within(&pooled(&plays, 0), &pooled(&plays, 1), &pooled(&plays, 2), rounds) {
+            break;
+        }
+    }
+    let (alone, unwatched, watched) = (pooled(&plays, 0), pooled(&plays, 1), pooled(&plays, 2));
     let report = format!(
-        "medians without --http {:.1} ms, no page {:.1} ms, page open {:.1} ms; dropped {} / {} / {} of {} frames each",
+        "medians without --http {:.1} ms, no page {:.1} ms, page open {:.1} ms; dropped {} / {} / {} of {} frames each ({rounds} rounds)",
         alone.median(),
         unwatched.median(),
         watched.median(),
         alone.dropped,
         unwatched.dropped,
         watched.dropped,
-        2 * frames
+        rounds * frames
     );
     eprintln!("{report}");
     for p in plays.iter().flatten() {
@@ -253,9 +266,9 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
         assert!(p.after_a_view as f64 >= 0.8 * p.latencies.len() as f64, "the page was not shown frames for the whole run: {p:?}");
     }
     // This machine drops a frame now and then without --http too (bench/results/live_view.json):
-    // no page, no more than that.
-    assert!(unwatched.dropped <= alone.dropped.max(1), "no page: no frame dropped: {report}");
+    // no page, no more than that (the odd one every two rounds).
+    assert!(unwatched.dropped <= alone.dropped.max(rounds / 2), "no page: no frame dropped: {report}");
     assert!(unwatched.median() <= 1.1 * alone.median(), "no page: latency within 1.1x: {report}");
-    assert!(watched.dropped as f64 <= 0.02 * (2 * frames) as f64, "page open: at most 2 % dropped: {report}");
+    assert!(watched.dropped as f64 <= 0.02 * (rounds * frames) as f64, "page open: at most 2 % dropped: {report}");
     assert!(watched.median() <= 1.5 * alone.median(), "page open: latency within 1.5x: {report}");
 }
