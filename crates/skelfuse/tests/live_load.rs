@@ -226,8 +226,12 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
         latencies: plays[k].iter().flat_map(|p| p.latencies.iter().copied()).collect(),
         after_a_view: plays[k].iter().map(|p| p.after_a_view).sum(),
     };
+    // The machine drops frames now and then without --http too (5 of 1,440 on one CI run), so
+    // the page closed may drop as many and at most 0.5 % more: the fault this guards against
+    // dropped 5 % (66 of 1,236 frames of a 720p video, every frame drawn with nobody watching).
+    let spare = |rounds: u64| rounds * frames / 200;
     let within = |alone: &Played, unwatched: &Played, watched: &Played, rounds: u64| {
-        unwatched.dropped <= alone.dropped.max(rounds / 2)
+        unwatched.dropped <= alone.dropped + spare(rounds)
             && unwatched.median() <= 1.1 * alone.median()
             && watched.dropped as f64 <= 0.02 * (rounds * frames) as f64
             && watched.median() <= 1.5 * alone.median()
@@ -265,9 +269,8 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
     for p in &plays[2] {
         assert!(p.after_a_view as f64 >= 0.8 * p.latencies.len() as f64, "the page was not shown frames for the whole run: {p:?}");
     }
-    // This machine drops a frame now and then without --http too (bench/results/live_view.json):
-    // no page, no more than that (the odd one every two rounds).
-    assert!(unwatched.dropped <= alone.dropped.max(rounds / 2), "no page: no frame dropped: {report}");
+    // No page: no more dropped than without --http, beyond the machine's own noise (`spare`).
+    assert!(unwatched.dropped <= alone.dropped + spare(rounds), "no page: no more frames dropped than without --http: {report}");
     assert!(unwatched.median() <= 1.1 * alone.median(), "no page: latency within 1.1x: {report}");
     assert!(watched.dropped as f64 <= 0.02 * (rounds * frames) as f64, "page open: at most 2 % dropped: {report}");
     assert!(watched.median() <= 1.5 * alone.median(), "page open: latency within 1.5x: {report}");
