@@ -163,6 +163,13 @@ impl Classifier {
         Ok(self.probabilities(&batch(&[images]))?.pop().unwrap_or_default())
     }
 
+    /// The metrics on `split` of `ds` ([`eval_clips`]), in batches of [`eval_batch`] for a run
+    /// trained in batches of `train_batch`.
+    pub fn evaluate_split(&self, ds: &Dataset, enc: &EncoderState, split: &str, train_batch: usize) -> Result<Metrics> {
+        let clips = eval_clips(ds, enc, split)?;
+        self.evaluate(ds, enc, &clips, eval_batch(ds, enc, &clips, train_batch)?)
+    }
+
     /// The metrics on `clips` of `ds`, encoded by `enc` (on every core) and classified `batch` at
     /// a time.
     pub fn evaluate(&self, ds: &Dataset, enc: &EncoderState, clips: &[usize], batch: usize) -> Result<Metrics> {
@@ -295,6 +302,17 @@ pub fn open_data(data: &crate::config::DataConfig, dir: &Path) -> Result<Dataset
         Some(w) => Ok(ds.windows(w, dir)?),
         None => Ok(ds),
     }
+}
+
+/// The clips of `split` of `ds` to evaluate a run on: refused where the split has none or the
+/// dataset's views are not the run's.
+pub fn eval_clips(ds: &Dataset, enc: &EncoderState, split: &str) -> Result<Vec<usize>> {
+    let clips = skelfuse_data::encoding::split_clips(ds, split);
+    if clips.is_empty() {
+        return Err(NnError::Config(format!("split {split:?} has no clips")));
+    }
+    check_views(ds, enc)?;
+    Ok(clips)
 }
 
 /// Input bytes an evaluation batch may hold beyond the training batch.

@@ -127,6 +127,11 @@ impl Recognizer {
         &self.model
     }
 
+    /// The run's views and the estimation that gives them.
+    pub fn views(&self) -> &VideoViews {
+        self.windows.views()
+    }
+
     /// The frames pushed so far.
     pub fn frames(&self) -> usize {
         self.frames

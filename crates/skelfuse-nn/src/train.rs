@@ -11,7 +11,7 @@
 //! with the metrics of an uninterrupted run. The files are those of [`RunDir`].
 
 use crate::adam::Adam;
-pub use crate::classifier::{check_views, eval_batch, open_data, run_labels};
+pub use crate::classifier::{check_views, eval_batch, eval_clips, open_data, run_labels};
 use crate::compute;
 use crate::config::TrainConfig;
 use crate::encoder::{encoder_state, EncoderState};
@@ -308,10 +308,6 @@ pub fn load_run(run: &Path, device: Device) -> Result<(TrainConfig, EncoderState
 pub fn evaluate_run_split(run: &Path, ds: &Dataset, split: &str, model: Option<&Model>) -> Result<Metrics> {
     let device = model.map(|m| m.vs.device()).unwrap_or(Device::Cpu);
     let (cfg, enc, best) = load_run(run, device)?;
-    let clips = split_clips(ds, split);
-    if clips.is_empty() {
-        return Err(NnError::Config(format!("split {split:?} has no clips")));
-    }
-    check_views(ds, &enc)?;
+    let clips = eval_clips(ds, &enc, split)?;
     Ok(evaluate(&best, ds, &enc, &clips, eval_batch(ds, &enc, &clips, cfg.optim.batch_size)?, LoaderConfig::for_device(device))?.0)
 }

@@ -433,10 +433,9 @@ impl NativeRecognizer {
     /// The estimation that gives the run's views: "pose", or "holistic" where it reads hands.
     #[getter]
     fn estimation(&self) -> &'static str {
-        let r = self.inner.lock().unwrap_or_else(|e| e.into_inner());
-        match skelfuse_nn::video::VideoViews::of(r.encoder()).map(|v| v.estimation()) {
-            Ok(skelfuse_nn::video::Estimation::Holistic) => "holistic",
-            _ => "pose",
+        match self.inner.lock().unwrap_or_else(|e| e.into_inner()).views().estimation() {
+            skelfuse_nn::video::Estimation::Holistic => "holistic",
+            skelfuse_nn::video::Estimation::Pose => "pose",
         }
     }
 

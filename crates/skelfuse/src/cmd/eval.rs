@@ -2,7 +2,7 @@
 
 #[cfg(feature = "torch")]
 use super::classifier::RuntimeArg;
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Args;
 use skelfuse_nn::config::DeviceChoice;
 use skelfuse_nn::run_dir::RunDir;
@@ -40,12 +40,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         RuntimeArg::Auto | RuntimeArg::Torch => skelfuse_nn::train::evaluate_run_split(&a.run, &ds, &a.split, None)?,
         runtime => {
             let (enc, model) = super::classifier::load(&a.run, runtime, DeviceChoice::Cpu, None)?;
-            let clips = skelfuse_data::encoding::split_clips(&ds, &a.split);
-            if clips.is_empty() {
-                bail!("split {:?} has no clips", a.split);
-            }
-            skelfuse_nn::classifier::check_views(&ds, &enc)?;
-            model.evaluate(&ds, &enc, &clips, skelfuse_nn::classifier::eval_batch(&ds, &enc, &clips, cfg.optim.batch_size)?)?
+            model.evaluate_split(&ds, &enc, &a.split, cfg.optim.batch_size)?
         }
     };
     if a.json {
