@@ -5,9 +5,15 @@
 //! without `--http`, with `--http` and no page open, and with a headless Chromium on the page
 //! for the whole run, on this machine's cores (so the browser's own work counts too).
 //!
-//! - No page open: no frame dropped (beyond the odd one this machine drops without `--http`
-//!   too), median latency (frame to label) within 1.1x of the run without `--http`.
-//! - The page open: at most 2 % of the frames dropped, median latency within 1.5x.
+//! - No page open: no frame dropped beyond the ones this machine drops without `--http` too
+//!   (within the counts' noise), median latency (frame to label) within 1.1x of the run without
+//!   `--http`.
+//! - The page open: at most 2 % of the frames dropped beyond those, median latency within 1.5x.
+//!
+//! A CI machine drops frames now and then with no `--http` at all (3 and 5 of 1,440 on two
+//! runs), in bursts, when its cores are taken from it; those are the machine's, not the view's.
+//! The report also gives the stream's CPU time a frame (the process and its ffmpeg), which
+//! tells a costlier stream from a noisier machine when a bound is missed.
 //!
 //! The browser is started before the stream (its own start-up is not recognition's cost) and
 //! runs without the privilege to raise its priority, as a user's browser does.
@@ -89,6 +95,8 @@ struct Played {
     /// How many predictions came after the live view had drawn a frame (their `stages_ms`
     /// carry a `view` time).
     after_a_view: usize,
+    /// CPU time (user and system) of the stream process and the ffmpeg it decodes with, s.
+    cpu_s: f64,
 }
 
 impl Played {
@@ -97,6 +105,23 @@ impl Played {
         l.sort_by(f64::total_cmp);
         l[l.len() / 2]
     }
+
+    /// CPU time per frame estimated, ms.
+    fn cpu_per_frame(&self) -> f64 {
+        1000.0 * self.cpu_s / self.estimated.max(1) as f64
+    }
+}
+
+/// CPU time (user and system) of this process's children waited for so far, s.
+fn children_cpu() -> f64 {
+    // SAFETY: getrusage writes only the struct it is given.
+    let u = unsafe {
+        let mut u: libc::rusage = std::mem::zeroed();
+        assert_eq!(libc::getrusage(libc::RUSAGE_CHILDREN, &mut u), 0);
+        u
+    };
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
+    s(u.ru_utime) + s(u.ru_stime)
 }
 
 /// One HTTP/1.1 request to `addr` (`METHOD PATH`); the response's head and body (read by its
@@ -179,7 +204,11 @@ fn play(run: &Path, video: &Path, dir: &Path, tag: &str, http_view: bool, page: 
         assert!(opened.contains("200 OK"), "opening the page: {opened}");
     }
     let text = std::io::read_to_string(stdout).unwrap();
+    // The browser is waited for after this, so only the stream's (and its ffmpeg's) time is
+    // between the two readings.
+    let cpu_before = children_cpu();
     let status = child.0.wait().unwrap();
+    let cpu_s = children_cpu() - cpu_before;
     drop(browser);
     let said = std::fs::read_to_string(&err).unwrap();
     assert!(status.success(), "{tag}: {said}");
@@ -188,7 +217,7 @@ fn play(run: &Path, video: &Path, dir: &Path, tag: &str, http_view: bool, page: 
     let after_a_view = lines.iter().filter(|v| v["stages_ms"]["view"].is_number()).count();
     let counts: Vec<u64> = said.split("frames estimated, ").flat_map(|x| x.split(' ')).filter_map(|w| w.trim_end_matches(',').parse().ok()).collect();
     assert!(counts.len() >= 2 && !latencies.is_empty(), "{tag}: {said}");
-    Played { estimated: counts[counts.len() - 2], dropped: counts[counts.len() - 1], latencies, after_a_view }
+    Played { estimated: counts[counts.len() - 2], dropped: counts[counts.len() - 1], latencies, after_a_view, cpu_s }
 }
 
 #[test]
@@ -225,15 +254,21 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
         dropped: plays[k].iter().map(|p| p.dropped).sum(),
         latencies: plays[k].iter().flat_map(|p| p.latencies.iter().copied()).collect(),
         after_a_view: plays[k].iter().map(|p| p.after_a_view).sum(),
+        cpu_s: plays[k].iter().map(|p| p.cpu_s).sum(),
     };
-    // The machine drops frames now and then without --http too (5 of 1,440 on one CI run), so
-    // the page closed may drop as many and at most 0.5 % more: the fault this guards against
-    // dropped 5 % (66 of 1,236 frames of a 720p video, every frame drawn with nobody watching).
-    let spare = |rounds: u64| rounds * frames / 200;
+    // The page closed may drop what the machine drops on its own, and more only within the
+    // counts' noise: three standard deviations of the difference of two counts (about the
+    // square root of their sum), at least 0.5 % of the frames. The fault this guards against
+    // dropped 5 % (66 of 1,236 frames of a 720p video, every frame drawn with nobody watching),
+    // far past that (3 sqrt(66) is 24).
+    let noise = |a: u64, b: u64, rounds: u64| (3.0 * ((a + b) as f64).sqrt()).max((rounds * frames) as f64 / 200.0);
+    let unwatched_ok =
+        |alone: &Played, unwatched: &Played, rounds: u64| unwatched.dropped as f64 <= alone.dropped as f64 + noise(alone.dropped, unwatched.dropped, rounds);
+    let watched_ok = |alone: &Played, watched: &Played, rounds: u64| watched.dropped as f64 <= alone.dropped as f64 + 0.02 * (rounds * frames) as f64;
     let within = |alone: &Played, unwatched: &Played, watched: &Played, rounds: u64| {
-        unwatched.dropped <= alone.dropped + spare(rounds)
+        unwatched_ok(alone, unwatched, rounds)
             && unwatched.median() <= 1.1 * alone.median()
-            && watched.dropped as f64 <= 0.02 * (rounds * frames) as f64
+            && watched_ok(alone, watched, rounds)
             && watched.median() <= 1.5 * alone.median()
     };
     let mut rounds: u64 = 0;
@@ -248,10 +283,13 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
     }
     let (alone, unwatched, watched) = (pooled(&plays, 0), pooled(&plays, 1), pooled(&plays, 2));
     let report = format!(
-        "medians without --http {:.1} ms, no page {:.1} ms, page open {:.1} ms; dropped {} / {} / {} of {} frames each ({rounds} rounds)",
+        "medians without --http {:.1} ms, no page {:.1} ms, page open {:.1} ms; CPU {:.2} / {:.2} / {:.2} ms a frame; dropped {} / {} / {} of {} frames each ({rounds} rounds)",
         alone.median(),
         unwatched.median(),
         watched.median(),
+        alone.cpu_per_frame(),
+        unwatched.cpu_per_frame(),
+        watched.cpu_per_frame(),
         alone.dropped,
         unwatched.dropped,
         watched.dropped,
@@ -269,9 +307,9 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
     for p in &plays[2] {
         assert!(p.after_a_view as f64 >= 0.8 * p.latencies.len() as f64, "the page was not shown frames for the whole run: {p:?}");
     }
-    // No page: no more dropped than without --http, beyond the machine's own noise (`spare`).
-    assert!(unwatched.dropped <= alone.dropped + spare(rounds), "no page: no more frames dropped than without --http: {report}");
+    // No page: no more dropped than without --http, beyond the counts' noise (`noise`).
+    assert!(unwatched_ok(&alone, &unwatched, rounds), "no page: no more frames dropped than without --http: {report}");
     assert!(unwatched.median() <= 1.1 * alone.median(), "no page: latency within 1.1x: {report}");
-    assert!(watched.dropped as f64 <= 0.02 * (rounds * frames) as f64, "page open: at most 2 % dropped: {report}");
+    assert!(watched_ok(&alone, &watched, rounds), "page open: at most 2 % more dropped than without --http: {report}");
     assert!(watched.median() <= 1.5 * alone.median(), "page open: latency within 1.5x: {report}");
 }

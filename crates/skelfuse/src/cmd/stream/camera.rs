@@ -110,6 +110,12 @@ impl FrameQueue {
     fn dropped(&self) -> u64 {
         self.lock().dropped
     }
+
+    /// Whether estimation keeps up with the frames as they come: none waits for it (a video
+    /// read as fast as it is estimated always keeps up; its frames wait by design).
+    fn keeping_up(&self) -> bool {
+        self.lossless || self.lock().items.is_empty()
+    }
 }
 
 /// Most live-view frames drawn a second.
@@ -143,12 +149,13 @@ impl ViewSlot {
         self.cv.notify_all();
     }
 
-    /// The newest frame not yet drawn, once `watching` says a page is connected; once closed,
-    /// the last frame not yet drawn (whether watched or not, for a page opened later), then None.
-    fn take_when(&self, watching: impl Fn() -> bool) -> Option<Shown> {
+    /// The newest frame not yet drawn, once `ready` says to draw one (a page is connected and
+    /// estimation keeps up); once closed, the last frame not yet drawn (whether watched or not,
+    /// for a page opened later), then None. `ready` is asked as each frame is put.
+    fn take_when(&self, ready: impl Fn() -> bool) -> Option<Shown> {
         let mut g = self.slot.lock().unwrap_or_else(|e| e.into_inner());
         loop {
-            if g.1 || (g.0.is_some() && watching()) {
+            if g.1 || (g.0.is_some() && ready()) {
                 return g.0.take();
             }
             // Nobody notifies this slot when a page connects: look again shortly.
@@ -161,15 +168,29 @@ impl ViewSlot {
 /// JPEG encoding (the page shows them no larger).
 pub const VIEW_WIDTH: u32 = 640;
 
-/// `img` scaled down to at most [`VIEW_WIDTH`] wide, and the factor its pixels were scaled by.
-fn for_view(img: &image::RgbImage) -> (std::borrow::Cow<'_, image::RgbImage>, f32) {
+/// `img` scaled down to at most [`VIEW_WIDTH`] wide (each pixel the mean of the pixels it
+/// covers), and the factor its pixels were scaled by.
+fn for_view<'a>(resizer: &mut fast_image_resize::Resizer, img: &'a image::RgbImage) -> Result<(std::borrow::Cow<'a, image::RgbImage>, f32)> {
+    use fast_image_resize::{FilterType, ResizeAlg, ResizeOptions};
     let (w, h) = img.dimensions();
     if w <= VIEW_WIDTH {
-        return (std::borrow::Cow::Borrowed(img), 1.0);
+        return Ok((std::borrow::Cow::Borrowed(img), 1.0));
     }
     let scale = VIEW_WIDTH as f32 / w as f32;
     let nh = ((h as f32 * scale).round() as u32).max(1);
-    (std::borrow::Cow::Owned(image::imageops::thumbnail(img, VIEW_WIDTH, nh)), scale)
+    let mut small = image::RgbImage::new(VIEW_WIDTH, nh);
+    resizer.resize(img, &mut small, &ResizeOptions::new().resize_alg(ResizeAlg::Convolution(FilterType::Box)))?;
+    Ok((std::borrow::Cow::Owned(small), scale))
+}
+
+/// A live-view frame as JPEG, quality 80.
+fn view_jpeg(img: &image::RgbImage) -> Result<Vec<u8>> {
+    let (w, h) = img.dimensions();
+    let (w16, h16) = (u16::try_from(w), u16::try_from(h));
+    let (Ok(w16), Ok(h16)) = (w16, h16) else { bail!("a live-view frame of {w} x {h} is too large for JPEG") };
+    let mut jpeg = Vec::new();
+    jpeg_encoder::Encoder::new(&mut jpeg, 80).encode(img.as_raw(), w16, h16, jpeg_encoder::ColorType::Rgb)?;
+    Ok(jpeg)
 }
 
 /// Gives the calling thread the lowest CPU priority, so that the live view only gets the time
@@ -371,19 +392,21 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &cra
         };
         // The live view's frames, drawn on a thread of their own at the lowest priority, from
         // the newest estimated frame scaled down to `VIEW_WIDTH`, only while a page is
-        // connected, at most `VIEW_FPS` a second and once the page has fetched the last one: the
-        // estimator never waits, and nothing is drawn for nobody.
+        // connected, at most `VIEW_FPS` a second, once the page has fetched the last one, and
+        // live only while no decoded frame waits for estimation (where it falls behind, the
+        // page's frames stop first, and with them the browser's work on them): the estimator
+        // never waits, and nothing is drawn for nobody.
         let viewer = live.clone().map(|live| {
             let (view, stages, queue, source) = (view.clone(), stages.clone(), queue.clone(), source.clone());
             scope.spawn(move || -> Result<()> {
                 lowest_priority();
                 let mut painter = Painter::default();
-                while let Some(s) = view.take_when(|| live.watching()) {
+                let mut resizer = fast_image_resize::Resizer::new();
+                while let Some(s) = view.take_when(|| live.watching() && queue.keeping_up()) {
                     let t0 = Instant::now();
-                    let (small, scale) = for_view(&s.img);
+                    let (small, scale) = for_view(&mut resizer, &s.img)?;
                     let drawn = painter.draw_scaled(&small, &s.pose, s.label.as_deref(), scale)?;
-                    let mut jpeg = Vec::new();
-                    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 80).encode_image(&drawn)?;
+                    let jpeg = view_jpeg(&drawn)?;
                     live.set_image(jpeg);
                     let took = t0.elapsed();
                     let video = {
@@ -467,5 +490,48 @@ fn kind_name(k: Kind) -> &'static str {
     match k {
         Kind::Pose => "pose",
         Kind::Holistic => "holistic",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 1280 x 720 frame of 2 x 2 blocks, each of one value and its neighbours' mean known.
+    fn blocks() -> image::RgbImage {
+        image::RgbImage::from_fn(1280, 720, |x, y| {
+            let v = ((x / 2 + 3 * (y / 2)) % 200) as u8;
+            image::Rgb([v, 255 - v, if (x + y) % 2 == 0 { 100 } else { 200 }])
+        })
+    }
+
+    #[test]
+    fn a_wide_frame_is_scaled_to_the_view_width_each_pixel_the_mean_it_covers() {
+        let img = blocks();
+        let mut resizer = fast_image_resize::Resizer::new();
+        let (small, scale) = for_view(&mut resizer, &img).unwrap();
+        assert_eq!(small.dimensions(), (VIEW_WIDTH, 360));
+        assert_eq!(scale, 0.5);
+        // Each view pixel covers one 2 x 2 block: its value, and 150 (the mean of 100 and 200)
+        // in blue; box weights are exact here up to rounding.
+        for (x, y) in [(0, 0), (17, 5), (639, 359), (320, 180)] {
+            let v = ((x + 3 * y) % 200) as i32;
+            let p = small.get_pixel(x, y).0;
+            assert!((p[0] as i32 - v).abs() <= 1 && (p[1] as i32 - (255 - v)).abs() <= 1 && (p[2] as i32 - 150).abs() <= 1, "({x}, {y}): {p:?}, want {v}");
+        }
+        let narrow = image::RgbImage::new(640, 480);
+        let (same, scale) = for_view(&mut resizer, &narrow).unwrap();
+        assert!(matches!(same, std::borrow::Cow::Borrowed(_)) && scale == 1.0);
+    }
+
+    #[test]
+    fn a_view_frame_encodes_to_a_jpeg_that_decodes_to_it() {
+        let img = image::RgbImage::from_fn(640, 360, |x, y| image::Rgb([(x / 3) as u8, (y / 2) as u8, 128]));
+        let jpeg = view_jpeg(&img).unwrap();
+        let back = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg).unwrap().to_rgb8();
+        assert_eq!(back.dimensions(), img.dimensions());
+        let mean_err: f64 = back.as_raw().iter().zip(img.as_raw()).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>() / img.as_raw().len() as f64;
+        assert!(mean_err < 2.0, "mean abs error {mean_err}");
+        assert!(view_jpeg(&image::RgbImage::new(70_000, 1)).is_err());
     }
 }
