@@ -5,6 +5,9 @@
 #   SKELFUSE_TORCH_SPEC  what pip installs (default torch==2.13.0)
 #   SKELFUSE_ORT_SPEC    the ONNX Runtime wheel (default onnxruntime==1.24.4)
 #   SKELFUSE_ONNX_SPEC   the onnx package `skelfuse export --format onnx` writes with (default onnx==1.24.0)
+#   SKELFUSE_MMACTION_SPEC  MMAction2, the graph models' parity reference (default
+#                        mmaction2==1.2.0 mmengine==0.10.7 mmcv-lite==2.1.0, installed with
+#                        --no-deps, then the small packages their imports need, pinned)
 # The Python checks (versions, library paths) run once: their answers are cached in
 # $SKELFUSE_TORCH_VENV/skelfuse-env.sh, keyed by the specs and by the modification times of the
 # venv's site-packages and of the torch and onnxruntime packages in it, so that any pip install
@@ -13,13 +16,14 @@ SKELFUSE_TORCH_VENV="${SKELFUSE_TORCH_VENV:-$HOME/.cache/skelfuse/venv}"
 SKELFUSE_TORCH_SPEC="${SKELFUSE_TORCH_SPEC:-torch==2.13.0}"
 SKELFUSE_ORT_SPEC="${SKELFUSE_ORT_SPEC:-onnxruntime==1.24.4}"
 SKELFUSE_ONNX_SPEC="${SKELFUSE_ONNX_SPEC:-onnx==1.24.0}"
+SKELFUSE_MMACTION_SPEC="${SKELFUSE_MMACTION_SPEC:-mmaction2==1.2.0 mmengine==0.10.7 mmcv-lite==2.1.0}"
 _skelfuse_cache="$SKELFUSE_TORCH_VENV/skelfuse-env.sh"
 # What the cached answers depend on (empty where the venv is not there).
 _skelfuse_key() {
   local site
   for site in "$SKELFUSE_TORCH_VENV"/lib/python3*/site-packages; do
     [ -d "$site" ] || return 0
-    echo "$SKELFUSE_TORCH_SPEC $SKELFUSE_ORT_SPEC $SKELFUSE_ONNX_SPEC $(stat -c %Y "$site" "$site/torch" "$site/onnxruntime" 2>/dev/null | tr '\n' ' ')"
+    echo "$SKELFUSE_TORCH_SPEC $SKELFUSE_ORT_SPEC $SKELFUSE_ONNX_SPEC $SKELFUSE_MMACTION_SPEC $(stat -c %Y "$site" "$site/torch" "$site/onnxruntime" 2>/dev/null | tr '\n' ' ')"
   done
 }
 _skelfuse_want_key="$(_skelfuse_key)"
@@ -44,6 +48,16 @@ if [ -z "$_skelfuse_want_key" ] || [ "$_skelfuse_have_key" != "$_skelfuse_want_k
   if ! "$SKELFUSE_TORCH_VENV/bin/python" -c "import onnx, sys; sys.exit(0 if onnx.__version__ == '${SKELFUSE_ONNX_SPEC#onnx==}' else 1)" 2>/dev/null; then
     echo "installing $SKELFUSE_ONNX_SPEC into $SKELFUSE_TORCH_VENV (once; for skelfuse export --format onnx)" >&2
     "$SKELFUSE_TORCH_VENV/bin/pip" install -q --no-cache-dir "$SKELFUSE_ONNX_SPEC"
+  fi
+  # shellcheck disable=SC2086
+  if ! "$SKELFUSE_TORCH_VENV/bin/python" - $SKELFUSE_MMACTION_SPEC <<'PY' 2>/dev/null; then
+import importlib.metadata as m, sys
+sys.exit(0 if all(m.version(n) == v for n, v in (s.split("==") for s in sys.argv[1:])) else 1)
+PY
+    echo "installing $SKELFUSE_MMACTION_SPEC into $SKELFUSE_TORCH_VENV (once; the graph models' parity reference)" >&2
+    # shellcheck disable=SC2086
+    "$SKELFUSE_TORCH_VENV/bin/pip" install -q --no-cache-dir --no-deps $SKELFUSE_MMACTION_SPEC
+    "$SKELFUSE_TORCH_VENV/bin/pip" install -q --no-cache-dir addict==2.4.0 yapf==0.43.0 termcolor==3.4.0 rich==15.0.0 pyyaml==6.0.5 einops==0.8.2 importlib_metadata==10.2.0
   fi
   SKELFUSE_TORCH_LIB="$("$SKELFUSE_TORCH_VENV/bin/python" -c 'import os, torch; print(os.path.join(os.path.dirname(torch.__file__), "lib"))')"
   SKELFUSE_ORT_LIB="$("$SKELFUSE_TORCH_VENV/bin/python" -c 'import glob, os, onnxruntime; print(sorted(glob.glob(os.path.join(os.path.dirname(onnxruntime.__file__), "capi", "libonnxruntime.so*")))[0])')"

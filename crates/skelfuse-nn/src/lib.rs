@@ -40,6 +40,9 @@ pub mod compute;
 pub mod config;
 pub mod encoder;
 pub mod error;
+#[cfg(feature = "torch")]
+pub mod gcn;
+pub mod graph;
 pub mod hub;
 #[cfg(feature = "torch")]
 pub mod init;

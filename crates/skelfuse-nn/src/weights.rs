@@ -5,7 +5,7 @@
 //! the file, except:
 //! - buffers the model recomputes (`*.num_batches_tracked`, Swin's `relative_position_index`
 //!   and `relative_coords_table`), which are ignored;
-//! - the classifier head (`fc.*`, `head.fc.*`) when its class count differs: the model keeps
+//! - the classifier head (`fc.*`, `head.fc.*`, MMAction2's `cls_head.*`) when its class count differs: the model keeps
 //!   its fresh initialization (re-initialized for the dataset's classes);
 //! - the first convolution when the model takes fewer input channels than the checkpoint's 3:
 //!   the kernels of the first C input channels are kept and scaled by 3 / C, so a uniform input
@@ -33,7 +33,7 @@ fn is_recomputed(key: &str) -> bool {
 }
 
 fn is_head(key: &str) -> bool {
-    key.starts_with("fc.") || key.starts_with("head.fc.") || key.starts_with("head.")
+    key.starts_with("fc.") || key.starts_with("head.fc.") || key.starts_with("head.") || key.starts_with("cls_head.")
 }
 
 /// Reads a state dict into name -> tensor: safetensors, a Python `torch.save` file (`.pth`,

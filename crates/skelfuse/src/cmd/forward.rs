@@ -1,37 +1,80 @@
-//! `skelfuse forward`: a checkpoint in eval mode on a tensor file (the parity tests' entry).
+//! `skelfuse forward`: a checkpoint in eval mode on a tensor file (the parity tests' entry):
+//! an image model on encoded images, or a graph model on skeleton sequences.
 
-use crate::cli::{arch, fusion};
+use crate::cli::fusion;
 use anyhow::{bail, Context, Result};
+use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::Args;
 use skelfuse_core::encode::Fusion;
+use skelfuse_core::LayoutId;
+use skelfuse_nn::gcn::{GcnConfig, GcnModel, GraphArch};
+use skelfuse_nn::graph::{Graph, GraphMode};
 use skelfuse_nn::model::Arch;
 use skelfuse_nn::model::{classes_of, Model};
 use std::path::PathBuf;
 
+/// An image model or a graph model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AnyArch {
+    Image(Arch),
+    Graph(GraphArch),
+}
+
+fn any_arch() -> impl TypedValueParser<Value = AnyArch> {
+    PossibleValuesParser::new(Arch::NAMES.iter().chain(GraphArch::NAMES)).map(|s| match GraphArch::parse(&s) {
+        Some(g) => AnyArch::Graph(g),
+        None => AnyArch::Image(Arch::parse(&s).unwrap_or_else(|e| panic!("listed name {s:?} does not parse: {e}"))),
+    })
+}
+
 #[derive(Debug, Args)]
 pub struct ForwardArgs {
-    /// Architecture.
-    #[arg(long, value_parser = arch())]
-    pub arch: Arch,
-    /// torchvision / timm state dict (the head size is taken from it): a local file
-    /// (safetensors, torch.save .pth, libtorch archive), hf-hub:ORG/NAME[@REVISION], a
-    /// torchvision URL or torchvision:ARCH.WEIGHTS (downloaded into their caches).
+    /// Architecture: an image model, or a graph model (stgcn, stgcn++, aagcn: MMAction2's
+    /// STGCN, STGCN++ and AAGCN with GCNHead).
+    #[arg(long, value_parser = any_arch())]
+    pub arch: AnyArch,
+    /// The state dict (the head size is taken from it). Image models: torchvision / timm
+    /// names, a local file (safetensors, torch.save .pth, libtorch archive),
+    /// hf-hub:ORG/NAME[@REVISION], a torchvision URL or torchvision:ARCH.WEIGHTS (downloaded
+    /// into their caches). Graph models: an MMAction2 recognizer's (`backbone.*`,
+    /// `cls_head.fc.*`), a local file.
     #[arg(long, value_name = "FILE|NAME")]
     pub weights: String,
-    /// safetensors file with a tensor `input` [batch, C, H, W] (C = 2 or 3).
+    /// safetensors file with a tensor `input`: [batch, C, H, W] (C = 2 or 3) for an image model,
+    /// [clips, persons, frames, joints, coordinates] for a graph model.
     #[arg(long)]
     pub input: PathBuf,
     /// Output safetensors file; gets a tensor `logits` [batch, classes].
     #[arg(long)]
     pub output: PathBuf,
-    /// Fusion variant the input was encoded with (multi2/multi3 need one input per image:
-    /// `input.0`, `input.1`, ...).
+    /// Image models: the fusion variant the input was encoded with (multi2/multi3 need one
+    /// input per image: `input.0`, `input.1`, ...).
     #[arg(long, value_parser = fusion(), default_value = "body")]
     pub fusion: Fusion,
+    /// Graph models: the skeleton's layout (a built-in name, `skelfuse layouts` lists them, or a
+    /// layout file); ntu_25, coco_17 and openpose_coco_18 give MMAction2's nturgb+d, coco and
+    /// openpose graphs.
+    #[arg(long, value_parser = crate::cli::layout_arg)]
+    pub layout: Option<LayoutId>,
+    /// Graph models: both hands of this hand layout joined to --layout's wrists in one graph
+    /// (the body's joints, then the left hand's, then the right hand's).
+    #[arg(long, value_parser = crate::cli::layout_arg, requires = "layout")]
+    pub hands: Option<LayoutId>,
+    /// Graph models: how the adjacency is split (default: what MMAction2's configs give the
+    /// model: stgcn_spatial for stgcn, spatial for stgcn++ and aagcn).
+    #[arg(long, value_parser = PossibleValuesParser::new(GraphMode::NAMES).map(|s| GraphMode::parse(&s).expect("a listed mode")))]
+    pub graph_mode: Option<GraphMode>,
 }
 
 pub fn run(a: ForwardArgs) -> Result<()> {
-    let (arch, fusion) = (a.arch, a.fusion);
+    let arch = match a.arch {
+        AnyArch::Graph(g) => return run_graph(&a, g),
+        AnyArch::Image(arch) => arch,
+    };
+    if a.layout.is_some() || a.graph_mode.is_some() {
+        bail!("--layout, --hands and --graph-mode are for the graph models ({}); {arch} reads encoded images", GraphArch::NAMES.join(", "));
+    }
+    let fusion = a.fusion;
     let n_images = fusion.image_names().len();
     let tensors: std::collections::BTreeMap<String, tch::Tensor> =
         tch::Tensor::read_safetensors(&a.input).with_context(|| format!("reading {}", a.input.display()))?.into_iter().collect();
@@ -58,6 +101,47 @@ pub fn run(a: ForwardArgs) -> Result<()> {
         "{arch}: {} tensors loaded ({} adapted, {} ignored), logits {:?} written to {}",
         report.copied,
         report.adapted.len(),
+        report.ignored.len(),
+        logits.size(),
+        a.output.display()
+    );
+    Ok(())
+}
+
+/// A graph model on `[N, M, T, V, C]`.
+fn run_graph(a: &ForwardArgs, arch: GraphArch) -> Result<()> {
+    let Some(layout) = a.layout else { bail!("{arch} needs --layout, the skeleton's layout (with --hands for a body and both hands in one graph)") };
+    let graph = match a.hands {
+        Some(hand) => Graph::fused(layout, hand)?.0,
+        None => Graph::of_layout(layout)?,
+    };
+    let tensors: std::collections::BTreeMap<String, tch::Tensor> =
+        tch::Tensor::read_safetensors(&a.input).with_context(|| format!("reading {}", a.input.display()))?.into_iter().collect();
+    let x = tensors
+        .get("input")
+        .ok_or_else(|| anyhow::anyhow!("{}: no tensor named input (has {})", a.input.display(), tensors.keys().cloned().collect::<Vec<_>>().join(", ")))?
+        .to_kind(tch::Kind::Float);
+    if x.dim() != 5 {
+        bail!("{}: input has shape {:?}; expected [clips, persons, frames, joints, coordinates]", a.input.display(), x.size());
+    }
+    let weights = PathBuf::from(&a.weights);
+    let w = skelfuse_nn::weights::read(&weights)?;
+    let classes = skelfuse_nn::gcn::classes_of(&w, &weights)?;
+    let s = x.size();
+    let mut config = GcnConfig::new(arch, s[4], classes, s[1]);
+    if let Some(m) = a.graph_mode {
+        config.mode = m;
+    }
+    let mut model = GcnModel::new(config, &graph, tch::Device::Cpu)?;
+    let report = model.load_read(&weights, w)?;
+    let logits = tch::no_grad(|| model.forward_t(&x, false)).with_context(|| format!("{} on {}", arch, a.input.display()))?;
+    tch::Tensor::write_safetensors(&[("logits", &logits)], &a.output).with_context(|| format!("writing {}", a.output.display()))?;
+    println!(
+        "{arch} on {} ({} joints, {}): {} tensors loaded ({} ignored), logits {:?} written to {}",
+        graph.name,
+        graph.num_node,
+        model.net.config.mode,
+        report.copied,
         report.ignored.len(),
         logits.size(),
         a.output.display()
