@@ -293,3 +293,97 @@ pub fn input_epoch(
         later_epoch_s: Some(median(later)),
     })
 }
+
+#[derive(Debug, Clone, Serialize)]
+pub struct GraphStepTiming {
+    pub arch: crate::gcn::GraphArch,
+    pub graph: String,
+    pub mode: crate::graph::GraphMode,
+    pub device: String,
+    /// Input `[batch, persons, frames, joints, channels]`.
+    pub batch: i64,
+    pub persons: i64,
+    pub frames: i64,
+    pub joints: i64,
+    pub channels: i64,
+    pub steps: usize,
+    pub adam: AdamImpl,
+    /// Median seconds per training step (forward, backward, Adam update), after one warm-up.
+    pub step_s_median: f64,
+    /// Median seconds of the Adam update alone (within the step).
+    pub adam_s_median: f64,
+    pub clips_per_s: f64,
+}
+
+/// Times `steps` training steps of a graph model on random `[batch, persons, frames, joints,
+/// channels]` input over `graph`.
+#[allow(clippy::too_many_arguments)]
+pub fn graph_train_steps(
+    arch: crate::gcn::GraphArch,
+    graph: &crate::graph::Graph,
+    device: Device,
+    batch: i64,
+    persons: i64,
+    frames: i64,
+    channels: i64,
+    steps: usize,
+    adam: AdamImpl,
+) -> Result<GraphStepTiming> {
+    tch::manual_seed(0);
+    let config = crate::gcn::GcnConfig::new(arch, channels, 10, persons);
+    let mode = config.mode;
+    let model = crate::gcn::GcnModel::new(config, graph, device)?;
+    let params: BTreeMap<String, Tensor> = model.vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+    let mut opt = Adam::with_impl(0.0, adam);
+    let joints = graph.num_node as i64;
+    let x = Tensor::randn([batch, persons, frames, joints, channels], (Kind::Float, device));
+    let ys = Tensor::randint(10, [batch], (Kind::Int64, device));
+    let sync = || {
+        if device.is_cuda() {
+            tch::Cuda::synchronize(0);
+        }
+    };
+    let (mut times, mut adam_times) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
+    for i in 0..=steps {
+        let t0 = Instant::now();
+        for p in params.values() {
+            let mut g = p.grad();
+            if g.defined() {
+                let _ = g.zero_();
+            }
+        }
+        let loss = model.forward_t(&x, true)?.cross_entropy_for_logits(&ys);
+        loss.backward();
+        sync();
+        let ta = Instant::now();
+        opt.step(&params, 1e-4, 0.9)?;
+        sync();
+        let adam_s = ta.elapsed().as_secs_f64();
+        let _ = loss.double_value(&[]);
+        if i > 0 {
+            times.push(t0.elapsed().as_secs_f64());
+            adam_times.push(adam_s);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let med = median(&mut times);
+    Ok(GraphStepTiming {
+        arch,
+        graph: graph.name.clone(),
+        mode,
+        device: format!("{device:?}"),
+        batch,
+        persons,
+        frames,
+        joints,
+        channels,
+        steps,
+        adam,
+        step_s_median: med,
+        adam_s_median: median(&mut adam_times),
+        clips_per_s: batch as f64 / med,
+    })
+}

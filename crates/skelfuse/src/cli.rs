@@ -35,6 +35,29 @@ pub(crate) fn arch() -> impl TypedValueParser<Value = Arch> {
     named(Arch::NAMES)
 }
 
+/// An image model or a graph model (`forward`, `bench-step`).
+#[cfg(feature = "torch")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AnyArch {
+    Image(Arch),
+    Graph(skelfuse_nn::gcn::GraphArch),
+}
+
+/// The image models' and the graph models' names.
+#[cfg(feature = "torch")]
+pub(crate) fn any_arch() -> impl TypedValueParser<Value = AnyArch> {
+    use skelfuse_nn::gcn::GraphArch;
+    PossibleValuesParser::new(Arch::NAMES.iter().chain(GraphArch::NAMES)).map(|s| match GraphArch::parse(&s) {
+        Some(g) => AnyArch::Graph(g),
+        None => AnyArch::Image(Arch::parse(&s).unwrap_or_else(|e| panic!("listed name {s:?} does not parse: {e}"))),
+    })
+}
+
+pub(crate) fn graph_mode() -> impl TypedValueParser<Value = skelfuse_nn::graph::GraphMode> {
+    use skelfuse_nn::graph::GraphMode;
+    PossibleValuesParser::new(GraphMode::NAMES).map(|s| GraphMode::parse(&s).unwrap_or_else(|e| panic!("listed mode {s:?} does not parse: {e}")))
+}
+
 pub(crate) fn device() -> impl TypedValueParser<Value = DeviceChoice> {
     named(DeviceChoice::NAMES)
 }

@@ -7,7 +7,7 @@
 //!
 //! - No page open: no frame dropped beyond the ones this machine drops without `--http` too
 //!   (within the counts' noise), median latency (frame to label) within 1.1x of the run without
-//!   `--http`.
+//!   `--http` in the same round (the rounds' median ratio).
 //! - The page open: at most 2 % of the frames dropped beyond those, median latency within 1.5x.
 //!
 //! A CI machine drops frames now and then with no `--http` at all (3 and 5 of 1,440 on two
@@ -243,10 +243,21 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
     let _ = std::fs::remove_dir_all(&run);
     ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"]);
 
-    // Rounds of the three, interleaved, each setting's latencies pooled: one play's median moves
-    // by about 10 % from one play to the next here, and a noisy machine can push two rounds
-    // past the bounds below; where two rounds miss them, two more are played and the four are
-    // judged together (the bounds themselves stay).
+    // Rounds of the three, interleaved, their order rotated each round (so that no setting is
+    // always the one after the browser quits): one play's median moves by about 10 % from one
+    // play to the next here, with nothing changed, and a CI machine's speed drifts within a
+    // round too. So latency is judged per round, each setting's median against the one without
+    // --http in the same round, and the rounds' ratios' median is held to the bound; drops are
+    // summed over the rounds. Where two rounds miss the bounds, two more are played and the four
+    // are judged together (the bounds themselves stay).
+    // A browser's first run on a machine builds its caches (fonts, shaders) for seconds: done
+    // once here, before anything is measured, as a user's browser has long done it.
+    {
+        let (_warm, devtools) = browser(&chromium, &dir, "warm-up");
+        let opened = http(&devtools, "PUT", "/json/new?data:text/html,%3Cp%3Ewarm%3C/p%3E%3Ccanvas%3E%3C/canvas%3E").unwrap_or_default();
+        assert!(opened.contains("200 OK"), "opening a page: {opened}");
+        std::thread::sleep(Duration::from_secs(3));
+    }
     let frames: u64 = 12 * 30;
     let mut plays: [Vec<Played>; 3] = Default::default();
     let pooled = |plays: &[Vec<Played>; 3], k: usize| Played {
@@ -265,28 +276,38 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
     let unwatched_ok =
         |alone: &Played, unwatched: &Played, rounds: u64| unwatched.dropped as f64 <= alone.dropped as f64 + noise(alone.dropped, unwatched.dropped, rounds);
     let watched_ok = |alone: &Played, watched: &Played, rounds: u64| watched.dropped as f64 <= alone.dropped as f64 + 0.02 * (rounds * frames) as f64;
-    let within = |alone: &Played, unwatched: &Played, watched: &Played, rounds: u64| {
-        unwatched_ok(alone, unwatched, rounds)
-            && unwatched.median() <= 1.1 * alone.median()
-            && watched_ok(alone, watched, rounds)
-            && watched.median() <= 1.5 * alone.median()
+    // Setting k's median latency over the one without --http, per round; and their median.
+    let ratios = |plays: &[Vec<Played>; 3], k: usize| -> Vec<f64> { plays[k].iter().zip(&plays[0]).map(|(p, a)| p.median() / a.median()).collect() };
+    let ratio = |plays: &[Vec<Played>; 3], k: usize| {
+        let mut r = ratios(plays, k);
+        r.sort_by(f64::total_cmp);
+        (r[(r.len() - 1) / 2] + r[r.len() / 2]) / 2.0
+    };
+    let within = |plays: &[Vec<Played>; 3], rounds: u64| {
+        let (alone, unwatched, watched) = (pooled(plays, 0), pooled(plays, 1), pooled(plays, 2));
+        unwatched_ok(&alone, &unwatched, rounds) && ratio(plays, 1) <= 1.1 && watched_ok(&alone, &watched, rounds) && ratio(plays, 2) <= 1.5
     };
     let mut rounds: u64 = 0;
     while rounds < 4 {
-        plays[0].push(play(&run, &video, &dir, &format!("alone{rounds}"), false, None));
-        plays[1].push(play(&run, &video, &dir, &format!("unwatched{rounds}"), true, None));
-        plays[2].push(play(&run, &video, &dir, &format!("watched{rounds}"), true, Some(&chromium)));
+        for k in 0..3 {
+            let setting = (k + rounds as usize) % 3;
+            let (tag, http_view, page) = [("alone", false, None), ("unwatched", true, None), ("watched", true, Some(chromium.as_path()))][setting];
+            plays[setting].push(play(&run, &video, &dir, &format!("{tag}{rounds}"), http_view, page));
+        }
         rounds += 1;
-        if rounds == 2 && within(&pooled(&plays, 0), &pooled(&plays, 1), &pooled(&plays, 2), rounds) {
+        if rounds == 2 && within(&plays, rounds) {
             break;
         }
     }
     let (alone, unwatched, watched) = (pooled(&plays, 0), pooled(&plays, 1), pooled(&plays, 2));
+    let round_ratios = |k: usize| ratios(&plays, k).iter().map(|r| format!("{r:.2}")).collect::<Vec<_>>().join(" ");
     let report = format!(
-        "medians without --http {:.1} ms, no page {:.1} ms, page open {:.1} ms; CPU {:.2} / {:.2} / {:.2} ms a frame; dropped {} / {} / {} of {} frames each ({rounds} rounds)",
+        "medians without --http {:.1} ms, no page {:.1} ms, page open {:.1} ms (each round's no page / page open over without --http: {} / {}); CPU {:.2} / {:.2} / {:.2} ms a frame; dropped {} / {} / {} of {} frames each ({rounds} rounds)",
         alone.median(),
         unwatched.median(),
         watched.median(),
+        round_ratios(1),
+        round_ratios(2),
         alone.cpu_per_frame(),
         unwatched.cpu_per_frame(),
         watched.cpu_per_frame(),
@@ -309,7 +330,7 @@ fn the_live_view_costs_recognition_next_to_nothing_on_a_720p_camera() {
     }
     // No page: no more dropped than without --http, beyond the counts' noise (`noise`).
     assert!(unwatched_ok(&alone, &unwatched, rounds), "no page: no more frames dropped than without --http: {report}");
-    assert!(unwatched.median() <= 1.1 * alone.median(), "no page: latency within 1.1x: {report}");
+    assert!(ratio(&plays, 1) <= 1.1, "no page: latency within 1.1x (the rounds' median ratio): {report}");
     assert!(watched_ok(&alone, &watched, rounds), "page open: at most 2 % more dropped than without --http: {report}");
-    assert!(watched.median() <= 1.5 * alone.median(), "page open: latency within 1.5x: {report}");
+    assert!(ratio(&plays, 2) <= 1.5, "page open: latency within 1.5x (the rounds' median ratio): {report}");
 }

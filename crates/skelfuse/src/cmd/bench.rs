@@ -18,8 +18,21 @@ use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct BenchStepArgs {
-    #[arg(long, value_parser = arch())]
-    pub arch: Arch,
+    /// An image model, or a graph model (stgcn, stgcn++, aagcn) with --layout.
+    #[arg(long, value_parser = crate::cli::any_arch())]
+    pub arch: crate::cli::AnyArch,
+    /// Graph models: the skeleton's layout (a built-in name or a layout file).
+    #[arg(long, value_parser = crate::cli::layout_arg)]
+    pub layout: Option<skelfuse_core::LayoutId>,
+    /// Graph models: both hands of this hand layout joined to --layout's wrists.
+    #[arg(long, value_parser = crate::cli::layout_arg, requires = "layout")]
+    pub hands: Option<skelfuse_core::LayoutId>,
+    /// Graph models: frames per clip.
+    #[arg(long, default_value_t = 100)]
+    pub frames: i64,
+    /// Graph models: persons per clip.
+    #[arg(long, default_value_t = 2)]
+    pub persons: i64,
     /// Input height and width.
     #[arg(long, default_value_t = 224)]
     pub size: i64,
@@ -112,8 +125,24 @@ pub struct BenchStreamArgs {
 
 pub fn step(a: BenchStepArgs) -> Result<()> {
     let device = a.device.resolve()?;
+    let arch = match a.arch {
+        crate::cli::AnyArch::Graph(g) => {
+            let Some(layout) = a.layout else { anyhow::bail!("{g} needs --layout, the skeleton's layout (with --hands for a body and both hands)") };
+            let graph = match a.hands {
+                Some(h) => skelfuse_nn::graph::Graph::fused(layout, h)?.0,
+                None => skelfuse_nn::graph::Graph::of_layout(layout)?,
+            };
+            let t = skelfuse_nn::bench::graph_train_steps(g, &graph, device, a.batch, a.persons, a.frames, a.channels, a.steps.max(1), a.adam)?;
+            println!("{}", serde_json::to_string(&t)?);
+            return Ok(());
+        }
+        crate::cli::AnyArch::Image(arch) => arch,
+    };
+    if a.layout.is_some() {
+        anyhow::bail!("--layout and --hands are for the graph models; {arch} reads images");
+    }
     let t = skelfuse_nn::bench::train_steps(
-        a.arch,
+        arch,
         device,
         a.batch,
         a.channels,

@@ -1,31 +1,15 @@
 //! `skelfuse forward`: a checkpoint in eval mode on a tensor file (the parity tests' entry):
 //! an image model on encoded images, or a graph model on skeleton sequences.
 
-use crate::cli::fusion;
+use crate::cli::{any_arch, fusion, graph_mode, AnyArch};
 use anyhow::{bail, Context, Result};
-use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::Args;
 use skelfuse_core::encode::Fusion;
 use skelfuse_core::LayoutId;
 use skelfuse_nn::gcn::{GcnConfig, GcnModel, GraphArch};
 use skelfuse_nn::graph::{Graph, GraphMode};
-use skelfuse_nn::model::Arch;
 use skelfuse_nn::model::{classes_of, Model};
 use std::path::PathBuf;
-
-/// An image model or a graph model.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum AnyArch {
-    Image(Arch),
-    Graph(GraphArch),
-}
-
-fn any_arch() -> impl TypedValueParser<Value = AnyArch> {
-    PossibleValuesParser::new(Arch::NAMES.iter().chain(GraphArch::NAMES)).map(|s| match GraphArch::parse(&s) {
-        Some(g) => AnyArch::Graph(g),
-        None => AnyArch::Image(Arch::parse(&s).unwrap_or_else(|e| panic!("listed name {s:?} does not parse: {e}"))),
-    })
-}
 
 #[derive(Debug, Args)]
 pub struct ForwardArgs {
@@ -62,7 +46,7 @@ pub struct ForwardArgs {
     pub hands: Option<LayoutId>,
     /// Graph models: how the adjacency is split (default: what MMAction2's configs give the
     /// model: stgcn_spatial for stgcn, spatial for stgcn++ and aagcn).
-    #[arg(long, value_parser = PossibleValuesParser::new(GraphMode::NAMES).map(|s| GraphMode::parse(&s).expect("a listed mode")))]
+    #[arg(long, value_parser = graph_mode())]
     pub graph_mode: Option<GraphMode>,
 }
 
