@@ -28,6 +28,45 @@ pub struct StepTiming {
     pub images_per_s: f64,
 }
 
+/// Medians of `steps` training steps (after one warm-up) of the trainable variables of `vs`
+/// with the loss `loss` computes, and of their Adam update alone, seconds.
+fn time_steps(vs: &tch::nn::VarStore, device: Device, steps: usize, adam: AdamImpl, loss: impl Fn() -> Result<Tensor>) -> Result<(f64, f64)> {
+    let params: BTreeMap<String, Tensor> = vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+    let mut opt = Adam::with_impl(0.0, adam);
+    let sync = || {
+        if device.is_cuda() {
+            tch::Cuda::synchronize(0);
+        }
+    };
+    let (mut times, mut adam_times) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
+    for i in 0..=steps {
+        let t0 = Instant::now();
+        for p in params.values() {
+            let mut g = p.grad();
+            if g.defined() {
+                let _ = g.zero_();
+            }
+        }
+        let l = loss()?;
+        l.backward();
+        sync();
+        let ta = Instant::now();
+        opt.step(&params, 1e-4, 0.9)?;
+        sync();
+        let adam_s = ta.elapsed().as_secs_f64();
+        let _ = l.double_value(&[]);
+        if i > 0 {
+            times.push(t0.elapsed().as_secs_f64());
+            adam_times.push(adam_s);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Ok((median(&mut times), median(&mut adam_times)))
+}
+
 /// Times `steps` training steps of `arch` on random `[batch, channels, height, width]` input.
 #[allow(clippy::too_many_arguments)]
 pub fn train_steps(
@@ -46,44 +85,9 @@ pub fn train_steps(
     tch::manual_seed(0);
     let mut model = Model::new(arch, channels, 10, images, device)?;
     model.set_compute(precision, memory_format)?;
-    let params: BTreeMap<String, Tensor> = model.vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
-    let implementation = adam;
-    let mut adam = Adam::with_impl(0.0, implementation);
-    let mut adam_times = Vec::with_capacity(steps);
-    let sync = || {
-        if device.is_cuda() {
-            tch::Cuda::synchronize(0);
-        }
-    };
     let xs: Vec<Tensor> = (0..images).map(|_| Tensor::rand([batch, channels, height, width], (Kind::Float, device))).collect();
     let ys = Tensor::randint(10, [batch], (Kind::Int64, device));
-    let mut times = Vec::with_capacity(steps);
-    for i in 0..=steps {
-        let t0 = Instant::now();
-        for p in params.values() {
-            let mut g = p.grad();
-            if g.defined() {
-                let _ = g.zero_();
-            }
-        }
-        let loss = model.forward_t(&xs, true)?.cross_entropy_for_logits(&ys);
-        loss.backward();
-        sync();
-        let ta = Instant::now();
-        adam.step(&params, 1e-4, 0.9)?;
-        sync();
-        let adam_s = ta.elapsed().as_secs_f64();
-        let _ = loss.double_value(&[]);
-        if i > 0 {
-            times.push(t0.elapsed().as_secs_f64());
-            adam_times.push(adam_s);
-        }
-    }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let med = median(&mut times);
+    let (med, adam_med) = time_steps(&model.vs, device, steps, adam, || Ok(model.forward_t(&xs, true)?.cross_entropy_for_logits(&ys)))?;
     Ok(StepTiming {
         arch,
         device: format!("{device:?}"),
@@ -92,11 +96,11 @@ pub fn train_steps(
         width,
         images,
         steps,
-        adam: implementation,
+        adam,
         precision,
         memory_format,
         step_s_median: med,
-        adam_s_median: median(&mut adam_times),
+        adam_s_median: adam_med,
         images_per_s: batch as f64 / med,
     })
 }
@@ -333,43 +337,10 @@ pub fn graph_train_steps(
     let config = crate::gcn::GcnConfig::new(arch, channels, 10, persons);
     let mode = config.mode;
     let model = crate::gcn::GcnModel::new(config, graph, device)?;
-    let params: BTreeMap<String, Tensor> = model.vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
-    let mut opt = Adam::with_impl(0.0, adam);
     let joints = graph.num_node as i64;
     let x = Tensor::randn([batch, persons, frames, joints, channels], (Kind::Float, device));
     let ys = Tensor::randint(10, [batch], (Kind::Int64, device));
-    let sync = || {
-        if device.is_cuda() {
-            tch::Cuda::synchronize(0);
-        }
-    };
-    let (mut times, mut adam_times) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
-    for i in 0..=steps {
-        let t0 = Instant::now();
-        for p in params.values() {
-            let mut g = p.grad();
-            if g.defined() {
-                let _ = g.zero_();
-            }
-        }
-        let loss = model.forward_t(&x, true)?.cross_entropy_for_logits(&ys);
-        loss.backward();
-        sync();
-        let ta = Instant::now();
-        opt.step(&params, 1e-4, 0.9)?;
-        sync();
-        let adam_s = ta.elapsed().as_secs_f64();
-        let _ = loss.double_value(&[]);
-        if i > 0 {
-            times.push(t0.elapsed().as_secs_f64());
-            adam_times.push(adam_s);
-        }
-    }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let med = median(&mut times);
+    let (med, adam_med) = time_steps(&model.vs, device, steps, adam, || Ok(model.forward_t(&x, true)?.cross_entropy_for_logits(&ys)))?;
     Ok(GraphStepTiming {
         arch,
         graph: graph.name.clone(),
@@ -383,7 +354,7 @@ pub fn graph_train_steps(
         steps,
         adam,
         step_s_median: med,
-        adam_s_median: median(&mut adam_times),
+        adam_s_median: adam_med,
         clips_per_s: batch as f64 / med,
     })
 }

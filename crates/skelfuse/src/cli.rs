@@ -53,6 +53,7 @@ pub(crate) fn any_arch() -> impl TypedValueParser<Value = AnyArch> {
     })
 }
 
+#[cfg(feature = "torch")]
 pub(crate) fn graph_mode() -> impl TypedValueParser<Value = skelfuse_nn::graph::GraphMode> {
     use skelfuse_nn::graph::GraphMode;
     PossibleValuesParser::new(GraphMode::NAMES).map(|s| GraphMode::parse(&s).unwrap_or_else(|e| panic!("listed mode {s:?} does not parse: {e}")))
