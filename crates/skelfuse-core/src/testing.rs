@@ -83,6 +83,21 @@ pub fn noise(salt: u64, k: u64) -> f64 {
     (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
 }
 
+/// The Python that `SKELFUSE_PYTHON` names, where it can import `module`; otherwise a missing
+/// test dependency ([`skip`]: fails under CI), `hint` saying where the module comes from.
+pub fn python_with(module: &str, hint: &str) -> Option<std::ffi::OsString> {
+    let Some(py) = std::env::var_os("SKELFUSE_PYTHON") else {
+        skip(&format!("SKELFUSE_PYTHON (a Python with {module}) is not set; scripts/dev sets it"));
+        return None;
+    };
+    let check = format!("import importlib.util as u, sys; sys.exit(0 if u.find_spec({module:?}) else 1)");
+    if !std::process::Command::new(&py).args(["-c", &check]).status().is_ok_and(|s| s.success()) {
+        skip(&format!("{module} is not installed in SKELFUSE_PYTHON's environment ({hint})"));
+        return None;
+    }
+    Some(py)
+}
+
 /// Runs the reference script `script` with the Python that `SKELFUSE_PYTHON` names (scripts/dev
 /// sets it to a venv with torch, torchvision, timm), writing into `out`; returns `out`, or
 /// `None` after [`skip`] where `SKELFUSE_PYTHON` is unset. A failing script fails the test with

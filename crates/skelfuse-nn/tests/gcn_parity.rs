@@ -17,12 +17,7 @@ use tch::{Device, Tensor};
 fn references() -> Option<&'static Path> {
     static DIR: OnceLock<Option<PathBuf>> = OnceLock::new();
     DIR.get_or_init(|| {
-        let py = std::env::var_os("SKELFUSE_PYTHON")?;
-        let has = std::process::Command::new(&py).args(["-c", "import importlib.util as u, sys; sys.exit(0 if u.find_spec('mmaction') else 1)"]).status();
-        if !has.is_ok_and(|s| s.success()) {
-            skelfuse_core::testing::skip("mmaction2 is not installed in SKELFUSE_PYTHON's environment (scripts/torch-env.sh installs it)");
-            return None;
-        }
+        skelfuse_core::testing::python_with("mmaction", "scripts/torch-env.sh installs mmaction2")?;
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/make_gcn_reference.py");
         skelfuse_core::testing::run_reference_script(&script, &Path::new(env!("CARGO_TARGET_TMPDIR")).join("gcn-parity"))
     })

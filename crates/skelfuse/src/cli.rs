@@ -53,6 +53,21 @@ pub(crate) fn any_arch() -> impl TypedValueParser<Value = AnyArch> {
     })
 }
 
+/// The graph a graph model runs on: `--layout`'s, or with `--hands` the body and both hands.
+#[cfg(feature = "torch")]
+pub(crate) fn graph_of(
+    arch: skelfuse_nn::gcn::GraphArch,
+    layout: Option<skelfuse_core::LayoutId>,
+    hands: Option<skelfuse_core::LayoutId>,
+) -> anyhow::Result<skelfuse_nn::graph::Graph> {
+    use skelfuse_nn::graph::Graph;
+    let Some(layout) = layout else { anyhow::bail!("{arch} needs --layout, the skeleton's layout (with --hands for a body and both hands in one graph)") };
+    Ok(match hands {
+        Some(hand) => Graph::fused(layout, hand)?.0,
+        None => Graph::of_layout(layout)?,
+    })
+}
+
 #[cfg(feature = "torch")]
 pub(crate) fn graph_mode() -> impl TypedValueParser<Value = skelfuse_nn::graph::GraphMode> {
     use skelfuse_nn::graph::GraphMode;

@@ -11,15 +11,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use tch::Tensor;
 
-/// The reference files of `cases` in a scratch folder (None where SKELFUSE_PYTHON has no
-/// mmaction2, outside CI).
+/// The reference files of `cases` in a scratch folder (None where SKELFUSE_PYTHON is unset or
+/// has no mmaction2, outside CI).
 fn references(cases: &[&str]) -> Option<PathBuf> {
-    let py = std::env::var_os("SKELFUSE_PYTHON")?;
-    let has = std::process::Command::new(&py).args(["-c", "import importlib.util as u, sys; sys.exit(0 if u.find_spec('mmaction') else 1)"]).status();
-    if !has.is_ok_and(|s| s.success()) {
-        skelfuse_core::testing::skip("mmaction2 is not installed in SKELFUSE_PYTHON's environment (scripts/torch-env.sh installs it)");
-        return None;
-    }
+    let py = skelfuse_core::testing::python_with("mmaction", "scripts/torch-env.sh installs mmaction2")?;
     let dir = scratch("graph-forward");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../skelfuse-nn/tests/fixtures/make_gcn_reference.py");
     let run = std::process::Command::new(&py).arg(&script).arg(&dir).args(cases).output().unwrap();

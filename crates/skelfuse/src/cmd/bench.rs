@@ -127,11 +127,7 @@ pub fn step(a: BenchStepArgs) -> Result<()> {
     let device = a.device.resolve()?;
     let arch = match a.arch {
         crate::cli::AnyArch::Graph(g) => {
-            let Some(layout) = a.layout else { anyhow::bail!("{g} needs --layout, the skeleton's layout (with --hands for a body and both hands)") };
-            let graph = match a.hands {
-                Some(h) => skelfuse_nn::graph::Graph::fused(layout, h)?.0,
-                None => skelfuse_nn::graph::Graph::of_layout(layout)?,
-            };
+            let graph = crate::cli::graph_of(g, a.layout, a.hands)?;
             let t = skelfuse_nn::bench::graph_train_steps(g, &graph, device, a.batch, a.persons, a.frames, a.channels, a.steps.max(1), a.adam)?;
             println!("{}", serde_json::to_string(&t)?);
             return Ok(());

@@ -7,7 +7,7 @@ use clap::Args;
 use skelfuse_core::encode::Fusion;
 use skelfuse_core::LayoutId;
 use skelfuse_nn::gcn::{GcnConfig, GcnModel, GraphArch};
-use skelfuse_nn::graph::{Graph, GraphMode};
+use skelfuse_nn::graph::GraphMode;
 use skelfuse_nn::model::{classes_of, Model};
 use std::path::PathBuf;
 
@@ -94,11 +94,7 @@ pub fn run(a: ForwardArgs) -> Result<()> {
 
 /// A graph model on `[N, M, T, V, C]`.
 fn run_graph(a: &ForwardArgs, arch: GraphArch) -> Result<()> {
-    let Some(layout) = a.layout else { bail!("{arch} needs --layout, the skeleton's layout (with --hands for a body and both hands in one graph)") };
-    let graph = match a.hands {
-        Some(hand) => Graph::fused(layout, hand)?.0,
-        None => Graph::of_layout(layout)?,
-    };
+    let graph = crate::cli::graph_of(arch, a.layout, a.hands)?;
     let tensors: std::collections::BTreeMap<String, tch::Tensor> =
         tch::Tensor::read_safetensors(&a.input).with_context(|| format!("reading {}", a.input.display()))?.into_iter().collect();
     let x = tensors
