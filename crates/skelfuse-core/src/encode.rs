@@ -28,8 +28,14 @@ pub const HAND_ROWS_MEDIAPIPE: usize = 42;
 /// How body and hands are combined into model input images (H x W = model input size).
 ///
 /// One spelling everywhere (command line, TOML, run ids, JSON): `body`, `naive`,
-/// `stacked-s1` .. `stacked-s8`, `multi2`, `multi3` ([`Fusion::NAMES`]); `stacked` alone means
-/// `stacked-s8`. Serialized as that string.
+/// `stacked-s1` .. `stacked-s8`, `multi2`, `multi3`, and for the graph models `graph-body`,
+/// `graph-fused` ([`Fusion::NAMES`]); `stacked` alone means `stacked-s8`. Serialized as that
+/// string.
+///
+/// The two graph encodings are not images: their rows are the joints, unresized (the body's,
+/// then with `graph-fused` the left hand's and the right hand's, the order of a fused graph),
+/// and their columns the frames, resampled to the width; the values are normalized as in the
+/// image encodings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Fusion {
     /// Body only, resized to H x W (the baseline).
@@ -43,6 +49,11 @@ pub enum Fusion {
     Multi2,
     /// Three images of H x W: body, left hand, right hand.
     Multi3,
+    /// A skeleton sequence for a graph model: `[C, body joints, W]`.
+    GraphBody,
+    /// A skeleton sequence of the body and both hands for a fused graph:
+    /// `[C, body joints + 2 x hand joints, W]`, body, left hand, right hand.
+    GraphFused,
 }
 
 impl Fusion {
@@ -61,6 +72,8 @@ impl Fusion {
         "stacked-s8",
         "multi2",
         "multi3",
+        "graph-body",
+        "graph-fused",
     ];
 
     /// Builds a fusion from its name and, for `stacked`, a scale in 1..=8.
@@ -71,9 +84,11 @@ impl Fusion {
             "stacked" => Fusion::Stacked { scale: scale.unwrap_or(8) },
             "multi2" => Fusion::Multi2,
             "multi3" => Fusion::Multi3,
+            "graph-body" => Fusion::GraphBody,
+            "graph-fused" => Fusion::GraphFused,
             other => {
                 return Err(CoreError::Config(format!(
-                    "unknown fusion {other:?}; valid: body, naive, stacked-s1 .. stacked-s8 (stacked = stacked-s8), multi2, multi3"
+                    "unknown fusion {other:?}; valid: body, naive, stacked-s1 .. stacked-s8 (stacked = stacked-s8), multi2, multi3, graph-body, graph-fused"
                 )))
             }
         };
@@ -100,12 +115,19 @@ impl Fusion {
             Fusion::Stacked { .. } => "stacked",
             Fusion::Multi2 => "multi2",
             Fusion::Multi3 => "multi3",
+            Fusion::GraphBody => "graph-body",
+            Fusion::GraphFused => "graph-fused",
         }
     }
 
     /// Whether the variant encodes hands.
     pub fn uses_hands(&self) -> bool {
-        !matches!(self, Fusion::Body)
+        !matches!(self, Fusion::Body | Fusion::GraphBody)
+    }
+
+    /// Whether the variant is a skeleton sequence for a graph model rather than images.
+    pub fn is_graph(&self) -> bool {
+        matches!(self, Fusion::GraphBody | Fusion::GraphFused)
     }
 
     /// Names of the images this variant produces, in order.
@@ -114,10 +136,14 @@ impl Fusion {
             Fusion::Body | Fusion::Naive | Fusion::Stacked { .. } => &["image"],
             Fusion::Multi2 => &["body", "hands"],
             Fusion::Multi3 => &["body", "left", "right"],
+            Fusion::GraphBody | Fusion::GraphFused => &["skeleton"],
         }
     }
 
-    /// Every variant, with stacked at each scale 1..=8.
+    /// The graph encodings.
+    pub const GRAPH: [Fusion; 2] = [Fusion::GraphBody, Fusion::GraphFused];
+
+    /// Every image variant, with stacked at each scale 1..=8 (not the graph encodings).
     pub fn all() -> Vec<Fusion> {
         let mut v = vec![Fusion::Body, Fusion::Naive];
         v.extend((1..=8).map(|scale| Fusion::Stacked { scale }));
@@ -336,7 +362,7 @@ fn parts(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Parts> {
 impl Parts {
     fn shapes(&self, cfg: &EncodeConfig) -> Vec<(usize, usize, usize)> {
         let hand_joints = self.hands.as_ref().map_or(0, |(r, _)| r.rows);
-        output_shapes(cfg, self.body.channels, self.body.channels, hand_joints)
+        output_shapes(cfg, self.body.channels, self.body.channels, self.body.rows, hand_joints)
     }
 
     /// Writes the images into `out` (one `[C, H, W]` slice per image, of [`Self::shapes`]).
@@ -344,12 +370,18 @@ impl Parts {
         let (h, w, range) = (cfg.height, cfg.width, cfg.range);
         let body = &self.body;
         let Some((right, left)) = &self.hands else {
+            // Joints stay rows for a graph model; only the frames are resampled.
+            let h = if cfg.fusion.is_graph() { body.rows } else { h };
             body.resize_into(h, w, range, out[0], h * w);
             return;
         };
         let both = || PartMatrix::vstack(&[right, left]);
         match cfg.fusion {
-            Fusion::Body => unreachable!("no hands for the body fusion"),
+            Fusion::Body | Fusion::GraphBody => unreachable!("no hands for the body fusions"),
+            Fusion::GraphFused => {
+                let all = PartMatrix::vstack(&[body, left, right]);
+                all.resize_into(all.rows, w, range, out[0], all.rows * w);
+            }
             Fusion::Naive => PartMatrix::vstack(&[body, right, left]).resize_into(h, w, range, out[0], h * w),
             Fusion::Stacked { scale } => {
                 let hands = both();
@@ -405,8 +437,8 @@ pub fn encode_into(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig, out: &mut
 }
 
 /// The `(channels, height, width)` of each image `encode` returns for a clip whose body has
-/// `body_dims`, hands `hand_dims` and `hand_joints` joints per hand.
-pub fn output_shapes(cfg: &EncodeConfig, body_dims: usize, hand_dims: usize, hand_joints: usize) -> Vec<(usize, usize, usize)> {
+/// `body_dims` and `body_joints`, hands `hand_dims` and `hand_joints` joints per hand.
+pub fn output_shapes(cfg: &EncodeConfig, body_dims: usize, hand_dims: usize, body_joints: usize, hand_joints: usize) -> Vec<(usize, usize, usize)> {
     let (h, w) = (cfg.height, cfg.width);
     let c = if cfg.fusion.uses_hands() { body_dims.max(hand_dims) } else { body_dims };
     match cfg.fusion {
@@ -414,6 +446,8 @@ pub fn output_shapes(cfg: &EncodeConfig, body_dims: usize, hand_dims: usize, han
         Fusion::Stacked { scale } => vec![(c, h + 2 * hand_joints * scale as usize, w)],
         Fusion::Multi2 => vec![(c, h, w); 2],
         Fusion::Multi3 => vec![(c, h, w); 3],
+        Fusion::GraphBody => vec![(c, body_joints, w)],
+        Fusion::GraphFused => vec![(c, body_joints + 2 * hand_joints, w)],
     }
 }
 
@@ -423,7 +457,7 @@ mod tests {
 
     #[test]
     fn fusion_names_parse_and_print() {
-        for f in Fusion::all() {
+        for f in Fusion::all().into_iter().chain(Fusion::GRAPH) {
             assert_eq!(f.to_string().parse::<Fusion>().unwrap(), f);
         }
         assert_eq!("stacked".parse::<Fusion>().unwrap(), Fusion::Stacked { scale: 8 });

@@ -74,7 +74,7 @@ prop_compose! {
 }
 
 fn fusions() -> impl Strategy<Value = Fusion> {
-    prop::sample::select(Fusion::all())
+    prop::sample::select(Fusion::all().into_iter().chain(Fusion::GRAPH).collect::<Vec<_>>())
 }
 
 /// Statistics from a fixed "training" range, so that clip values fall inside and outside it.
@@ -95,7 +95,7 @@ proptest! {
         let hd = clip.right_hand.as_ref().unwrap().dims();
         let images = encode(&clip, &stats(clip.body.dims(), hd), &cfg).unwrap();
         let shapes: Vec<_> = images.iter().map(|i| (i.channels, i.height, i.width)).collect();
-        prop_assert_eq!(shapes, output_shapes(&cfg, clip.body.dims(), hd, 21));
+        prop_assert_eq!(shapes, output_shapes(&cfg, clip.body.dims(), hd, clip.body.joints(), 21));
         let names: Vec<_> = images.iter().map(|i| i.name).collect();
         prop_assert_eq!(names, fusion.image_names().to_vec());
         for img in &images {
@@ -159,6 +159,46 @@ fn rows_are_joints_columns_are_frames_channels_are_coordinates() {
     assert!((at(0, 5, 31) - 255.0).abs() < 1e-3 && at(0, 5, 0).abs() < 1e-3);
     assert!((at(1, 31, 7) - 255.0).abs() < 1e-3 && at(1, 0, 7).abs() < 1e-3);
     assert!((at(0, 0, 10) - 255.0 * 10.0 / 31.0).abs() < 1e-3);
+}
+
+/// The graph encodings keep the joints as rows (body, left hand, right hand) and the frames as
+/// columns: with as many columns as frames, every value is the joint's normalized coordinate
+/// (hand-computed: statistics 0..10, so value v becomes v / 10 * 255); a missing hand is zeros.
+#[test]
+fn graph_encodings_are_the_normalized_joints_unresized() {
+    let frames = 4;
+    let seq = |layout: LayoutId, offset: f32| {
+        let j = layout.num_joints();
+        let coords: Vec<f32> = (0..frames * j).flat_map(|i| [offset + (i / j) as f32, (i % j) as f32 / j as f32 * 10.0]).collect();
+        Sequence::from_coords(layout, space(2), frames, coords).unwrap()
+    };
+    let part = PartStats { mode: NormMode::PerChannel, min: vec![0.0; 2], max: vec![10.0; 2] };
+    let st = NormStats { body: part.clone(), hands: Some(part) };
+    let body = seq(LayoutId::Coco17, 0.0);
+    let left = seq(LayoutId::MediaPipeHand21, 5.0);
+    let clip = Clip { id: "g".into(), label: 0, person: "p".into(), source: "t".into(), body, left_hand: Some(left), right_hand: None };
+    let img = &encode(&clip, &st, &EncodeConfig::new(Fusion::GraphFused, frames, ValueRange::Byte).unwrap()).unwrap()[0];
+    assert_eq!((img.name, img.channels, img.height, img.width), ("skeleton", 2, 17 + 2 * 21, frames));
+    let rows = img.height;
+    let at = |c: usize, row: usize, t: usize| img.data[(c * rows + row) * frames + t];
+    for t in 0..frames {
+        for j in 0..17 {
+            assert!((at(0, j, t) - t as f32 * 25.5).abs() < 1e-3, "body x of joint {j}, frame {t}");
+            assert!((at(1, j, t) - j as f32 / 17.0 * 255.0).abs() < 1e-3);
+        }
+        for j in 0..21 {
+            assert!((at(0, 17 + j, t) - (5.0 + t as f32) * 25.5).abs() < 1e-3, "left hand x of joint {j}, frame {t}");
+            assert!((at(1, 17 + j, t) - j as f32 / 21.0 * 255.0).abs() < 1e-3);
+            assert_eq!((at(0, 38 + j, t), at(1, 38 + j, t)), (0.0, 0.0), "the missing right hand");
+        }
+    }
+    let body_only = &encode(&clip, &st, &EncodeConfig::new(Fusion::GraphBody, frames, ValueRange::Byte).unwrap()).unwrap()[0];
+    assert_eq!((body_only.height, body_only.width), (17, frames));
+    assert_eq!(body_only.data[..17 * frames], img.data[..17 * frames]);
+    // Resampled in time only: 8 columns of 4 frames interpolate between neighbouring frames.
+    let long = &encode(&clip, &st, &EncodeConfig::new(Fusion::GraphBody, 8, ValueRange::Byte).unwrap()).unwrap()[0];
+    assert_eq!((long.height, long.width), (17, 8));
+    assert!((long.data[3] - 1.25 * 25.5).abs() < 1e-3, "column 3 lies at frame 1.25: {}", long.data[3]);
 }
 
 #[test]
