@@ -37,9 +37,10 @@ pub struct DataConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EncodingConfig {
-    /// `body`, `naive`, `stacked-s1` .. `stacked-s8`, `multi2`, `multi3`.
+    /// `body`, `naive`, `stacked-s1` .. `stacked-s8`, `multi2`, `multi3`; for the graph models
+    /// `graph-body` or `graph-fused`.
     pub fusion: Fusion,
-    /// Model input size (H = W).
+    /// Model input size (H = W); for a graph encoding, the frames a sequence is resampled to.
     pub size: usize,
     /// `byte` (0-255, ResNet) or `unit` (0-1, Swin).
     #[serde(default)]
@@ -49,7 +50,7 @@ pub struct EncodingConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
-    /// `resnet18`, `resnet50`, `swinv2_t`.
+    /// `resnet18`, `resnet50`, `swinv2_t`; the graph models `stgcn`, `stgcn++`, `aagcn`.
     pub arch: Arch,
     /// Weights to start from (none: random initialization): a local torchvision / timm
     /// checkpoint (safetensors, torch.save .pth, libtorch archive), `hf-hub:ORG/NAME[@REVISION]`,
@@ -200,6 +201,13 @@ impl TrainConfig {
     /// Checks every setting that the types alone do not, before any work starts.
     pub fn validate(&self) -> Result<()> {
         let (fusion, arch) = (self.encoding.fusion, self.model.arch);
+        match (arch.graph(), fusion.is_graph()) {
+            (Some(g), false) => {
+                return Err(NnError::Config(format!("{g} is a graph model; it reads the graph encodings graph-body or graph-fused, not fusion {fusion}")))
+            }
+            (None, true) => return Err(NnError::Config(format!("fusion {fusion} is a graph encoding, for stgcn, stgcn++ or aagcn; {arch} reads images"))),
+            _ => {}
+        }
         if fusion.image_names().len() > 1 && arch != Arch::Swinv2T {
             return Err(NnError::Config(format!("fusion {fusion} feeds several images, which only swinv2_t takes (not {arch})")));
         }
@@ -223,7 +231,13 @@ impl TrainConfig {
         if !lr_ok || !(0.0..1.0).contains(&s.pct_start) {
             return Err(NnError::Config(format!("max_lr {} must be positive and pct_start {} in [0, 1)", s.max_lr, s.pct_start)));
         }
-        if self.encoding.size < 32 {
+        if fusion.is_graph() && self.encoding.size < 4 {
+            return Err(NnError::Config(format!(
+                "encoding size {} (the frames of a graph encoding) is below 4 (the graph models halve time twice)",
+                self.encoding.size
+            )));
+        }
+        if !fusion.is_graph() && self.encoding.size < 32 {
             return Err(NnError::Config(format!("encoding size {} is below 32 (ResNet's downsampling)", self.encoding.size)));
         }
         if let Some(w) = &self.model.weights {

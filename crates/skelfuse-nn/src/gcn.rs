@@ -18,55 +18,10 @@
 
 use crate::error::{NnError, Result};
 use crate::graph::{Graph, GraphMode};
-use serde::{Deserialize, Serialize};
 use tch::nn::{self, ModuleT};
 use tch::Tensor;
 
-/// Which graph model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum GraphArch {
-    #[serde(rename = "stgcn")]
-    Stgcn,
-    #[serde(rename = "stgcn++")]
-    StgcnPlusPlus,
-    #[serde(rename = "aagcn")]
-    Aagcn,
-}
-
-impl GraphArch {
-    pub const NAMES: &'static [&'static str] = &["stgcn", "stgcn++", "aagcn"];
-
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "stgcn" => Some(Self::Stgcn),
-            "stgcn++" => Some(Self::StgcnPlusPlus),
-            "aagcn" => Some(Self::Aagcn),
-            _ => None,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Stgcn => "stgcn",
-            Self::StgcnPlusPlus => "stgcn++",
-            Self::Aagcn => "aagcn",
-        }
-    }
-
-    /// The graph mode MMAction2's configs give it.
-    pub fn default_mode(self) -> GraphMode {
-        match self {
-            Self::Stgcn => GraphMode::StgcnSpatial,
-            Self::StgcnPlusPlus | Self::Aagcn => GraphMode::Spatial,
-        }
-    }
-}
-
-impl std::fmt::Display for GraphArch {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+pub use crate::settings::GraphArch;
 
 /// A graph model's configuration (MMAction2's backbone arguments that skelfuse sets).
 #[derive(Debug, Clone, PartialEq)]

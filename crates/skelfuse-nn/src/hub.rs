@@ -78,6 +78,7 @@ pub fn timm_architectures(arch: Arch) -> &'static [&'static str] {
         Arch::Resnet18 => &["resnet18"],
         Arch::Resnet50 => &["resnet50"],
         Arch::Swinv2T => &["swinv2_tiny_window8_256"],
+        Arch::Stgcn | Arch::StgcnPlusPlus | Arch::Aagcn => &[],
     }
 }
 
@@ -178,6 +179,9 @@ fn check_architecture(config: &Path, name: &str, arch: Arch) -> Result<()> {
         return Ok(());
     };
     let want = timm_architectures(arch);
+    if want.is_empty() {
+        return Err(NnError::Config(format!("{name} holds a timm {found}; {} is a graph model, whose weights are an MMAction2 state dict", arch.name())));
+    }
     if !want.contains(&found) {
         return Err(NnError::Config(format!("{name} holds a timm {found}; the model is {} (timm's {})", arch.name(), want.join(" or "))));
     }

@@ -16,6 +16,14 @@
 //!   except every block's post-norms `norm1` and `norm2`, which start at scale 0 and shift 0
 //!   (timm's `_init_respostnorm`: each block starts as the identity); `logit_scale` ln 10,
 //!   `q_bias` and `v_bias` 0.
+//! - **Graph models** (MMAction2 1.2's `init_weights`, its modules' `init_cfg`): `unit_tcn`
+//!   (every temporal convolution and residual) Kaiming normal with fan-out, bias 0, batch norm
+//!   1 and 0; `GCNHead`'s linear layer a normal of std 0.01, bias 0; `unit_aagcn` Kaiming
+//!   fan-out for its convolutions but `conv_d` (MMAction2's `ConvBranch`: std
+//!   `sqrt(2 / (out * in * kh * subsets))`), batch norms 1 and 0 but `bn` 1e-6, attention
+//!   `conv_ta` 0, `conv_sa` Xavier normal, `fc1c` Kaiming normal with fan-in, `fc2c` 0; every
+//!   layer no `init_cfg` names (`unit_gcn`'s, `mstcn`'s own, the data batch norm) PyTorch's
+//!   layer defaults; the graph's `A`, `PA` and `alpha` as built.
 //!
 //! Variables are visited in name order, so a seed (`tch::manual_seed`) gives the same weights
 //! on every run. A variable no rule names is an error: every parameter has its rule.
@@ -101,6 +109,62 @@ fn swin_rule(name: &str, size: &[i64], weights: &BTreeMap<String, Vec<i64>>) -> 
     }
 }
 
+/// MMAction2's rules for its graph models (see the module docs), by parameter name; `aagcn`
+/// says whether the graph units are `unit_aagcn`.
+fn gcn_rule(name: &str, size: &[i64], weights: &BTreeMap<String, Vec<i64>>, aagcn: bool) -> Option<Rule> {
+    let (module, leaf) = name.rsplit_once('.').unwrap_or(("", name));
+    if matches!(leaf, "running_mean" | "running_var" | "num_batches_tracked" | "A" | "PA" | "alpha") {
+        return Some(Rule::Keep);
+    }
+    let constant = |w: f64| Some(Rule::Const(if leaf == "weight" { w } else { 0.0 }));
+    // PyTorch's layer default: weight and bias uniform in +-1 / sqrt(the weight's fan-in).
+    let default = || weights.get(&format!("{module}.weight")).map(|w| torch_default(w));
+    let kaiming_out = || Some(if leaf == "weight" { kaiming_fan_out(size) } else { Rule::Const(0.0) });
+    if module == "cls_head.fc" {
+        return Some(if leaf == "weight" { Rule::Normal(0.01) } else { Rule::Const(0.0) });
+    }
+    if module == "backbone.data_bn" {
+        return constant(1.0);
+    }
+    // backbone.gcn.{i}.{gcn | tcn | residual}[.inner]
+    let rest = module.strip_prefix("backbone.gcn.")?.split_once('.')?.1;
+    let (unit, inner) = rest.split_once('.').unwrap_or((rest, ""));
+    let bn = inner == "bn" || inner.ends_with(".1") || inner == "transform.0";
+    match (unit, inner) {
+        // unit_tcn: every residual, and tcn where it is one (ST-GCN, AAGCN).
+        ("residual" | "tcn", "conv") => kaiming_out(),
+        ("residual" | "tcn", "bn") => constant(1.0),
+        // mstcn (ST-GCN++): its branches' unit_tcn, the rest PyTorch's defaults.
+        ("tcn", m) if m.ends_with(".3.conv") => kaiming_out(),
+        ("tcn", _) if bn => constant(1.0),
+        ("tcn", _) => default(),
+        // unit_gcn (ST-GCN, ST-GCN++): PyTorch's defaults throughout.
+        ("gcn", _) if !aagcn => {
+            if bn {
+                constant(1.0)
+            } else {
+                default()
+            }
+        }
+        // unit_aagcn.
+        ("gcn", "bn") => constant(1e-6),
+        ("gcn", "down.1") => constant(1.0),
+        ("gcn", m) if m.starts_with("conv_d.") => {
+            Some(if leaf == "weight" { Rule::Normal((2.0 / (size[0] * size[1] * size[2] * 3) as f64).sqrt()) } else { Rule::Const(0.0) })
+        }
+        ("gcn", "conv_ta" | "fc2c") => Some(Rule::Const(0.0)),
+        ("gcn", "conv_sa") => Some(if leaf == "weight" {
+            let receptive: i64 = size[2..].iter().product();
+            Rule::Normal((2.0 / ((size[0] + size[1]) * receptive) as f64).sqrt())
+        } else {
+            Rule::Const(0.0)
+        }),
+        ("gcn", "fc1c") => Some(if leaf == "weight" { Rule::Normal((2.0 / size[1] as f64).sqrt()) } else { Rule::Const(0.0) }),
+        ("gcn", _) => kaiming_out(),
+        _ => None,
+    }
+}
+
 fn draw(t: &mut Tensor, rule: Rule) {
     match rule {
         Rule::Keep => {}
@@ -130,6 +194,10 @@ fn draw(t: &mut Tensor, rule: Rule) {
 pub enum Scheme {
     Torchvision,
     Timm,
+    /// MMAction2's graph models; `aagcn`: the graph units are `unit_aagcn`.
+    Mmaction2 {
+        aagcn: bool,
+    },
 }
 
 /// Redraws every variable of `vs` by `scheme`'s rules (see the module docs).
@@ -142,6 +210,7 @@ pub fn apply(vs: &VarStore, scheme: Scheme) -> Result<()> {
             let rule = match scheme {
                 Scheme::Torchvision => resnet_rule(name, size, &sizes),
                 Scheme::Timm => swin_rule(name, size, &sizes),
+                Scheme::Mmaction2 { aagcn } => gcn_rule(name, size, &sizes, aagcn),
             };
             let rule = rule.ok_or_else(|| NnError::Config(format!("no {scheme:?} initialization rule for {name} {size:?}")))?;
             draw(&mut var.shallow_clone(), rule);

@@ -1,12 +1,18 @@
-//! Models by architecture name, and running them on encoded images.
+//! Models by architecture name, and running them on encoded input: images for the image
+//! models, a graph encoding's `[C, V, T]` skeleton sequence for the graph models (one person a
+//! clip, given to them as `[N, 1, T, V, C]`).
 
 use crate::compute::{self, MemoryFormat, Precision};
+use crate::encoder::EncoderState;
 use crate::error::{NnError, Result};
+use crate::gcn::{GcnConfig, GraphArch};
+use crate::graph::{Graph, GraphMode};
 use crate::init::{self, InitRule, Scheme};
 use crate::resnet::{ResNet, ResNetConfig};
 pub use crate::settings::Arch;
 use crate::swin::{split_patch_embed, SwinConfig, SwinV2};
 use crate::weights::{self, LoadReport};
+use skelfuse_core::encode::Fusion;
 use std::path::Path;
 use tch::nn::{self, ModuleT};
 
@@ -26,6 +32,7 @@ pub struct Model {
 enum Net {
     ResNet(ResNet),
     Swin(SwinV2),
+    Gcn(crate::gcn::GcnNet),
 }
 
 impl std::fmt::Debug for Model {
@@ -44,6 +51,9 @@ impl Model {
     /// [`Model::new`] with its weights drawn by `init`: [`InitRule::Pytorch`] draws them as
     /// torchvision (ResNet) or timm (SwinV2) does ([`crate::init`]).
     pub fn with_init(arch: Arch, in_channels: i64, num_classes: i64, images: usize, device: Device, init: InitRule) -> Result<Self> {
+        if let Some(g) = arch.graph() {
+            return Err(NnError::Config(format!("{g} is a graph model: it is built on the graph of the run's layouts (Model::for_encoder)")));
+        }
         if !(2..=3).contains(&in_channels) {
             return Err(NnError::Config(format!("{in_channels} input channels; 2 or 3 are supported")));
         }
@@ -71,8 +81,32 @@ impl Model {
                 }
                 Net::Swin(net)
             }
+            Arch::Stgcn | Arch::StgcnPlusPlus | Arch::Aagcn => unreachable!("graph models are refused above"),
         };
         Ok(Self { arch, vs, net, images, precision: Precision::Fp32, format: MemoryFormat::Contiguous })
+    }
+
+    /// A graph model on `graph`, for one person a clip with `in_channels` coordinates a joint,
+    /// its weights drawn by `init`: [`InitRule::Pytorch`] draws them as MMAction2 does
+    /// ([`crate::init`]).
+    pub fn graph(arch: GraphArch, graph: &Graph, mode: GraphMode, in_channels: i64, num_classes: i64, device: Device, init: InitRule) -> Result<Self> {
+        let vs = nn::VarStore::new(device);
+        let config = GcnConfig { mode, ..GcnConfig::new(arch, in_channels, num_classes, 1) };
+        let net = crate::gcn::GcnNet::new(&vs.root(), config, graph)?;
+        if init == InitRule::Pytorch {
+            init::apply(&vs, Scheme::Mmaction2 { aagcn: arch == GraphArch::Aagcn })?;
+        }
+        Ok(Self { arch: arch.arch(), vs, net: Net::Gcn(net), images: 1, precision: Precision::Fp32, format: MemoryFormat::Contiguous })
+    }
+
+    /// The model `arch` for the input `enc` encodes: an image model for its images, or a graph
+    /// model on the graph of its views' layouts ([`graph_of_encoder`]).
+    pub fn for_encoder(arch: Arch, enc: &EncoderState, device: Device, init: InitRule) -> Result<Self> {
+        let classes = enc.classes.len() as i64;
+        match arch.graph() {
+            None => Self::with_init(arch, enc.channels, classes, enc.encode.fusion.image_names().len(), device, init),
+            Some(g) => Self::graph(g, &graph_of_encoder(enc)?, g.default_mode(), enc.channels, classes, device, init),
+        }
     }
 
     /// Sets how the model computes: `format` is applied to its 4-D weights now and to every
@@ -100,18 +134,52 @@ impl Model {
         weights::load_into(&self.vs, path, w, &|n| arch.is_first_conv(n), None)
     }
 
+    /// Whether this is a graph model (its one input a `[N, C, V, T]` graph encoding).
+    pub fn is_graph(&self) -> bool {
+        matches!(self.net, Net::Gcn(_))
+    }
+
     /// Logits `[batch, classes]` (float32) for `images` (one `[batch, C, H, W]` tensor per
     /// image, on the model's device), computed in the model's precision and memory format.
     pub fn forward_t(&self, images: &[Tensor], train: bool) -> Result<Tensor> {
         if images.len() != self.images {
             return Err(NnError::Config(format!("{} input images for a {}-image model", images.len(), self.images)));
         }
+        if let Net::Gcn(g) = &self.net {
+            // [N, C, V, T] -> [N, 1, T, V, C]: one person a clip.
+            let x = images[0].permute([0, 3, 2, 1]).unsqueeze(1).contiguous();
+            g.check_input(&x.size())?;
+            let logits = compute::autocast(self.vs.device(), self.precision, || g.forward_t(&x, train));
+            return Ok(if self.precision == Precision::Fp32 { logits } else { logits.to_kind(tch::Kind::Float) });
+        }
         let images: Vec<Tensor> = images.iter().map(|t| compute::in_format(t, self.format)).collect::<Result<_>>()?;
         let logits = compute::autocast(self.vs.device(), self.precision, || match &self.net {
             Net::ResNet(r) => r.forward_t(&images[0], train),
             Net::Swin(s) => s.forward_t(&images, train),
+            Net::Gcn(_) => unreachable!("graph models return above"),
         });
         Ok(if self.precision == Precision::Fp32 { logits } else { logits.to_kind(tch::Kind::Float) })
+    }
+}
+
+/// The graph of the views `enc` encodes: its body layout's, or with `graph-fused` the body's
+/// and both hands' ([`Graph::fused`]), in the graph encoding's joint order.
+pub fn graph_of_encoder(enc: &EncoderState) -> Result<Graph> {
+    use skelfuse_core::Part;
+    use skelfuse_data::ViewKey;
+    let sel = enc.selection;
+    let layout = |part: Part, dims: usize| {
+        enc.views
+            .get(&ViewKey::new(part, dims))
+            .map(|v| v.layout)
+            .ok_or_else(|| NnError::Config(format!("the encoder of {sel} has no {part:?} view of {dims} dimensions, which a graph model is built on")))
+    };
+    let body = layout(Part::Body, sel.body_dims)?;
+    match (enc.encode.fusion, sel.hand_dims) {
+        (Fusion::GraphBody, _) => Graph::of_layout(body),
+        (Fusion::GraphFused, Some(d)) => Ok(Graph::fused(body, layout(Part::LeftHand, d).or_else(|_| layout(Part::RightHand, d))?)?.0),
+        (Fusion::GraphFused, None) => Err(NnError::Config(format!("graph-fused needs hands; the views {sel} have none"))),
+        (other, _) => Err(NnError::Config(format!("fusion {other} makes images; a graph model reads graph-body or graph-fused"))),
     }
 }
 

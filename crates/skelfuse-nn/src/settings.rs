@@ -5,26 +5,36 @@
 use crate::error::{NnError, Result};
 use serde::{Deserialize, Serialize};
 
-/// Supported architectures (names as in torchvision / timm).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// Supported architectures: the image models (names as in torchvision / timm) and the graph
+/// models (as MMAction2 names them, see [`GraphArch`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Arch {
     Resnet18,
     Resnet50,
     #[serde(rename = "swinv2_t")]
     Swinv2T,
+    #[serde(rename = "stgcn")]
+    Stgcn,
+    #[serde(rename = "stgcn++")]
+    StgcnPlusPlus,
+    #[serde(rename = "aagcn")]
+    Aagcn,
 }
 
 impl Arch {
     /// Every spelling (what `--help` and a parse error list).
-    pub const NAMES: &'static [&'static str] = &["resnet18", "resnet50", "swinv2_t"];
+    pub const NAMES: &'static [&'static str] = &["resnet18", "resnet50", "swinv2_t", "stgcn", "stgcn++", "aagcn"];
 
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "resnet18" => Ok(Arch::Resnet18),
             "resnet50" => Ok(Arch::Resnet50),
             "swinv2_t" => Ok(Arch::Swinv2T),
-            other => Err(NnError::Config(format!("unknown architecture {other:?}; valid: resnet18, resnet50, swinv2_t"))),
+            "stgcn" => Ok(Arch::Stgcn),
+            "stgcn++" => Ok(Arch::StgcnPlusPlus),
+            "aagcn" => Ok(Arch::Aagcn),
+            other => Err(NnError::Config(format!("unknown architecture {other:?}; valid: {}", Self::NAMES.join(", ")))),
         }
     }
 
@@ -33,14 +43,29 @@ impl Arch {
             Arch::Resnet18 => "resnet18",
             Arch::Resnet50 => "resnet50",
             Arch::Swinv2T => "swinv2_t",
+            Arch::Stgcn => "stgcn",
+            Arch::StgcnPlusPlus => "stgcn++",
+            Arch::Aagcn => "aagcn",
         }
     }
 
-    /// Whether `name` is a first-convolution weight (input channels adapt there).
+    /// The graph model this is, if it is one (it then reads a graph encoding, not images).
+    pub fn graph(self) -> Option<GraphArch> {
+        match self {
+            Arch::Stgcn => Some(GraphArch::Stgcn),
+            Arch::StgcnPlusPlus => Some(GraphArch::StgcnPlusPlus),
+            Arch::Aagcn => Some(GraphArch::Aagcn),
+            _ => None,
+        }
+    }
+
+    /// Whether `name` is a first-convolution weight (input channels adapt there; a graph
+    /// model has none that adapts).
     pub fn is_first_conv(self, name: &str) -> bool {
         match self {
             Arch::Resnet18 | Arch::Resnet50 => name == "conv1.weight",
             Arch::Swinv2T => name.starts_with("patch_embed.proj") && name.ends_with("weight"),
+            Arch::Stgcn | Arch::StgcnPlusPlus | Arch::Aagcn => false,
         }
     }
 
@@ -48,7 +73,8 @@ impl Arch {
     pub fn head_weight(self) -> &'static str {
         match self {
             Arch::Swinv2T => "head.fc.weight",
-            _ => "fc.weight",
+            Arch::Stgcn | Arch::StgcnPlusPlus | Arch::Aagcn => "cls_head.fc.weight",
+            Arch::Resnet18 | Arch::Resnet50 => "fc.weight",
         }
     }
 }
@@ -63,6 +89,52 @@ impl std::str::FromStr for Arch {
     type Err = NnError;
     fn from_str(s: &str) -> Result<Self> {
         Arch::parse(s)
+    }
+}
+
+/// Which graph model ([`crate::gcn`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum GraphArch {
+    #[serde(rename = "stgcn")]
+    Stgcn,
+    #[serde(rename = "stgcn++")]
+    StgcnPlusPlus,
+    #[serde(rename = "aagcn")]
+    Aagcn,
+}
+
+impl GraphArch {
+    pub const NAMES: &'static [&'static str] = &["stgcn", "stgcn++", "aagcn"];
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Arch::parse(s).ok().and_then(Arch::graph)
+    }
+
+    pub fn name(self) -> &'static str {
+        self.arch().name()
+    }
+
+    /// The same model as an [`Arch`].
+    pub fn arch(self) -> Arch {
+        match self {
+            Self::Stgcn => Arch::Stgcn,
+            Self::StgcnPlusPlus => Arch::StgcnPlusPlus,
+            Self::Aagcn => Arch::Aagcn,
+        }
+    }
+
+    /// The graph mode MMAction2's configs give it.
+    pub fn default_mode(self) -> crate::graph::GraphMode {
+        match self {
+            Self::Stgcn => crate::graph::GraphMode::StgcnSpatial,
+            Self::StgcnPlusPlus | Self::Aagcn => crate::graph::GraphMode::Spatial,
+        }
+    }
+}
+
+impl std::fmt::Display for GraphArch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 

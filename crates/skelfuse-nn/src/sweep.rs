@@ -9,11 +9,16 @@
 //! epochs = 3                        # optional: overrides optim.epochs
 //! select = "body3d+hands2d"         # optional: overrides data.select (hand views are dropped
 //!                                   # for fusions that take none)
-//! models = ["resnet18"]
-//! fusions = ["body", "stacked-s4"]  # body, naive, stacked-sN, multi2, multi3
+//! models = ["resnet18", "stgcn++"] # image models and graph models
+//! fusions = ["body", "stacked-s4", "graph-body", "graph-fused"]
+//!                                   # body, naive, stacked-sN, multi2, multi3; graph-body,
+//!                                   # graph-fused
+//! frames = 64                       # optional: the graph encodings' frames (default: the
+//!                                   # base's encoding.size)
 //! max_lrs = [0.001, 0.003]
 //! seeds = [0, 1]
 //! ```
+//! An image model runs with each image fusion, a graph model with each graph encoding.
 //! Run ids spell the recipe: `<model>_<fusion>_lr<max_lr>_s<seed>`.
 
 use crate::config::TrainConfig;
@@ -39,6 +44,9 @@ pub struct SweepConfig {
     pub select: Option<Selection>,
     pub models: Vec<Arch>,
     pub fusions: Vec<Fusion>,
+    /// The graph encodings' frames (their `encoding.size`); default: the base's size.
+    #[serde(default)]
+    pub frames: Option<usize>,
     pub max_lrs: Vec<f64>,
     pub seeds: Vec<u64>,
 }
@@ -68,12 +76,16 @@ impl SweepConfig {
         }
         let mut runs = Vec::new();
         for &model in &self.models {
-            for &f in &self.fusions {
+            // A graph model pairs with the graph encodings, an image model with the images.
+            for &f in self.fusions.iter().filter(|f| f.is_graph() == model.graph().is_some()) {
                 for &lr in &self.max_lrs {
                     for &seed in &self.seeds {
                         let mut c = base.clone();
                         c.model.arch = model;
                         c.encoding.fusion = f;
+                        if let (true, Some(frames)) = (f.is_graph(), self.frames) {
+                            c.encoding.size = frames;
+                        }
                         if self.select.is_some() {
                             c.data.select = self.select;
                         }
@@ -94,6 +106,10 @@ impl SweepConfig {
                         runs.push(SweepRun { id, config: c });
                     }
                 }
+            }
+            if !self.fusions.iter().any(|f| f.is_graph() == model.graph().is_some()) {
+                let wanted = if model.graph().is_some() { "graph-body or graph-fused" } else { "an image fusion" };
+                return Err(NnError::Config(format!("model {model} has none of its fusions in the sweep ({wanted})")));
             }
         }
         Ok(runs)

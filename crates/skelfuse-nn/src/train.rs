@@ -97,7 +97,6 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
         write_atomic(&path, toml::to_string_pretty(cfg).expect("config serializes").as_bytes()).map_err(|e| NnError::Io { path, source: e })?;
         write_json(&rd.normalization(), &enc)?;
     }
-    let classes = enc.classes.len();
     let train_clips = split_clips(&ds, "train");
     let val_clips = split_clips(&ds, "val");
     if train_clips.len() < 2 || val_clips.is_empty() {
@@ -106,7 +105,7 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
     let loader = LoaderConfig::for_device(device);
 
     tch::manual_seed(cfg.seed as i64);
-    let mut model = Model::with_init(cfg.model.arch, enc.channels, classes as i64, enc.encode.fusion.image_names().len(), device, cfg.model.init)?;
+    let mut model = Model::for_encoder(cfg.model.arch, &enc, device, cfg.model.init)?;
     if let Some(w) = &cfg.model.weights {
         model.load(&crate::hub::resolve(w, cfg.model.arch)?)?;
     }
@@ -291,7 +290,7 @@ pub fn load_run(run: &Path, device: Device) -> Result<(TrainConfig, EncoderState
     if !best.exists() {
         return Err(NnError::File { path: best, msg: "no best checkpoint (the run finished no epoch)".into() });
     }
-    let mut model = Model::new(cfg.model.arch, enc.channels, enc.classes.len() as i64, enc.encode.fusion.image_names().len(), device)?;
+    let mut model = Model::for_encoder(cfg.model.arch, &enc, device, crate::settings::InitRule::Tch)?;
     let t: BTreeMap<String, Tensor> = Tensor::read_safetensors(&best)?.into_iter().collect();
     load_model_tensors(&model, &t, &best)?;
     // The run's precision and memory format where `device` can run them (a bf16 run trained on

@@ -1,4 +1,4 @@
-//! Fresh weights with `init = "pytorch"` against torchvision's and timm's: per parameter, the mean, standard deviation
+//! Fresh weights with `init = "pytorch"` against torchvision's, timm's and MMAction2's: per parameter, the mean, standard deviation
 //! and kurtosis over three seeds of skelfuse's models against those of torchvision's resnet18 /
 //! resnet50 and timm's swinv2_tiny_window8_256 built by `tests/fixtures/make_init_stats.py`
 //! (run here with SKELFUSE_PYTHON), within a few standard errors of the two samples; the
@@ -54,12 +54,19 @@ fn stats_of(x: &Tensor) -> Stats {
     Stats { n, mean, std: var.sqrt(), kurtosis: if var > 0.0 { m4 / (var * var) } else { 0.0 }, outside: 1.0 - n / total as f64 }
 }
 
-/// skelfuse's fresh variables of `arch`, pooled over `seeds`, by name.
+/// skelfuse's fresh variables of `arch`, pooled over `seeds`, by name (a graph model on the
+/// coco_17 graph, which is MMAction2's `coco`).
 fn fresh(arch: Arch, in_channels: i64, images: usize, seeds: &[i64]) -> BTreeMap<String, Stats> {
     let mut pooled: BTreeMap<String, Vec<Tensor>> = BTreeMap::new();
     for &seed in seeds {
         tch::manual_seed(seed);
-        let model = Model::with_init(arch, in_channels, 7, images, Device::Cpu, InitRule::Pytorch).unwrap();
+        let model = match arch.graph() {
+            Some(g) => {
+                let graph = skelfuse_nn::graph::Graph::of_layout(skelfuse_core::LayoutId::Coco17).unwrap();
+                Model::graph(g, &graph, g.default_mode(), in_channels, 7, Device::Cpu, InitRule::Pytorch).unwrap()
+            }
+            None => Model::with_init(arch, in_channels, 7, images, Device::Cpu, InitRule::Pytorch).unwrap(),
+        };
         for (k, v) in model.vs.variables() {
             pooled.entry(k).or_default().push(v.detach().flatten(0, -1));
         }
@@ -149,6 +156,15 @@ fn resnet50_starts_as_torchvision_resnet50() {
 #[test]
 fn swinv2_t_starts_as_timm_swinv2_tiny() {
     compare(Arch::Swinv2T, "swinv2_t", 1, &|n| n.to_string());
+}
+
+/// MMAction2's graph models after `init_weights()`: unit_tcn's Kaiming fan-out, the head's
+/// std 0.01, AAGCN's branch, attention and 1e-6 rules, PyTorch's defaults elsewhere.
+#[test]
+fn graph_models_start_as_mmaction2s() {
+    compare(Arch::Stgcn, "stgcn", 1, &|n| n.to_string());
+    compare(Arch::StgcnPlusPlus, "stgcn++", 1, &|n| n.to_string());
+    compare(Arch::Aagcn, "aagcn", 1, &|n| n.to_string());
 }
 
 /// The multi-image embeddings' convolutions (`patch_embed.proj.{i}`) each draw as timm's one

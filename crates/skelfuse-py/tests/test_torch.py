@@ -11,7 +11,7 @@ import pytest
 import torch
 
 import skelfuse
-from skelfuse.torch import SkeletonImages
+from skelfuse.torch import SkeletonImages, SkeletonSequences
 from conftest import REPO
 
 
@@ -35,6 +35,21 @@ def test_multi_image_items_and_spawned_workers(synth_dir):
     loader = torch.utils.data.DataLoader(ds, batch_size=4, num_workers=2, multiprocessing_context="spawn")
     n = sum(b[0].shape[0] for b, _ in loader)
     assert n == len(ds)
+
+
+def test_skeleton_sequences_are_the_graph_encodings_as_a_graph_model_takes_them(synth_dir):
+    ds = SkeletonSequences(synth_dir, "train", fusion="graph-fused", frames=16)
+    want, labels = skelfuse.Dataset(synth_dir).encode_split("train", fusion="graph-fused", size=16, range="unit")
+    # [N, C, V, T]: the body's joints, then both hands' (21 each).
+    assert want.shape[2] > 42 and want.shape[3] == 16
+    loader = torch.utils.data.DataLoader(ds, batch_size=4, shuffle=False, num_workers=2)
+    got = torch.cat([x for x, _ in loader])
+    assert got.shape == (want.shape[0], 1, 16, want.shape[2], want.shape[1])
+    assert np.array_equal(got[:, 0].permute(0, 3, 2, 1).numpy(), want)
+    body = SkeletonSequences(synth_dir, "train", fusion="graph-body", frames=16)[0][0]
+    assert body.shape == (1, 16, want.shape[2] - 42, want.shape[1])
+    with pytest.raises(ValueError, match="graph-body or graph-fused"):
+        SkeletonSequences(synth_dir, "train", fusion="stacked-s4")
 
 
 def test_bad_settings_fail_at_construction(synth_dir):

@@ -46,10 +46,9 @@ pub enum AnyArch {
 /// The image models' and the graph models' names.
 #[cfg(feature = "torch")]
 pub(crate) fn any_arch() -> impl TypedValueParser<Value = AnyArch> {
-    use skelfuse_nn::gcn::GraphArch;
-    PossibleValuesParser::new(Arch::NAMES.iter().chain(GraphArch::NAMES)).map(|s| match GraphArch::parse(&s) {
+    arch().map(|a| match a.graph() {
         Some(g) => AnyArch::Graph(g),
-        None => AnyArch::Image(Arch::parse(&s).unwrap_or_else(|e| panic!("listed name {s:?} does not parse: {e}"))),
+        None => AnyArch::Image(a),
     })
 }
 

@@ -1,4 +1,6 @@
-//! `skelfuse forward` with the graph models: MMAction2 state dicts made at test time by
+//! Graph runs as a user trains them (`[model] arch = "stgcn++"` on the graph encodings, eval,
+//! predict, stream, sweeps mixing graph and image models), and `skelfuse forward` with the
+//! graph models: MMAction2 state dicts made at test time by
 //! skelfuse-nn's `tests/fixtures/make_gcn_reference.py` (MMAction2 1.2's STGCN and STGCN++ with
 //! randomized weights) run on their inputs, on a body layout and on a body with both hands in
 //! one graph, and give MMAction2's logits within 1e-4; what a graph model cannot take is
@@ -6,7 +8,8 @@
 
 mod common;
 
-use common::{fails, ok, scratch};
+use common::{bin, fails, ok, run, scratch};
+use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use tch::Tensor;
@@ -82,4 +85,124 @@ fn a_graph_model_without_a_layout_or_an_image_model_with_one_is_refused() {
     assert!(err.contains("not a body layout"), "{err}");
     let err = fails(&["forward", "--arch", "gcn", "--weights", "w", "--input", x, "--output", out]);
     assert!(err.contains("stgcn++"), "{err}");
+}
+
+/// A small synthetic dataset and a config training `arch` on `fusion` (16 frames).
+fn graph_setup(name: &str, arch: &str, fusion: &str) -> (PathBuf, PathBuf, PathBuf) {
+    let d = scratch(name);
+    let data = d.join("data");
+    ok(&["synth", "--out", data.to_str().unwrap(), "--persons", "6", "--clips-per-class", "4", "--seed", "3"]);
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synthetic-small.toml")).unwrap();
+    let text = text
+        .replace("fusion = \"stacked-s4\"", &format!("fusion = \"{fusion}\""))
+        .replace("arch = \"resnet18\"", &format!("arch = \"{arch}\""))
+        .replace("size = 64", "size = 16")
+        .replace("range = \"byte\"", "range = \"unit\"")
+        .replace("epochs = 24", "epochs = 6")
+        .replace("batch_size = 16", "batch_size = 8")
+        .replace("max_lr = 0.001", "max_lr = 0.005")
+        .replace("device = \"auto\"", "device = \"cpu\"");
+    let cfg = d.join(format!("{name}.toml"));
+    std::fs::write(&cfg, text).unwrap();
+    (d, data, cfg)
+}
+
+fn json(text: &str) -> Value {
+    serde_json::from_str(text).unwrap_or_else(|e| panic!("{e}: {text}"))
+}
+
+/// ST-GCN++ on the body and both hands in one graph trains as an image run does: it learns,
+/// `eval` reproduces its test metrics, `predict` and `stream` read the run, and ONNX export
+/// says it writes image models only.
+#[test]
+fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
+    let (d, data, cfg) = graph_setup("graph-train", "stgcn++", "graph-fused");
+    let out = d.join("run");
+    let (data, out_s) = (data.to_str().unwrap(), out.to_str().unwrap());
+    ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data, "--out", out_s, "--quiet"]);
+    let r = json(&std::fs::read_to_string(out.join("results.json")).unwrap());
+    assert_eq!(r["status"], "ok", "{r}");
+    let macc = r["test"]["macc"].as_f64().unwrap();
+    assert!(macc > 2.0 / 8.0, "test mAcc {macc} should be well above chance (0.125)");
+    let norm = json(&std::fs::read_to_string(out.join("normalization.json")).unwrap());
+    assert_eq!(norm["encode"]["fusion"], "graph-fused");
+    let e = json(&ok(&["eval", "--run", out_s, "--json"]));
+    assert_eq!((&e["macc"], &e["top1"], &e["confusion"]), (&r["test"]["macc"], &r["test"]["top1"], &r["test"]["confusion"]));
+    let p = json(&ok(&["predict", "--run", out_s, "--data", data, "--clip", "#0", "--top", "2", "--json"]));
+    assert_eq!(p["top"].as_array().unwrap().len(), 2, "{p}");
+    // Streamed: windows of a replayed clip, classified by the graph model.
+    let frames = ok(&["replay", "--data", data, "--clip", "#2", "--run", out_s, "--fps", "0"]);
+    let mut child = bin()
+        .args(["stream", "--run", out_s, "--window", "12", "--stride", "4", "--no-drop"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::Write;
+    child.stdin.take().unwrap().write_all(frames.as_bytes()).unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let preds: Vec<Value> = String::from_utf8_lossy(&o.stdout).lines().map(json).collect();
+    assert_eq!(preds.len(), (frames.lines().count() - 12) / 4 + 1);
+    assert!(preds.iter().all(|p| p["top"][0]["probability"].as_f64().is_some_and(|v| v > 0.0)), "{:?}", preds.first());
+    let err = fails(&["export", "--format", "onnx", "--run", out_s]);
+    assert!(err.contains("graph model stgcn++") && err.contains("image models only"), "{err}");
+}
+
+/// What a graph config cannot be is refused before anything is written: an image fusion for a
+/// graph model, a graph encoding for an image model, a graph-fused run on views without hands.
+#[test]
+fn graph_configs_that_do_not_fit_are_refused() {
+    for (arch, fusion, select, says) in [
+        ("stgcn++", "stacked-s4", None, "reads the graph encodings"),
+        ("resnet18", "graph-body", None, "is a graph encoding"),
+        ("aagcn", "graph-fused", Some("body3d"), "encodes hands"),
+    ] {
+        let (d, data, cfg) = graph_setup(&format!("graph-refuse-{arch}-{fusion}"), arch, fusion);
+        if let Some(sel) = select {
+            let text = std::fs::read_to_string(&cfg).unwrap().replace("[data]\n", &format!("[data]\nselect = \"{sel}\"\n"));
+            std::fs::write(&cfg, text).unwrap();
+        }
+        let out = d.join("run");
+        let o = run(&["train", "--config", cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(says), "{arch} {fusion}: {err}");
+        assert!(!out.join("state.json").exists(), "{arch} {fusion}: nothing is written");
+    }
+}
+
+/// A sweep of image and graph models pairs each with its own encodings (and the graph
+/// encodings with the sweep's frames), and `report` puts both families in one table.
+#[test]
+fn a_sweep_of_image_and_graph_models_pairs_each_with_its_encodings_and_reports_both() {
+    let (d, data, cfg) = graph_setup("graph-sweep", "resnet18", "body");
+    let text = std::fs::read_to_string(&cfg).unwrap().replace("size = 16", "size = 32");
+    std::fs::write(&cfg, text).unwrap();
+    let sweep = d.join("sweep.toml");
+    std::fs::write(
+        &sweep,
+        format!(
+            "name = \"mix\"\nbase = \"{}\"\nepochs = 1\nmodels = [\"resnet18\", \"stgcn\"]\nfusions = [\"body\", \"graph-body\", \"graph-fused\"]\nframes = 8\nmax_lrs = [0.002]\nseeds = [0]\n",
+            cfg.file_name().unwrap().to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let out = d.join("out");
+    let said = ok(&["sweep", "--config", sweep.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let runs = out.join("runs");
+    let mut ids: Vec<String> = std::fs::read_dir(&runs)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().join("results.json").exists())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    ids.sort();
+    assert_eq!(ids, ["resnet18_body_lr0.002_s0", "stgcn_graph-body_lr0.002_s0", "stgcn_graph-fused_lr0.002_s0"], "{said}");
+    let graph_cfg = std::fs::read_to_string(runs.join("stgcn_graph-body_lr0.002_s0/config.toml")).unwrap();
+    assert!(graph_cfg.contains("size = 8"), "{graph_cfg}");
+    let report = ok(&["report", "--runs", runs.to_str().unwrap(), "--out", out.join("report").to_str().unwrap()]);
+    for setup in ["resnet18 body", "stgcn graph-body", "stgcn graph-fused"] {
+        assert!(report.contains(setup), "{setup}: {report}");
+    }
 }

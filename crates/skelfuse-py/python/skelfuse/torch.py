@@ -5,6 +5,13 @@
     >>> train = SkeletonImages("data/synth", "train", fusion="stacked-s4", size=224)
     >>> for images, labels in DataLoader(train, batch_size=16, shuffle=True, num_workers=2):
     ...     ...
+
+For the graph models (ST-GCN, ST-GCN++, AAGCN as MMAction2 builds them), ``SkeletonSequences``
+gives the skeleton tensors ``[M, T, V, C]`` that a DataLoader batches into their
+``[N, M, T, V, C]`` input:
+
+    >>> from skelfuse.torch import SkeletonSequences
+    >>> train = SkeletonSequences("data/synth", "train", fusion="graph-fused", frames=64)
 """
 
 from __future__ import annotations
@@ -17,7 +24,7 @@ import torch.utils.data
 
 from . import Dataset
 
-__all__ = ["SkeletonImages"]
+__all__ = ["SkeletonImages", "SkeletonSequences"]
 
 
 class SkeletonImages(torch.utils.data.Dataset):
@@ -70,3 +77,21 @@ class SkeletonImages(torch.utils.data.Dataset):
         state = dict(self.__dict__)
         state["_ds"] = None  # the mapped dataset is reopened in the receiving process
         return state
+
+
+class SkeletonSequences(SkeletonImages):
+    """The clips of one split as a graph model's input: item ``k`` is ``(skeleton, label)``,
+    skeleton a float32 tensor ``[1, T, V, C]`` (one person, ``frames`` frames, the joints of the
+    body, then with ``graph-fused`` the left and the right hand, the coordinates), the values
+    exactly as ``skelfuse train`` feeds a graph run of the same encoding (its ``[C, V, T]``
+    graph encoding, transposed); a DataLoader batches them into ``[N, 1, T, V, C]``.
+    """
+
+    def __init__(self, path: Union[str, "os.PathLike[str]"], split: str, fusion: str = "graph-fused", frames: int = 64, select: Optional[str] = None, range: str = "unit"):
+        if fusion not in ("graph-body", "graph-fused"):
+            raise ValueError(f"fusion {fusion!r} makes images; SkeletonSequences reads graph-body or graph-fused (SkeletonImages reads images)")
+        super().__init__(path, split, fusion=fusion, size=frames, select=select, range=range)
+
+    def __getitem__(self, k: int) -> Tuple[torch.Tensor, torch.Tensor]:
+        seq, label = super().__getitem__(k)
+        return seq.permute(2, 1, 0).unsqueeze(0).contiguous(), label

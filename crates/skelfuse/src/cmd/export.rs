@@ -130,6 +130,9 @@ fn onnx(a: &ExportArgs) -> Result<()> {
         Some(_) => {}
     }
     let (cfg, enc, model) = skelfuse_nn::train::load_run(run, tch::Device::Cpu).with_context(|| format!("loading the run {}", run.display()))?;
+    if let Some(g) = cfg.model.arch.graph() {
+        bail!("{}: a run of the graph model {g}; ONNX export writes the image models only so far", run.display());
+    }
     let out = a.out.clone().unwrap_or_else(|| run.join("model.onnx"));
     let images = skelfuse_nn::encoder::tensors(&enc.example_window().context("encoding an example window of the run's views")?);
     let names: Vec<&str> = enc.encode.fusion.image_names().to_vec();
