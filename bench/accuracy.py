@@ -1,6 +1,7 @@
 """Accuracy side by side: `skelfuse train` and its PyTorch peer (`bench/reference.py train`:
-torchvision / timm models with their own initialization, torch.optim.Adam, OneCycleLR) on the
-same dataset directory, split, config and seeds, trained from scratch; test mAcc and top-1 of
+torchvision / timm models, or for the graph models MMAction2 1.2's STGCN / AAGCN with GCNHead,
+with their own initialization, torch.optim.Adam, OneCycleLR) on the same dataset directory,
+split, config and seeds, trained from scratch; test mAcc and top-1 of
 the best validation epoch per run, medians per side and the difference of medians.
 
     scripts/dev python3 bench/accuracy.py --config configs/real/resnet18_64.toml --data data/msr \\

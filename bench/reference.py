@@ -14,6 +14,10 @@ Tasks:
            torchvision resnet50 / resnet18, timm swinv2_tiny_window8_256 built for the input size.
   train    `skelfuse train --epochs N [--max-steps S]` in PyTorch: load, DataLoader, one-cycle Adam, validation
            every epoch, test of the best epoch, checkpoints written (timed whole by the caller).
+           --arch stgcn / stgcn++ / aagcn trains MMAction2 1.2's model (after its init_weights())
+           with GCNHead on --fusion graph-body / graph-fused of a MediaPipe pose 33 dataset
+           (its graph, or the fused graph with both hands, as skelfuse builds them); needs
+           mmaction2 as scripts/torch-env.sh installs it.
   check    writes the encodings of the first training clips for every fusion to a safetensors
            file, so a test can compare them with skelfuse's (crates/skelfuse-nn/tests/reference_pipeline.rs).
 
@@ -21,7 +25,8 @@ The encoding is skelfuse-core's (src/encode.rs), written with NumPy and torch: m
 filled from the last earlier frame where present (before the first sighting from the first later
 one), joints never present are 0; per-channel min/max normalization with the dataset's train
 statistics, clamped to [0, 1]; rows = joints, columns = frames, channels = coordinates (a 2D
-part in a 3-channel image gets a zero third channel); hands right then left; bilinear resize
+part in a 3-channel image gets a zero third channel); hands right then left (the graph
+encodings: body, left, right, joints not resized, only the frames); bilinear resize
 (torch.nn.functional.interpolate, align_corners=False); times 255 (byte) or 1 (unit), clamped.
 Hand views stored hand-centred (3D hands that skelfuse moves into the body frame) are not
 supported here: benchmark with 2D hands (e.g. --select body3d+hands2d).
@@ -42,9 +47,15 @@ from safetensors import safe_open
 from safetensors.numpy import save_file
 
 HAND_ROWS = 42
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+GRAPH_ARCHS = ("stgcn", "stgcn++", "aagcn")
 
 
 def parse_fusion(name):
+    if name in ("graph-body", "graph-fused"):
+        return name, None
     if name.startswith("stacked"):
         scale = int(name.split("-s")[1]) if "-s" in name else 8
         return "stacked", scale
@@ -102,7 +113,7 @@ class SkelDataset:
 class Encoder:
     def __init__(self, ds, fusion, size, value_range, select):
         self.kind, self.scale = parse_fusion(fusion)
-        uses_hands = self.kind != "body"
+        uses_hands = self.kind not in ("body", "graph-body")
         self.select, self.body_dims, self.hand_dims = parse_select(select, uses_hands, ds.views)
         stats = ds.manifest["normalization"]["stats"][self.select]
         self.body_stats = (np.asarray(stats["body"]["min"], np.float32), np.asarray(stats["body"]["max"], np.float32))
@@ -154,8 +165,13 @@ class Encoder:
         h = w = self.size
         if self.kind == "body":
             return [self.resized(body, h, w)]
+        # A graph encoding: the joints stay rows, only the frames are resampled.
+        if self.kind == "graph-body":
+            return [self.resized(body, body_joints, w)]
         right = self.part(i, f"right_hand_{self.hand_dims}d", self.hand_stats, 21)
         left = self.part(i, f"left_hand_{self.hand_dims}d", self.hand_stats, 21)
+        if self.kind == "graph-fused":
+            return [self.resized(np.concatenate([body, left, right], 1), body_joints + 42, w)]
         if self.kind == "naive":
             return [self.resized(np.concatenate([body, right, left], 1), h, w)]
         hands = np.concatenate([right, left], 1)
@@ -181,6 +197,64 @@ class TorchDataset(torch.utils.data.Dataset):
 def loader(ds, enc, split, batch, workers, shuffle, seed):
     g = torch.Generator().manual_seed(seed)
     return torch.utils.data.DataLoader(TorchDataset(ds, enc, split), batch_size=batch, shuffle=shuffle, num_workers=workers, generator=g, persistent_workers=False)
+
+
+class GraphRecognizer(torch.nn.Module):
+    """MMAction2's backbone and GCNHead on a graph encoding `[N, C, V, T]`, given to the
+    backbone as `[N, 1, T, V, C]` (one person), as skelfuse feeds its graph models."""
+
+    def __init__(self, backbone, head):
+        super().__init__()
+        self.backbone = backbone
+        self.cls_head = head
+
+    def forward(self, x):
+        return self.cls_head(self.backbone(x.permute(0, 3, 2, 1).unsqueeze(1).contiguous()))
+
+
+def graph_layout(views, fused):
+    """MMAction2's layout dict of the dataset's MediaPipe body (and with `fused` both hands,
+    each wrist joined to the body's), the edges directed towards the nose: the graph skelfuse
+    builds for mediapipe_pose_33 (+ mediapipe_hand_21)."""
+    sys.path.insert(0, os.path.join(ROOT, "crates", "skelfuse-nn", "tests", "fixtures"))
+    import make_gcn_reference as g
+
+    layouts = {v.get("layout") for k, v in views.items() if k.startswith("body_")}
+    if layouts != {"mediapipe_pose_33"}:
+        sys.exit(f"the reference builds graphs of mediapipe_pose_33 bodies only, not {sorted(layouts)}")
+    if fused:
+        return g.fused_layout()
+    edges = list(g.POSE_PARENTS.items())
+    dist, frontier = {0: 0}, [0]
+    while frontier:
+        nxt = []
+        for u in frontier:
+            for i, j in edges:
+                for a, b in ((i, j), (j, i)):
+                    if a == u and b not in dist:
+                        dist[b] = dist[u] + 1
+                        nxt.append(b)
+        frontier = nxt
+    return dict(num_node=33, inward=[(i, j) if dist[i] > dist[j] else (j, i) for i, j in edges], center=0)
+
+
+def build_graph_model(arch, channels, classes, layout):
+    """MMAction2 1.2's STGCN / STGCN++ / AAGCN with GCNHead, after its init_weights()."""
+    sys.path.insert(0, os.path.join(ROOT, "crates", "skelfuse-nn", "tests", "fixtures"))
+    from make_gcn_reference import _import_mmaction
+
+    STGCN, AAGCN, GCNHead, _ = _import_mmaction()
+    graph_cfg = dict(layout=layout, mode="stgcn_spatial" if arch == "stgcn" else "spatial")
+    if arch == "stgcn":
+        backbone = STGCN(graph_cfg=graph_cfg, in_channels=channels)
+    elif arch == "stgcn++":
+        backbone = STGCN(graph_cfg=graph_cfg, in_channels=channels, gcn_adaptive="init", gcn_with_res=True, tcn_type="mstcn")
+    else:
+        backbone = AAGCN(graph_cfg=graph_cfg, in_channels=channels, num_person=1)
+    head = GCNHead(num_classes=classes, in_channels=256)
+    backbone.init_weights()
+    head.init_weights()
+    return GraphRecognizer(backbone, head)
 
 
 def build_model(arch, channels, classes, height, width, images=1):
@@ -292,7 +366,12 @@ def task_train(a):
     x0 = enc(ds.indices("train")[0])
     if len(x0) != 1:
         sys.exit("the reference trains single-image fusions only")
-    m = build_model(a.arch, x0[0].shape[0], classes, x0[0].shape[1], x0[0].shape[2])
+    if a.arch in GRAPH_ARCHS:
+        if enc.kind not in ("graph-body", "graph-fused"):
+            sys.exit(f"{a.arch} reads graph-body or graph-fused, not {a.fusion}")
+        m = build_graph_model(a.arch, x0[0].shape[0], classes, graph_layout(ds.views, enc.kind == "graph-fused"))
+    else:
+        m = build_model(a.arch, x0[0].shape[0], classes, x0[0].shape[1], x0[0].shape[2])
     opt = torch.optim.Adam(m.parameters(), lr=a.max_lr, weight_decay=a.weight_decay)
     steps = sum(1 for _ in range(0, len(train.dataset), a.batch))
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=a.max_lr, total_steps=steps * a.epochs, pct_start=0.1)

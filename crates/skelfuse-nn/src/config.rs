@@ -57,7 +57,8 @@ pub struct ModelConfig {
     /// a torchvision URL or `torchvision:ARCH.WEIGHTS` ([`crate::hub`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub weights: Option<String>,
-    /// How fresh weights are drawn: `tch` (default) or `pytorch` (torchvision's / timm's rules).
+    /// How fresh weights are drawn: `pytorch` (default: torchvision's, timm's or MMAction2's
+    /// rules) or `tch` (tch's layer defaults).
     #[serde(default, skip_serializing_if = "InitRule::is_default")]
     pub init: InitRule,
 }

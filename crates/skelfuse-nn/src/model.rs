@@ -52,7 +52,7 @@ impl Model {
     /// torchvision (ResNet) or timm (SwinV2) does ([`crate::init`]).
     pub fn with_init(arch: Arch, in_channels: i64, num_classes: i64, images: usize, device: Device, init: InitRule) -> Result<Self> {
         if let Some(g) = arch.graph() {
-            return Err(NnError::Config(format!("{g} is a graph model: it is built on the graph of the run's layouts (Model::for_encoder)")));
+            return Err(NnError::Config(format!("{g} is a graph model: it is built on a skeleton graph (its layouts), not for images")));
         }
         if !(2..=3).contains(&in_channels) {
             return Err(NnError::Config(format!("{in_channels} input channels; 2 or 3 are supported")));

@@ -263,8 +263,8 @@ impl std::str::FromStr for MemoryFormat {
 }
 
 /// How a fresh model's weights are drawn (`model.init` in a training config, `train --init`):
-/// `pytorch` (the default), the torchvision / timm rules of the module docs, or `tch`, tch's
-/// layer defaults (what RESULTS.md's runs used).
+/// `pytorch` (the default), the torchvision / timm / MMAction2 rules of [`crate::init`], or
+/// `tch`, tch's layer defaults (what RESULTS.md's image runs used).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InitRule {

@@ -1,7 +1,8 @@
 //! The PyTorch reference pipeline of the benchmarks (`bench/reference.py`) does the same work as
 //! skelfuse: its NumPy/torch encoding of real synthetic clips equals skelfuse's for every fusion
-//! within 1e-3 on the 0-255 range (float32 resize there, float64 here). Runs the script with the
-//! Python that SKELFUSE_PYTHON names (scripts/dev sets it); skipped where unset.
+//! and both graph encodings within 1e-3 on the 0-255 range (float32 resize there, float64
+//! here). Runs the script with the Python that SKELFUSE_PYTHON names (scripts/dev sets it);
+//! skipped where unset, outside CI.
 
 use skelfuse_core::encode::{encode, EncodeConfig, Fusion, ValueRange};
 use skelfuse_core::synth::SynthConfig;
@@ -12,15 +13,12 @@ use tch::Tensor;
 
 #[test]
 fn the_reference_encodes_like_skelfuse() {
-    let Some(py) = std::env::var_os("SKELFUSE_PYTHON") else {
-        skelfuse_core::testing::skip("SKELFUSE_PYTHON (a Python with torch, numpy, safetensors) is not set; scripts/dev sets it");
-        return;
-    };
+    let Some(py) = skelfuse_core::testing::python_with("torch", "scripts/dev sets SKELFUSE_PYTHON to the torch venv's Python") else { return };
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("reference-pipeline");
     let _ = std::fs::remove_dir_all(&dir);
     let ds = synthetic_dataset(&SynthConfig { seed: 9, persons: 3, clips_per_class: 1, ..SynthConfig::default() }).unwrap();
     ds.save(&dir.join("data"), true).unwrap();
-    let fusions = ["body", "naive", "stacked-s1", "stacked-s8", "multi2", "multi3"];
+    let fusions = ["body", "naive", "stacked-s1", "stacked-s8", "multi2", "multi3", "graph-body", "graph-fused"];
     let out = dir.join("reference.safetensors");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../bench/reference.py");
     let o = std::process::Command::new(py)
@@ -53,5 +51,5 @@ fn the_reference_encodes_like_skelfuse() {
             }
         }
     }
-    assert!(compared >= 5 * 8, "{compared}");
+    assert!(compared >= 5 * 10, "{compared}");
 }

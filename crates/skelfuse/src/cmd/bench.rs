@@ -172,7 +172,7 @@ pub fn stream(a: BenchStreamArgs) -> Result<()> {
     cfg.encoding.range = a.range.into();
     let enc = skelfuse_nn::encoder::encoder_state(&cfg, &ds)?;
     tch::manual_seed(0);
-    let model = Model::new(a.arch, enc.channels, enc.classes.len() as i64, a.fusion.image_names().len(), tch::Device::Cpu)?;
+    let model = Model::for_encoder(a.arch, &enc, tch::Device::Cpu, skelfuse_nn::init::InitRule::Tch)?;
     let (t, input) = skelfuse_nn::bench::window_latency(&model, &enc, &ds, a.window, a.windows.max(1))?;
     if let Some(out) = &a.save {
         let vars: Vec<(String, tch::Tensor)> = model.vs.variables().into_iter().collect();
