@@ -41,7 +41,8 @@ def check_equal(py_images, cli_tensors, fusion, where):
 
 
 def skelfuse_image_names(fusion):
-    return {"multi2": ["body", "hands"], "multi3": ["body", "left", "right"]}.get(fusion, ["image"])
+    names = {"multi2": ["body", "hands"], "multi3": ["body", "left", "right"], "graph-body": ["skeleton"], "graph-fused": ["skeleton"]}
+    return names.get(fusion, ["image"])
 
 
 @pytest.mark.parametrize("fusion", VARIANTS)

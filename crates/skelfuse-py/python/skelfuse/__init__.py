@@ -50,7 +50,8 @@ __all__ = [
 ]
 
 _NAMES = _skelfuse.names()
-#: Fusion variants (``body``, ``naive``, ``stacked``/``stacked-s1`` .. ``stacked-s8``, ``multi2``, ``multi3``).
+#: Fusion variants (``body``, ``naive``, ``stacked``/``stacked-s1`` .. ``stacked-s8``, ``multi2``, ``multi3``,
+#: and the graph encodings ``graph-body``, ``graph-fused``: ``[C, joints, frames]``).
 FUSIONS: Tuple[str, ...] = tuple(_NAMES["fusions"])
 #: View selections (``body3d``, ``body2d``, ``body3d+hands3d``, ...).
 SELECTIONS: Tuple[str, ...] = tuple(_NAMES["selections"])
@@ -200,7 +201,8 @@ class Dataset:
     ) -> Union[np.ndarray, Tuple[np.ndarray, ...]]:
         """The clip as model input, exactly as ``skelfuse train`` encodes it: a float32
         ``[C, H, W]`` array, or a tuple of them for ``multi2`` (body, hands) and ``multi3``
-        (body, left, right). ``select`` picks the stored views (default: the 3D body where
+        (body, left, right); for ``graph-body`` / ``graph-fused`` ``[C, joints, size]`` (the
+        joints unresized, the frames resampled to ``size``). ``select`` picks the stored views (default: the 3D body where
         stored, hands of the same dims); ``range`` is ``"byte"`` (0-255) or ``"unit"`` (0-1)."""
         images = self._native.encode(self.index(clip), fusion, int(size), select, range)
         return images[0] if len(images) == 1 else tuple(images)
