@@ -1,4 +1,5 @@
-//! `skelfuse export --format onnx`: every architecture and a multi-image fusion written as ONNX
+//! `skelfuse export --format onnx`: every architecture (the graph models on the body graph and
+//! on the fused graph too) and a multi-image fusion written as ONNX
 //! from a run, the file checked by the PyPI `onnxruntime` wheel as a user of it would run it
 //! (tests/fixtures/onnxruntime_logits.py: inputs and value range from the file's metadata)
 //! against skelfuse's libtorch forward pass of the run's weights (`skelfuse forward`) on the
@@ -63,6 +64,8 @@ fn every_architecture_exports_to_onnx_and_onnxruntime_agrees_with_libtorch() {
         ("resnet50", "body", 32, "body3d"),
         ("swinv2_t", "body", 32, "body2d"),
         ("swinv2_t", "multi3", 32, "body2d+hands2d"),
+        ("stgcn++", "graph-fused", 16, "body2d+hands2d"),
+        ("aagcn", "graph-body", 16, "body3d"),
     ] {
         let run = tiny_run(&dir, &data, arch, fusion, size, select);
         let said = ok(&["export", "--run", run.to_str().unwrap(), "--format", "onnx"]);
@@ -75,26 +78,31 @@ fn every_architecture_exports_to_onnx_and_onnxruntime_agrees_with_libtorch() {
         let norm: Value = serde_json::from_str(&std::fs::read_to_string(run.join("normalization.json")).unwrap()).unwrap();
         assert_eq!(meta["classes"], norm["classes"], "{arch} {fusion}: the classes in the file's metadata");
         assert_eq!((meta["arch"].as_str(), meta["fusion"].as_str()), (Some(arch), Some(fusion)));
+        // libtorch's forward pass of the same input (a graph model's is the export's own check
+        // against libtorch, and the runtimes' probabilities below).
         let torch = dir.join(format!("{arch}-{fusion}.torch.safetensors"));
         let w = run.join("best.safetensors");
-        ok(&[
-            "forward",
-            "--arch",
-            arch,
-            "--weights",
-            w.to_str().unwrap(),
-            "--input",
-            x.to_str().unwrap(),
-            "--output",
-            torch.to_str().unwrap(),
-            "--fusion",
-            fusion,
-        ]);
-        let (a, b) = (logits(&y), logits(&torch));
-        assert_eq!(a.len(), b.len());
-        let diff = a.iter().zip(&b).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
-        assert!(diff <= 1e-4, "{arch} {fusion}: onnxruntime and libtorch logits differ by {diff}");
-        eprintln!("{arch} {fusion}: onnxruntime against libtorch within {diff:e}");
+        let graph = fusion.starts_with("graph");
+        if !graph {
+            ok(&[
+                "forward",
+                "--arch",
+                arch,
+                "--weights",
+                w.to_str().unwrap(),
+                "--input",
+                x.to_str().unwrap(),
+                "--output",
+                torch.to_str().unwrap(),
+                "--fusion",
+                fusion,
+            ]);
+            let (a, b) = (logits(&y), logits(&torch));
+            assert_eq!(a.len(), b.len());
+            let diff = a.iter().zip(&b).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
+            assert!(diff <= 1e-4, "{arch} {fusion}: onnxruntime and libtorch logits differ by {diff}");
+            eprintln!("{arch} {fusion}: onnxruntime against libtorch within {diff:e}");
+        }
         // skelfuse's own runtimes of the file: a clip's probabilities on ONNX Runtime and tract
         // as on libtorch.
         let predict = |rt: &str| -> Vec<(String, f64)> {

@@ -112,8 +112,8 @@ fn json(text: &str) -> Value {
 }
 
 /// ST-GCN++ on the body and both hands in one graph trains as an image run does: it learns,
-/// `eval` reproduces its test metrics, `predict` and `stream` read the run, and ONNX export
-/// says it writes image models only.
+/// `eval` reproduces its test metrics, `predict` and `stream` read the run (its ONNX export is
+/// in `export_onnx.rs`).
 #[test]
 fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
     let (d, data, cfg) = graph_setup("graph-train", "stgcn++", "graph-fused");
@@ -146,8 +146,6 @@ fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
     let preds: Vec<Value> = String::from_utf8_lossy(&o.stdout).lines().map(json).collect();
     assert_eq!(preds.len(), (frames.lines().count() - 12) / 4 + 1);
     assert!(preds.iter().all(|p| p["top"][0]["probability"].as_f64().is_some_and(|v| v > 0.0)), "{:?}", preds.first());
-    let err = fails(&["export", "--format", "onnx", "--run", out_s]);
-    assert!(err.contains("graph model stgcn++") && err.contains("image models only"), "{err}");
 }
 
 /// What a graph config cannot be is refused before anything is written: an image fusion for a

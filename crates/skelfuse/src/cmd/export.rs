@@ -77,7 +77,9 @@ fn pyskl(a: &ExportArgs) -> Result<()> {
 const EXPORT_SCRIPT: &str = include_str!("export_onnx.py");
 
 #[cfg(feature = "torch")]
-/// Largest difference between the ONNX graph on ONNX Runtime and libtorch allowed on export.
+/// Largest difference between the ONNX graph on ONNX Runtime and libtorch allowed on export,
+/// for logits of magnitude up to 1; larger logits (an AAGCN's attention amplifies its
+/// activations) are allowed the same relative difference.
 pub const EXPORT_TOLERANCE: f32 = 1e-4;
 
 #[cfg(feature = "torch")]
@@ -130,9 +132,14 @@ fn onnx(a: &ExportArgs) -> Result<()> {
         Some(_) => {}
     }
     let (cfg, enc, model) = skelfuse_nn::train::load_run(run, tch::Device::Cpu).with_context(|| format!("loading the run {}", run.display()))?;
-    if let Some(g) = cfg.model.arch.graph() {
-        bail!("{}: a run of the graph model {g}; ONNX export writes the image models only so far", run.display());
-    }
+    // A graph model is exported on the run's graph, in its mode.
+    let graph = match cfg.model.arch.graph() {
+        Some(g) => {
+            let graph = skelfuse_nn::model::graph_of_encoder(&enc)?;
+            Some(json!({"num_node": graph.num_node, "inward": graph.inward, "center": graph.center, "mode": g.default_mode().name()}))
+        }
+        None => None,
+    };
     let out = a.out.clone().unwrap_or_else(|| run.join("model.onnx"));
     let images = skelfuse_nn::encoder::tensors(&enc.example_window().context("encoding an example window of the run's views")?);
     let names: Vec<&str> = enc.encode.fusion.image_names().to_vec();
@@ -163,6 +170,7 @@ fn onnx(a: &ExportArgs) -> Result<()> {
     let spec = json!({
         "arch": cfg.model.arch.name(), "weights": weights, "classes": enc.classes, "channels": enc.channels,
         "inputs": inputs, "padded": padded, "out": partial, "metadata": metadata,
+        "graph": graph, "mode": graph.as_ref().map(|g| g["mode"].clone()),
     });
     let (spec_path, script) = (dir.path().join("spec.json"), dir.path().join("export_onnx.py"));
     std::fs::write(&spec_path, serde_json::to_vec(&spec)?)?;
@@ -192,8 +200,12 @@ fn onnx(a: &ExportArgs) -> Result<()> {
         bail!("the ONNX graph of {} gives {} logits, not {} finite ones; nothing written", run.display(), ort_logits.len(), torch_logits.len());
     }
     let diff = ort_logits.iter().zip(&torch_logits).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
-    if diff > EXPORT_TOLERANCE {
-        bail!("the ONNX graph of {} differs from the run's model by {diff} (more than {EXPORT_TOLERANCE}); nothing written", run.display());
+    let scale = torch_logits.iter().fold(1f32, |m, v| m.max(v.abs()));
+    if diff > EXPORT_TOLERANCE * scale {
+        bail!(
+            "the ONNX graph of {} differs from the run's model by {diff} (more than {EXPORT_TOLERANCE} of the largest logit, {scale}); nothing written",
+            run.display()
+        );
     }
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
@@ -202,7 +214,7 @@ fn onnx(a: &ExportArgs) -> Result<()> {
     let bytes = std::fs::read(&partial)?;
     super::write_atomic(&out, &bytes)?;
     println!(
-        "wrote {} ({}, {} input{} {}, {:.1} MB); ONNX Runtime against libtorch on 2 windows: logits within {diff:.1e}",
+        "wrote {} ({}, {} input{} {}, {:.1} MB); ONNX Runtime against libtorch on 2 windows: logits within {diff:.1e} (largest {scale:.1e})",
         out.display(),
         cfg.model.arch.name(),
         names.len(),

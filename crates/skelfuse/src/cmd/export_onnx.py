@@ -3,14 +3,18 @@ the Python of the torch venv skelfuse was built with (torch, torchvision, timm, 
 
     python export_onnx.py SPEC.json
 
-SPEC.json (written by skelfuse): {"arch": "resnet18" | "resnet50" | "swinv2_t", "weights": the
-run's best.safetensors, "classes": [names], "channels": C, "inputs": [{"name", "shape": [C, H,
-W]}], "padded": [H', W'] (SwinV2: the size the image is padded to with zeros at the bottom and
-right, skelfuse's rule), "out": the .onnx file to write, "metadata": {key: string}}.
+SPEC.json (written by skelfuse): {"arch": "resnet18" | "resnet50" | "swinv2_t" | "stgcn" |
+"stgcn++" | "aagcn", "weights": the run's best.safetensors, "classes": [names], "channels": C,
+"inputs": [{"name", "shape": [C, H, W]}], "padded": [H', W'] (SwinV2: the size the image is
+padded to with zeros at the bottom and right, skelfuse's rule), "graph": {"num_node",
+"inward", "center"} and "mode" (graph models: the run's graph, as MMAction2's layout dict),
+"out": the .onnx file to write, "metadata": {key: string}}.
 
 The graph is the PyTorch model skelfuse's parity tests compare against (torchvision's ResNet with
 a C-channel conv1; timm's swinv2_tiny_window8_256 built for the padded size, with one patch
-embedding per image for the multi-image fusions, concatenated along the channels), loaded with
+embedding per image for the multi-image fusions, concatenated along the channels; MMAction2
+1.2's STGCN / AAGCN with GCNHead on the run's graph, fed the `[N, C, V, T]` graph encoding as
+`[N, 1, T, V, C]`, which needs mmaction2 as scripts/torch-env.sh installs it), loaded with
 the run's weights and traced by torch.onnx's TorchScript exporter at opset 17: inputs named as
 the fusion's images with a dynamic batch axis, outputs `logits` and `probabilities` (softmax),
 `metadata` as the model's metadata_props. skelfuse then runs the file on ONNX Runtime against
@@ -18,6 +22,7 @@ its libtorch model before keeping it.
 """
 import json
 import sys
+import types
 import warnings
 
 import torch
@@ -85,6 +90,54 @@ class Swin(torch.nn.Module):
         return logits, logits.softmax(-1)
 
 
+class _Stub(types.ModuleType):
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return 0
+
+
+def import_mmaction():
+    """MMAction2's graph models. Its 1.2.0 wheel lacks mmaction.models.localizers.drn and
+    mmcv-lite imports cv2 for image functions the models never call: both stubbed first."""
+    sys.modules.setdefault("cv2", _Stub("cv2"))
+    drn = types.ModuleType("mmaction.models.localizers.drn")
+    drn.__path__ = []
+    sys.modules["mmaction.models.localizers.drn"] = drn
+    inner = types.ModuleType("mmaction.models.localizers.drn.drn")
+    inner.DRN = type("DRN", (), {})
+    sys.modules["mmaction.models.localizers.drn.drn"] = inner
+    try:
+        from mmaction.models.backbones.aagcn import AAGCN
+        from mmaction.models.backbones.stgcn import STGCN
+        from mmaction.models.heads.gcn_head import GCNHead
+    except ImportError as e:
+        raise SystemExit(f"exporting a graph model needs mmaction2==1.2.0 in this Python (scripts/torch-env.sh installs it): {e}")
+    return STGCN, AAGCN, GCNHead
+
+
+class Gcn(torch.nn.Module):
+    """MMAction2's backbone and GCNHead on the run's graph; input the graph encoding."""
+
+    def __init__(self, arch, sd, classes, channels, graph, mode):
+        super().__init__()
+        STGCN, AAGCN, GCNHead = import_mmaction()
+        graph_cfg = dict(layout=dict(num_node=graph["num_node"], inward=[tuple(e) for e in graph["inward"]], center=graph["center"]), mode=mode)
+        if arch == "stgcn":
+            backbone = STGCN(graph_cfg=graph_cfg, in_channels=channels)
+        elif arch == "stgcn++":
+            backbone = STGCN(graph_cfg=graph_cfg, in_channels=channels, gcn_adaptive="init", gcn_with_res=True, tcn_type="mstcn")
+        else:
+            backbone = AAGCN(graph_cfg=graph_cfg, in_channels=channels, num_person=1)
+        self.backbone = backbone
+        self.cls_head = GCNHead(num_classes=classes, in_channels=256)
+        strict_load(self, sd)
+
+    def forward(self, skeleton):
+        logits = self.cls_head(self.backbone(skeleton.permute(0, 3, 2, 1).unsqueeze(1)))
+        return logits, logits.softmax(-1)
+
+
 def main():
     spec = json.load(open(sys.argv[1]))
     torch.manual_seed(0)
@@ -94,6 +147,8 @@ def main():
         model = ResNet(spec["arch"], sd, classes, channels)
     elif spec["arch"] == "swinv2_t":
         model = Swin(sd, classes, channels, len(inputs), spec["padded"])
+    elif spec["arch"] in ("stgcn", "stgcn++", "aagcn"):
+        model = Gcn(spec["arch"], sd, classes, channels, spec["graph"], spec["mode"])
     else:
         raise SystemExit(f"no ONNX export for {spec['arch']}")
     model.eval()
