@@ -224,33 +224,17 @@ def graph_layout(views, fused):
         sys.exit(f"the reference builds graphs of mediapipe_pose_33 bodies only, not {sorted(layouts)}")
     if fused:
         return g.fused_layout()
-    edges = list(g.POSE_PARENTS.items())
-    dist, frontier = {0: 0}, [0]
-    while frontier:
-        nxt = []
-        for u in frontier:
-            for i, j in edges:
-                for a, b in ((i, j), (j, i)):
-                    if a == u and b not in dist:
-                        dist[b] = dist[u] + 1
-                        nxt.append(b)
-        frontier = nxt
-    return dict(num_node=33, inward=[(i, j) if dist[i] > dist[j] else (j, i) for i, j in edges], center=0)
+    return g.directed(33, list(g.POSE_PARENTS.items()), 0)
 
 
 def build_graph_model(arch, channels, classes, layout):
     """MMAction2 1.2's STGCN / STGCN++ / AAGCN with GCNHead, after its init_weights()."""
     sys.path.insert(0, os.path.join(ROOT, "crates", "skelfuse-nn", "tests", "fixtures"))
-    from make_gcn_reference import _import_mmaction
+    from make_gcn_reference import _import_mmaction, export_script
 
-    STGCN, AAGCN, GCNHead, _ = _import_mmaction()
+    _, _, GCNHead, _ = _import_mmaction()
     graph_cfg = dict(layout=layout, mode="stgcn_spatial" if arch == "stgcn" else "spatial")
-    if arch == "stgcn":
-        backbone = STGCN(graph_cfg=graph_cfg, in_channels=channels)
-    elif arch == "stgcn++":
-        backbone = STGCN(graph_cfg=graph_cfg, in_channels=channels, gcn_adaptive="init", gcn_with_res=True, tcn_type="mstcn")
-    else:
-        backbone = AAGCN(graph_cfg=graph_cfg, in_channels=channels, num_person=1)
+    backbone = export_script().mmaction_backbone(arch, graph_cfg, channels)
     head = GCNHead(num_classes=classes, in_channels=256)
     backbone.init_weights()
     head.init_weights()

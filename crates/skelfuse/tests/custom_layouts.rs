@@ -4,11 +4,10 @@
 //! reports like any other.
 
 use serde_json::Value;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 mod common;
-use common::{bin, fails, ok};
+use common::{fails, ok, with_stdin};
 
 const JOINTS: [(&str, &str); 23] = [
     ("pelvis", ""),
@@ -196,15 +195,7 @@ fn an_azure_upper_body_export_imports_trains_streams_exports_and_reports() {
     // Stream: replayed frames in the custom layout give predictions with the dataset's classes.
     let frames = ok(&["replay", "--data", o, "--clip", "#0", "--run", r, "--fps", "0"]);
     assert!(frames.lines().count() >= 20);
-    let mut child = bin()
-        .args(["stream", "--run", r, "--window", "12", "--stride", "6", "--no-drop"])
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    child.stdin.take().unwrap().write_all(frames.as_bytes()).unwrap();
-    let streamed = child.wait_with_output().unwrap();
+    let streamed = with_stdin(&["stream", "--run", r, "--window", "12", "--stride", "6", "--no-drop"], &frames);
     assert!(streamed.status.success(), "{}", String::from_utf8_lossy(&streamed.stderr));
     let preds: Vec<Value> = String::from_utf8_lossy(&streamed.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert!(!preds.is_empty());

@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{bin, fails, ok, run, scratch};
+use common::{fails, ok, run, scratch, with_stdin};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -132,16 +132,7 @@ fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
     assert_eq!(p["top"].as_array().unwrap().len(), 2, "{p}");
     // Streamed: windows of a replayed clip, classified by the graph model.
     let frames = ok(&["replay", "--data", data, "--clip", "#2", "--run", out_s, "--fps", "0"]);
-    let mut child = bin()
-        .args(["stream", "--run", out_s, "--window", "12", "--stride", "4", "--no-drop"])
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    use std::io::Write;
-    child.stdin.take().unwrap().write_all(frames.as_bytes()).unwrap();
-    let o = child.wait_with_output().unwrap();
+    let o = with_stdin(&["stream", "--run", out_s, "--window", "12", "--stride", "4", "--no-drop"], &frames);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let preds: Vec<Value> = String::from_utf8_lossy(&o.stdout).lines().map(json).collect();
     assert_eq!(preds.len(), (frames.lines().count() - 12) / 4 + 1);

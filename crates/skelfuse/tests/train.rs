@@ -221,15 +221,7 @@ fn replay_into_stream_agrees_with_predict_and_survives_bad_lines_and_clients() {
             input.push('\n');
         }
     }
-    let mut child = bin()
-        .args(["stream", "--run", r, "--window", "12", "--stride", "4", "--no-drop"])
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    child.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
-    let out = child.wait_with_output().unwrap();
+    let out = common::with_stdin(&["stream", "--run", r, "--window", "12", "--stride", "4", "--no-drop"], &input);
     assert!(out.status.success());
     let errors = String::from_utf8_lossy(&out.stderr);
     assert_eq!(errors.lines().filter(|l| l.contains("\"error\"")).count(), 3, "{errors}");

@@ -116,21 +116,27 @@ def import_mmaction():
     return STGCN, AAGCN, GCNHead
 
 
+def mmaction_backbone(arch, graph_cfg, channels, persons=1):
+    """MMAction2's backbone of skelfuse's `arch` (stgcn, stgcn++, aagcn) on `graph_cfg`; also
+    what skelfuse's MMAction2 reference scripts build (tests/fixtures, bench/reference.py)."""
+    STGCN, AAGCN, _ = import_mmaction()
+    if arch == "stgcn":
+        return STGCN(graph_cfg=graph_cfg, in_channels=channels)
+    if arch == "stgcn++":
+        return STGCN(graph_cfg=graph_cfg, in_channels=channels, gcn_adaptive="init", gcn_with_res=True, tcn_type="mstcn")
+    if arch == "aagcn":
+        return AAGCN(graph_cfg=graph_cfg, in_channels=channels, num_person=persons)
+    raise SystemExit(f"no MMAction2 graph model {arch!r}")
+
+
 class Gcn(torch.nn.Module):
     """MMAction2's backbone and GCNHead on the run's graph; input the graph encoding."""
 
     def __init__(self, arch, sd, classes, channels, graph, mode):
         super().__init__()
-        STGCN, AAGCN, GCNHead = import_mmaction()
         graph_cfg = dict(layout=dict(num_node=graph["num_node"], inward=[tuple(e) for e in graph["inward"]], center=graph["center"]), mode=mode)
-        if arch == "stgcn":
-            backbone = STGCN(graph_cfg=graph_cfg, in_channels=channels)
-        elif arch == "stgcn++":
-            backbone = STGCN(graph_cfg=graph_cfg, in_channels=channels, gcn_adaptive="init", gcn_with_res=True, tcn_type="mstcn")
-        else:
-            backbone = AAGCN(graph_cfg=graph_cfg, in_channels=channels, num_person=1)
-        self.backbone = backbone
-        self.cls_head = GCNHead(num_classes=classes, in_channels=256)
+        self.backbone = mmaction_backbone(arch, graph_cfg, channels)
+        self.cls_head = import_mmaction()[2](num_classes=classes, in_channels=256)
         strict_load(self, sd)
 
     def forward(self, skeleton):
