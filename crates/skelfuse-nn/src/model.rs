@@ -134,30 +134,25 @@ impl Model {
         weights::load_into(&self.vs, path, w, &|n| arch.is_first_conv(n), None)
     }
 
-    /// Whether this is a graph model (its one input a `[N, C, V, T]` graph encoding).
-    pub fn is_graph(&self) -> bool {
-        matches!(self.net, Net::Gcn(_))
-    }
-
     /// Logits `[batch, classes]` (float32) for `images` (one `[batch, C, H, W]` tensor per
     /// image, on the model's device), computed in the model's precision and memory format.
     pub fn forward_t(&self, images: &[Tensor], train: bool) -> Result<Tensor> {
         if images.len() != self.images {
             return Err(NnError::Config(format!("{} input images for a {}-image model", images.len(), self.images)));
         }
-        if let Net::Gcn(g) = &self.net {
+        let logits = if let Net::Gcn(g) = &self.net {
             // [N, C, V, T] -> [N, 1, T, V, C]: one person a clip.
             let x = images[0].permute([0, 3, 2, 1]).unsqueeze(1).contiguous();
             g.check_input(&x.size())?;
-            let logits = compute::autocast(self.vs.device(), self.precision, || g.forward_t(&x, train));
-            return Ok(if self.precision == Precision::Fp32 { logits } else { logits.to_kind(tch::Kind::Float) });
-        }
-        let images: Vec<Tensor> = images.iter().map(|t| compute::in_format(t, self.format)).collect::<Result<_>>()?;
-        let logits = compute::autocast(self.vs.device(), self.precision, || match &self.net {
-            Net::ResNet(r) => r.forward_t(&images[0], train),
-            Net::Swin(s) => s.forward_t(&images, train),
-            Net::Gcn(_) => unreachable!("graph models return above"),
-        });
+            compute::autocast(self.vs.device(), self.precision, || g.forward_t(&x, train))
+        } else {
+            let images: Vec<Tensor> = images.iter().map(|t| compute::in_format(t, self.format)).collect::<Result<_>>()?;
+            compute::autocast(self.vs.device(), self.precision, || match &self.net {
+                Net::ResNet(r) => r.forward_t(&images[0], train),
+                Net::Swin(s) => s.forward_t(&images, train),
+                Net::Gcn(_) => unreachable!("the graph models are the branch above"),
+            })
+        };
         Ok(if self.precision == Precision::Fp32 { logits } else { logits.to_kind(tch::Kind::Float) })
     }
 }

@@ -106,10 +106,6 @@ pub enum GraphArch {
 impl GraphArch {
     pub const NAMES: &'static [&'static str] = &["stgcn", "stgcn++", "aagcn"];
 
-    pub fn parse(s: &str) -> Option<Self> {
-        Arch::parse(s).ok().and_then(Arch::graph)
-    }
-
     pub fn name(self) -> &'static str {
         self.arch().name()
     }

@@ -77,7 +77,12 @@ impl SweepConfig {
         let mut runs = Vec::new();
         for &model in &self.models {
             // A graph model pairs with the graph encodings, an image model with the images.
-            for &f in self.fusions.iter().filter(|f| f.is_graph() == model.graph().is_some()) {
+            let fusions: Vec<Fusion> = self.fusions.iter().copied().filter(|f| f.is_graph() == model.graph().is_some()).collect();
+            if fusions.is_empty() {
+                let wanted = if model.graph().is_some() { "graph-body or graph-fused" } else { "an image fusion" };
+                return Err(NnError::Config(format!("model {model} has none of its fusions in the sweep ({wanted})")));
+            }
+            for f in fusions {
                 for &lr in &self.max_lrs {
                     for &seed in &self.seeds {
                         let mut c = base.clone();
@@ -106,10 +111,6 @@ impl SweepConfig {
                         runs.push(SweepRun { id, config: c });
                     }
                 }
-            }
-            if !self.fusions.iter().any(|f| f.is_graph() == model.graph().is_some()) {
-                let wanted = if model.graph().is_some() { "graph-body or graph-fused" } else { "an image fusion" };
-                return Err(NnError::Config(format!("model {model} has none of its fusions in the sweep ({wanted})")));
             }
         }
         Ok(runs)
