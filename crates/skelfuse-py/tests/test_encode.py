@@ -128,12 +128,15 @@ def os_threads():
 def test_encode_clips_splits_the_work_over_its_threads(synth_dir, threads):
     """`threads=N` encodes on N threads of its own at once (the work split, not queued on one):
     a watcher thread, free to run while the native call holds no GIL, sees the process's
-    thread count rise by N and no more. How much faster that is depends on the machine's cores
-    and is not asserted here."""
+    thread count rise by N and never more. On a loaded machine the watcher may not be scheduled
+    while a short call runs, so the call is repeated (up to 20 times) until it has been seen at
+    its full count; the count never exceeding N is checked over every look. How much faster
+    that is depends on the machine's cores and is not asserted here."""
     ds = skelfuse.Dataset(synth_dir)
-    clips = ds.splits["train"] * 8
+    clips = ds.splits["train"] * 16
     assert len(clips) >= threads
     base = os_threads()
+    want = base + 1 + threads  # base + the watcher + the encoding threads (the caller waits).
     seen = []
     stop = threading.Event()
 
@@ -145,11 +148,13 @@ def test_encode_clips_splits_the_work_over_its_threads(synth_dir, threads):
     watcher.start()
     while not seen:
         time.sleep(0.001)
-    ds.encode_clips(clips, fusion="stacked-s8", size=224, threads=threads)
+    calls = 0
+    while calls < 20 and (not seen or max(seen) < want):
+        ds.encode_clips(clips, fusion="stacked-s8", size=224, threads=threads)
+        calls += 1
     stop.set()
     watcher.join()
-    # base + the watcher + the encoding threads (the calling thread waits on them).
-    assert max(seen) == base + 1 + threads, f"{max(seen) - base - 1} encoding threads seen, {len(seen)} looks"
+    assert max(seen) == want, f"{max(seen) - base - 1} encoding threads seen, {len(seen)} looks over {calls} calls"
 
 
 def test_bad_arguments_say_what_is_valid(synth_dir):
