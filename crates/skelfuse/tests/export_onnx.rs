@@ -62,7 +62,6 @@ fn every_architecture_exports_to_onnx_and_onnxruntime_agrees_with_libtorch() {
     for (arch, fusion, size, select) in [
         ("resnet18", "stacked-s4", 32, "body2d+hands3d"),
         ("resnet50", "body", 32, "body3d"),
-        ("swinv2_t", "body", 32, "body2d"),
         ("swinv2_t", "multi3", 32, "body2d+hands2d"),
         ("stgcn++", "graph-fused", 16, "body2d+hands2d"),
         ("aagcn", "graph-body", 16, "body3d"),

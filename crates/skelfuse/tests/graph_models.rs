@@ -1,5 +1,5 @@
-//! Graph runs as a user trains them (`[model] arch = "stgcn++"` on the graph encodings, eval,
-//! predict, stream, sweeps mixing graph and image models), and `skelfuse forward` with the
+//! Graph runs as a user trains them (`[model] arch = "stgcn++"` on the graph encodings, resumed
+//! after SIGKILL, eval, predict, stream, segment, sweeps mixing graph and image models), and `skelfuse forward` with the
 //! graph models: MMAction2 state dicts made at test time by
 //! skelfuse-nn's `tests/fixtures/make_gcn_reference.py` (MMAction2 1.2's STGCN and STGCN++ with
 //! randomized weights) run on their inputs, on a body layout and on a body with both hands in
@@ -87,7 +87,7 @@ fn a_graph_model_without_a_layout_or_an_image_model_with_one_is_refused() {
     assert!(err.contains("stgcn++"), "{err}");
 }
 
-/// A small synthetic dataset and a config training `arch` on `fusion` (16 frames).
+/// A small synthetic dataset and a config training `arch` on `fusion` (8 frames).
 fn graph_setup(name: &str, arch: &str, fusion: &str) -> (PathBuf, PathBuf, PathBuf) {
     let d = scratch(name);
     let data = d.join("data");
@@ -96,7 +96,7 @@ fn graph_setup(name: &str, arch: &str, fusion: &str) -> (PathBuf, PathBuf, PathB
     let text = text
         .replace("fusion = \"stacked-s4\"", &format!("fusion = \"{fusion}\""))
         .replace("arch = \"resnet18\"", &format!("arch = \"{arch}\""))
-        .replace("size = 64", "size = 16")
+        .replace("size = 64", "size = 8")
         .replace("range = \"byte\"", "range = \"unit\"")
         .replace("epochs = 24", "epochs = 6")
         .replace("batch_size = 16", "batch_size = 8")
@@ -111,9 +111,10 @@ fn json(text: &str) -> Value {
     serde_json::from_str(text).unwrap_or_else(|e| panic!("{e}: {text}"))
 }
 
-/// ST-GCN++ on the body and both hands in one graph trains as an image run does: it learns,
-/// `eval` reproduces its test metrics, `predict` and `stream` read the run (its ONNX export is
-/// in `export_onnx.rs`).
+/// ST-GCN++ on the body and both hands in one graph trains as an image run does: it learns, a
+/// copy killed with SIGKILL after its first epoch resumes to the same results, `eval`
+/// reproduces its test metrics, `predict`, `stream` and `segment` read the run (its ONNX
+/// export is in `export_onnx.rs`).
 #[test]
 fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
     let (d, data, cfg) = graph_setup("graph-train", "stgcn++", "graph-fused");
@@ -126,6 +127,26 @@ fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
     assert!(macc > 2.0 / 8.0, "test mAcc {macc} should be well above chance (0.125)");
     let norm = json(&std::fs::read_to_string(out.join("normalization.json")).unwrap());
     assert_eq!(norm["encode"]["fusion"], "graph-fused");
+    let cut = d.join("run-cut");
+    let mut child =
+        common::bin().args(["train", "--config", cfg.to_str().unwrap(), "--data", data, "--out", cut.to_str().unwrap(), "--quiet"]).spawn().unwrap();
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(cut.join("state.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str::<Value>(&s).ok())
+        .and_then(|v| v["epochs_done"].as_u64())
+        .unwrap_or(0)
+        < 1
+    {
+        assert!(t0.elapsed() < std::time::Duration::from_secs(300), "no epoch finished");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(!cut.join("results.json").exists(), "killed before the end");
+    ok(&["train", "--resume", cut.to_str().unwrap(), "--quiet"]);
+    let resumed = json(&std::fs::read_to_string(cut.join("results.json")).unwrap());
+    assert_eq!((&resumed["test"], &resumed["best_epoch"]), (&r["test"], &r["best_epoch"]));
     let e = json(&ok(&["eval", "--run", out_s, "--json"]));
     assert_eq!((&e["macc"], &e["top1"], &e["confusion"]), (&r["test"]["macc"], &r["test"]["top1"], &r["test"]["confusion"]));
     let p = json(&ok(&["predict", "--run", out_s, "--data", data, "--clip", "#0", "--top", "2", "--json"]));
@@ -137,6 +158,19 @@ fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
     let preds: Vec<Value> = String::from_utf8_lossy(&o.stdout).lines().map(json).collect();
     assert_eq!(preds.len(), (frames.lines().count() - 12) / 4 + 1);
     assert!(preds.iter().all(|p| p["top"][0]["probability"].as_f64().is_some_and(|v| v > 0.0)), "{:?}", preds.first());
+    // Segmented: the test split's continuous recordings labelled frame by frame and scored.
+    let seg = d.join("segment");
+    ok(&["segment", "--run", out_s, "--data", data, "--out", seg.to_str().unwrap(), "--window", "24", "--stride", "12"]);
+    let m = json(&std::fs::read_to_string(seg.join("metrics.json")).unwrap());
+    let mof = m["mof"].as_f64().unwrap_or_else(|| panic!("no MoF: {m}"));
+    assert!(mof > 0.0 && mof <= 100.0, "{m}");
+    let labelled: usize = std::fs::read_dir(&seg)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.to_string_lossy().ends_with(".frames.txt"))
+        .map(|p| std::fs::read_to_string(p).unwrap().lines().count())
+        .sum();
+    assert_eq!(Some(labelled as u64), m["frames"].as_u64(), "every frame of the recordings labelled");
 }
 
 /// What a graph config cannot be is refused before anything is written: an image fusion for a
@@ -166,13 +200,13 @@ fn graph_configs_that_do_not_fit_are_refused() {
 #[test]
 fn a_sweep_of_image_and_graph_models_pairs_each_with_its_encodings_and_reports_both() {
     let (d, data, cfg) = graph_setup("graph-sweep", "resnet18", "body");
-    let text = std::fs::read_to_string(&cfg).unwrap().replace("size = 16", "size = 32");
+    let text = std::fs::read_to_string(&cfg).unwrap().replace("size = 8", "size = 32");
     std::fs::write(&cfg, text).unwrap();
     let sweep = d.join("sweep.toml");
     std::fs::write(
         &sweep,
         format!(
-            "name = \"mix\"\nbase = \"{}\"\nepochs = 1\nmodels = [\"resnet18\", \"stgcn\"]\nfusions = [\"body\", \"graph-body\", \"graph-fused\"]\nframes = 8\nmax_lrs = [0.002]\nseeds = [0]\n",
+            "name = \"mix\"\nbase = \"{}\"\nepochs = 1\nmodels = [\"resnet18\", \"stgcn\"]\nfusions = [\"body\", \"graph-body\", \"graph-fused\"]\nframes = 12\nmax_lrs = [0.002]\nseeds = [0]\n",
             cfg.file_name().unwrap().to_str().unwrap()
         ),
     )
@@ -189,7 +223,7 @@ fn a_sweep_of_image_and_graph_models_pairs_each_with_its_encodings_and_reports_b
     ids.sort();
     assert_eq!(ids, ["resnet18_body_lr0.002_s0", "stgcn_graph-body_lr0.002_s0", "stgcn_graph-fused_lr0.002_s0"], "{said}");
     let graph_cfg = std::fs::read_to_string(runs.join("stgcn_graph-body_lr0.002_s0/config.toml")).unwrap();
-    assert!(graph_cfg.contains("size = 8"), "{graph_cfg}");
+    assert!(graph_cfg.contains("size = 12"), "{graph_cfg}");
     let report = ok(&["report", "--runs", runs.to_str().unwrap(), "--out", out.join("report").to_str().unwrap()]);
     for setup in ["resnet18 body", "stgcn graph-body", "stgcn graph-fused"] {
         assert!(report.contains(setup), "{setup}: {report}");
