@@ -11,7 +11,10 @@ The config gives both sides the fusion, size, value range, architecture, batch s
 max LR and weight decay (--epochs / --max-lr override it); the one-cycle settings of
 configs/real/ are PyTorch's OneCycleLR defaults, which the reference uses. The runs alternate
 (skelfuse seed 0, PyTorch seed 0, skelfuse seed 1, ...), one at a time with each side's default
-threads. Run it with a Python that has torch==2.13.0, torchvision, timm, numpy and
+threads. With --mmaction-pipeline (graph-body configs) the peer reads MMAction2's own skeleton
+pipeline (bench/reference.py's mmaction_pipeline: PreNormalize2D, UniformSampleFrames, ...)
+over the dataset as `skelfuse export --format pyskl --select body2d` writes it, instead of
+skelfuse's encoding. Run it with a Python that has torch==2.13.0, torchvision, timm, numpy and
 safetensors (scripts/dev's SKELFUSE_PYTHON, or bench/setup.sh's venv).
 """
 import argparse
@@ -38,6 +41,7 @@ def main():
     p.add_argument("--init", default="pytorch", help="skelfuse's train --init (pytorch: torchvision's / timm's rules, as the peer's models draw them)")
     p.add_argument("--runs", default="/tmp/skelfuse-accuracy", help="where both sides' run folders go")
     p.add_argument("--json", required=True)
+    p.add_argument("--mmaction-pipeline", action="store_true", help="the peer trains on MMAction2's pipeline over the dataset's pyskl export (graph-body)")
     p.add_argument("--log", help="JSON lines of finished runs: read first (those side/seed pairs are not run again, if their setup matches) and appended to as runs finish")
     a = p.parse_args()
     with open(a.config, "rb") as f:
@@ -49,7 +53,15 @@ def main():
         "config": a.config, "data": a.data, "arch": cfg["model"]["arch"], "fusion": enc["fusion"], "size": enc["size"],
         "range": enc.get("range", "byte"), "batch": cfg["optim"]["batch_size"], "epochs": epochs, "max_lr": max_lr,
         "weight_decay": cfg["optim"].get("weight_decay", 0.0), "select": cfg.get("data", {}).get("select"), "skelfuse_init": a.init,
+        "peer_pipeline": "mmaction2" if a.mmaction_pipeline else "skelfuse-encoding",
     }
+    pyskl = None
+    if a.mmaction_pipeline:
+        if setup["fusion"] != "graph-body":
+            sys.exit(f"--mmaction-pipeline compares graph-body runs, not {setup['fusion']}")
+        pyskl = os.path.join(a.runs, os.path.basename(a.data.rstrip("/")) + ".pyskl.pkl")
+        os.makedirs(a.runs, exist_ok=True)
+        subprocess.run([a.bin, "export", "--format", "pyskl", "--data", a.data, "--select", "body2d", "--out", pyskl], check=True, stdout=subprocess.DEVNULL)
     seeds = [int(s) for s in a.seeds.split(",")]
     runs = []
     done = {}
@@ -57,7 +69,8 @@ def main():
         with open(a.log) as f:
             for line in f:
                 r = json.loads(line)
-                if f"--epochs {epochs} " in r["command"] and f"--max-lr {max_lr} " in r["command"] and f" {a.data} " in r["command"] + " ":
+                same_peer = r["side"] == "skelfuse" or ("--pyskl" in r["command"]) == a.mmaction_pipeline
+                if same_peer and f"--epochs {epochs} " in r["command"] and f"--max-lr {max_lr} " in r["command"] and f" {a.data} " in r["command"] + " ":
                     done[(r["side"], r["seed"])] = r
     for seed in seeds:
         for side in ["skelfuse", "pytorch"]:
@@ -79,6 +92,8 @@ def main():
                        "--max-lr", str(max_lr), "--weight-decay", str(setup["weight_decay"]), "--seed", str(seed), "--out", out]
                 if setup["select"]:
                     cmd += ["--select", setup["select"]]
+                if pyskl:
+                    cmd += ["--pyskl", pyskl]
                 proc = subprocess.run(cmd, check=True, capture_output=True, text=True)
                 r = json.loads(proc.stdout.strip().splitlines()[-1])
                 res = {"test_macc": r["test_macc"], "test_top1": r["test_top1"], "best_epoch": r["best_epoch"]}

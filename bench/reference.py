@@ -17,7 +17,12 @@ Tasks:
            --arch stgcn / stgcn++ / aagcn trains MMAction2 1.2's model (after its init_weights())
            with GCNHead on --fusion graph-body / graph-fused of a MediaPipe pose 33 dataset
            (its graph, or the fused graph with both hands, as skelfuse builds them); needs
-           mmaction2 as scripts/torch-env.sh installs it.
+           mmaction2 as scripts/torch-env.sh installs it. With --pyskl FILE (the dataset as
+           `skelfuse export --format pyskl` writes it, same split) a graph-body model reads
+           MMAction2's own skeleton pipeline instead of skelfuse's encoding (mmaction_pipeline:
+           PreNormalize2D, GenSkeFeat, UniformSampleFrames of --size frames, random per epoch
+           in training and MMAction2's fixed test sampling otherwise, PoseDecode,
+           FormatGCNInput; x, y and the keypoint score), as its ST-GCN++ configs train.
   check    writes the encodings of the first training clips for every fusion to a safetensors
            file, so a test can compare them with skelfuse's (crates/skelfuse-nn/tests/reference_pipeline.rs).
 
@@ -51,6 +56,17 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 GRAPH_ARCHS = ("stgcn", "stgcn++", "aagcn")
+
+
+def gcn_reference():
+    """skelfuse-nn's MMAction2 reference module (tests/fixtures/make_gcn_reference.py): its
+    graphs of skelfuse's layouts and, through skelfuse's export script, MMAction2's models."""
+    fixtures = os.path.join(ROOT, "crates", "skelfuse-nn", "tests", "fixtures")
+    if fixtures not in sys.path:
+        sys.path.insert(0, fixtures)
+    import make_gcn_reference
+
+    return make_gcn_reference
 
 
 def parse_fusion(name):
@@ -194,6 +210,65 @@ class TorchDataset(torch.utils.data.Dataset):
         return tuple(self.enc(i)), self.ds.clips[i]["label"]
 
 
+MMACTION_EXTRA = os.path.expanduser("~/.cache/skelfuse/mmaction-extra")
+
+
+def mmaction_pipeline(frames, test_mode):
+    """MMAction2 1.2's skeleton transforms as its 2D ST-GCN++ configs chain them, for
+    normalized image coordinates (PreNormalize2D of a 1 x 1 image): a pyskl annotation in, its
+    `keypoint` `[1, M, T, V, 3]` out. Its pose transforms import scipy, which MMAction2's
+    `--no-deps` install lacks: `pip install --target ~/.cache/skelfuse/mmaction-extra scipy`."""
+    if os.path.isdir(MMACTION_EXTRA) and MMACTION_EXTRA not in sys.path:
+        sys.path.append(MMACTION_EXTRA)
+    gcn_reference().export_script().import_mmaction()
+    try:
+        from mmaction.datasets.transforms.formatting import FormatGCNInput
+        from mmaction.datasets.transforms.pose_transforms import GenSkeFeat, PoseDecode, PreNormalize2D, UniformSampleFrames
+    except ImportError as e:
+        sys.exit(f"MMAction2's pose transforms: {e} (pip install --target {MMACTION_EXTRA} scipy)")
+    from mmengine.dataset import Compose
+
+    return Compose(
+        [
+            PreNormalize2D(img_shape=(1, 1)),
+            GenSkeFeat(dataset="coco", feats=["j"]),
+            UniformSampleFrames(clip_len=frames, num_clips=1, test_mode=test_mode),
+            PoseDecode(),
+            FormatGCNInput(num_person=1),
+        ]
+    )
+
+
+class PysklClips(torch.utils.data.Dataset):
+    """The clips of `split` of a pyskl pickle through MMAction2's pipeline, as `[C, V, T]`
+    (one person). Training draws its frames from its own NumPy random state (MMAction2's test
+    sampling reseeds NumPy's global one at every clip)."""
+
+    def __init__(self, path, split, frames, train, seed):
+        import pickle
+
+        with open(path, "rb") as f:
+            data = pickle.load(f)
+        names = set(data["split"][split])
+        self.clips = [c for c in data["annotations"] if c["frame_dir"] in names]
+        self.pipeline = mmaction_pipeline(frames, test_mode=not train)
+        self.train = train
+        self.state = np.random.RandomState(seed).get_state()
+
+    def __len__(self):
+        return len(self.clips)
+
+    def __getitem__(self, k):
+        clip = dict(self.clips[k], start_index=0, modality="Pose")
+        if self.train:
+            np.random.set_state(self.state)
+        r = self.pipeline(clip)
+        if self.train:
+            self.state = np.random.get_state()
+        x = torch.from_numpy(np.ascontiguousarray(r["keypoint"][0, 0], dtype=np.float32)).permute(2, 1, 0).contiguous()
+        return (x,), int(r["label"])
+
+
 def loader(ds, enc, split, batch, workers, shuffle, seed):
     g = torch.Generator().manual_seed(seed)
     return torch.utils.data.DataLoader(TorchDataset(ds, enc, split), batch_size=batch, shuffle=shuffle, num_workers=workers, generator=g, persistent_workers=False)
@@ -216,9 +291,7 @@ def graph_layout(views, fused):
     """MMAction2's layout dict of the dataset's MediaPipe body (and with `fused` both hands,
     each wrist joined to the body's), the edges directed towards the nose: the graph skelfuse
     builds for mediapipe_pose_33 (+ mediapipe_hand_21)."""
-    sys.path.insert(0, os.path.join(ROOT, "crates", "skelfuse-nn", "tests", "fixtures"))
-    import make_gcn_reference as g
-
+    g = gcn_reference()
     layouts = {v.get("layout") for k, v in views.items() if k.startswith("body_")}
     if layouts != {"mediapipe_pose_33"}:
         sys.exit(f"the reference builds graphs of mediapipe_pose_33 bodies only, not {sorted(layouts)}")
@@ -229,12 +302,10 @@ def graph_layout(views, fused):
 
 def build_graph_model(arch, channels, classes, layout):
     """MMAction2 1.2's STGCN / STGCN++ / AAGCN with GCNHead, after its init_weights()."""
-    sys.path.insert(0, os.path.join(ROOT, "crates", "skelfuse-nn", "tests", "fixtures"))
-    from make_gcn_reference import _import_mmaction, export_script
-
-    _, _, GCNHead, _ = _import_mmaction()
+    g = gcn_reference()
+    _, _, GCNHead, _ = g._import_mmaction()
     graph_cfg = dict(layout=layout, mode="stgcn_spatial" if arch == "stgcn" else "spatial")
-    backbone = export_script().mmaction_backbone(arch, graph_cfg, channels)
+    backbone = g.export_script().mmaction_backbone(arch, graph_cfg, channels)
     head = GCNHead(num_classes=classes, in_channels=256)
     backbone.init_weights()
     head.init_weights()
@@ -345,9 +416,21 @@ def task_train(a):
     ds = SkelDataset(a.data)
     enc = Encoder(ds, a.fusion, a.size, a.range, a.select)
     classes = len(ds.manifest["classes"])
-    train = loader(ds, enc, "train", a.batch, a.workers, True, a.seed)
-    val = loader(ds, enc, "val", max(a.batch, 32), a.workers, False, 0)
-    x0 = enc(ds.indices("train")[0])
+    if a.pyskl:
+        if a.fusion != "graph-body" or a.arch not in GRAPH_ARCHS:
+            sys.exit("--pyskl trains a graph model on the body (--fusion graph-body)")
+
+        def pyskl(split, batch, shuffle, seed):
+            g = torch.Generator().manual_seed(seed)
+            return torch.utils.data.DataLoader(PysklClips(a.pyskl, split, a.size, split == "train", seed), batch_size=batch, shuffle=shuffle, num_workers=a.workers, generator=g)
+
+        train = pyskl("train", a.batch, True, a.seed)
+        val = pyskl("val", max(a.batch, 32), False, 0)
+        x0 = train.dataset[0][0]
+    else:
+        train = loader(ds, enc, "train", a.batch, a.workers, True, a.seed)
+        val = loader(ds, enc, "val", max(a.batch, 32), a.workers, False, 0)
+        x0 = enc(ds.indices("train")[0])
     if len(x0) != 1:
         sys.exit("the reference trains single-image fusions only")
     if a.arch in GRAPH_ARCHS:
@@ -383,7 +466,7 @@ def task_train(a):
         if a.max_steps is not None and done >= a.max_steps:
             break
     m.load_state_dict(torch.load(os.path.join(a.out, "best.pt")))
-    test = loader(ds, enc, "test", max(a.batch, 32), a.workers, False, 0)
+    test = pyskl("test", max(a.batch, 32), False, 0) if a.pyskl else loader(ds, enc, "test", max(a.batch, 32), a.workers, False, 0)
     top1, macc = evaluate(m, test, classes)
     return {"task": "train", "arch": a.arch, "fusion": a.fusion, "size": a.size, "epochs": a.epochs, "steps": done, "best_epoch": best[2], "test_top1": top1, "test_macc": macc}
 
@@ -424,6 +507,7 @@ def main():
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--clips", type=int, default=4)
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.add_argument("--pyskl", help="train: a graph-body model on MMAction2's own pipeline over this `skelfuse export --format pyskl` pickle of --data")
     p.add_argument("--out")
     a = p.parse_args()
     if a.threads:
