@@ -29,6 +29,7 @@ trains on). They import scipy, which MMAction2's `--no-deps` install in the venv
 ~/.cache/skelfuse/mmaction-extra (the pip --target above) to the path where that exists.
 """
 import argparse
+import copy
 import json
 import os
 import statistics
@@ -63,7 +64,8 @@ def mmaction_side(a):
             return len(clips)
 
         def __getitem__(self, i):
-            r = pipeline(dict(clips[i], start_index=0, modality="Pose"))
+            # A deep copy, as MMAction2's BaseDataset gives its pipeline (PreNormalize2D works in place).
+            r = pipeline(dict(copy.deepcopy(clips[i]), start_index=0, modality="Pose"))
             return torch.from_numpy(r["keypoint"]), r["label"]
 
     loader = torch.utils.data.DataLoader(Clips(), batch_size=a.batch, shuffle=True, num_workers=a.workers, persistent_workers=a.workers > 0)

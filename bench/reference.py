@@ -40,6 +40,7 @@ Needs torch==2.13.0, torchvision, timm, numpy, safetensors: bench/setup.sh makes
 venv with exactly these (scripts/torch-env.sh's venv has them too).
 """
 import argparse
+import copy
 import json
 import os
 import sys
@@ -259,7 +260,8 @@ class PysklClips(torch.utils.data.Dataset):
         return len(self.clips)
 
     def __getitem__(self, k):
-        clip = dict(self.clips[k], start_index=0, modality="Pose")
+        # A deep copy, as MMAction2's BaseDataset gives its pipeline (PreNormalize2D works in place).
+        clip = dict(copy.deepcopy(self.clips[k]), start_index=0, modality="Pose")
         if self.train:
             np.random.set_state(self.state)
         r = self.pipeline(clip)
