@@ -128,22 +128,7 @@ fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
     let norm = json(&std::fs::read_to_string(out.join("normalization.json")).unwrap());
     assert_eq!(norm["encode"]["fusion"], "graph-fused");
     let cut = d.join("run-cut");
-    let mut child =
-        common::bin().args(["train", "--config", cfg.to_str().unwrap(), "--data", data, "--out", cut.to_str().unwrap(), "--quiet"]).spawn().unwrap();
-    let t0 = std::time::Instant::now();
-    while std::fs::read_to_string(cut.join("state.json"))
-        .ok()
-        .and_then(|s| serde_json::from_str::<Value>(&s).ok())
-        .and_then(|v| v["epochs_done"].as_u64())
-        .unwrap_or(0)
-        < 1
-    {
-        assert!(t0.elapsed() < std::time::Duration::from_secs(300), "no epoch finished");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
-    assert!(!cut.join("results.json").exists(), "killed before the end");
+    common::killed_after_first_epoch(&["train", "--config", cfg.to_str().unwrap(), "--data", data, "--out", cut.to_str().unwrap(), "--quiet"], &cut);
     ok(&["train", "--resume", cut.to_str().unwrap(), "--quiet"]);
     let resumed = json(&std::fs::read_to_string(cut.join("results.json")).unwrap());
     assert_eq!((&resumed["test"], &resumed["best_epoch"]), (&r["test"], &r["best_epoch"]));

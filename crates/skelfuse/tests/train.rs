@@ -176,23 +176,7 @@ fn a_run_killed_with_sigkill_resumes_to_the_same_results() {
         ]
     };
     ok(&args(&whole).iter().map(String::as_str).collect::<Vec<_>>());
-    let mut child = bin().args(args(&cut)).spawn().unwrap();
-    let t0 = Instant::now();
-    loop {
-        let done = std::fs::read_to_string(cut.join("state.json"))
-            .ok()
-            .and_then(|s| serde_json::from_str::<Value>(&s).ok())
-            .and_then(|v| v["epochs_done"].as_u64())
-            .unwrap_or(0);
-        if done >= 1 {
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(300), "no epoch finished");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
-    assert!(!cut.join("results.json").exists(), "killed before the end");
+    common::killed_after_first_epoch(&args(&cut).iter().map(String::as_str).collect::<Vec<_>>(), &cut);
     ok(&["train", "--resume", cut.to_str().unwrap(), "--quiet"]);
     let (a, b) = (results(&whole), results(&cut));
     assert_eq!(a["test"], b["test"]);

@@ -170,7 +170,7 @@ fn onnx(a: &ExportArgs) -> Result<()> {
     let spec = json!({
         "arch": cfg.model.arch.name(), "weights": weights, "classes": enc.classes, "channels": enc.channels,
         "inputs": inputs, "padded": padded, "out": partial, "metadata": metadata,
-        "graph": graph, "mode": graph.as_ref().map(|g| g["mode"].clone()),
+        "graph": graph,
     });
     let (spec_path, script) = (dir.path().join("spec.json"), dir.path().join("export_onnx.py"));
     std::fs::write(&spec_path, serde_json::to_vec(&spec)?)?;

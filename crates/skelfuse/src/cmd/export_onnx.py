@@ -7,7 +7,8 @@ SPEC.json (written by skelfuse): {"arch": "resnet18" | "resnet50" | "swinv2_t" |
 "stgcn++" | "aagcn", "weights": the run's best.safetensors, "classes": [names], "channels": C,
 "inputs": [{"name", "shape": [C, H, W]}], "padded": [H', W'] (SwinV2: the size the image is
 padded to with zeros at the bottom and right, skelfuse's rule), "graph": {"num_node",
-"inward", "center"} and "mode" (graph models: the run's graph, as MMAction2's layout dict),
+"inward", "center", "mode"} (graph models: the run's graph, as MMAction2's layout dict, and
+its graph mode),
 "out": the .onnx file to write, "metadata": {key: string}}.
 
 The graph is the PyTorch model skelfuse's parity tests compare against (torchvision's ResNet with
@@ -132,9 +133,9 @@ def mmaction_backbone(arch, graph_cfg, channels, persons=1):
 class Gcn(torch.nn.Module):
     """MMAction2's backbone and GCNHead on the run's graph; input the graph encoding."""
 
-    def __init__(self, arch, sd, classes, channels, graph, mode):
+    def __init__(self, arch, sd, classes, channels, graph):
         super().__init__()
-        graph_cfg = dict(layout=dict(num_node=graph["num_node"], inward=[tuple(e) for e in graph["inward"]], center=graph["center"]), mode=mode)
+        graph_cfg = dict(layout=dict(num_node=graph["num_node"], inward=[tuple(e) for e in graph["inward"]], center=graph["center"]), mode=graph["mode"])
         self.backbone = mmaction_backbone(arch, graph_cfg, channels)
         self.cls_head = import_mmaction()[2](num_classes=classes, in_channels=256)
         strict_load(self, sd)
@@ -154,7 +155,7 @@ def main():
     elif spec["arch"] == "swinv2_t":
         model = Swin(sd, classes, channels, len(inputs), spec["padded"])
     elif spec["arch"] in ("stgcn", "stgcn++", "aagcn"):
-        model = Gcn(spec["arch"], sd, classes, channels, spec["graph"], spec["mode"])
+        model = Gcn(spec["arch"], sd, classes, channels, spec["graph"])
     else:
         raise SystemExit(f"no ONNX export for {spec['arch']}")
     model.eval()

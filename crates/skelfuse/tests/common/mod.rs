@@ -35,6 +35,30 @@ pub fn with_stdin(args: &[&str], input: &str) -> Output {
     child.wait_with_output().unwrap()
 }
 
+/// Starts skelfuse with `args` (a `train` writing the run directory `out`), kills it with
+/// SIGKILL once its first epoch is in `out/state.json`, and checks that it left no results
+/// (the run to `--resume`).
+pub fn killed_after_first_epoch(args: &[&str], out: &Path) {
+    use std::time::{Duration, Instant};
+    let mut child = bin().args(args).spawn().unwrap();
+    let t0 = Instant::now();
+    loop {
+        let done = std::fs::read_to_string(out.join("state.json"))
+            .ok()
+            .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+            .and_then(|v| v["epochs_done"].as_u64())
+            .unwrap_or(0);
+        if done >= 1 {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(300), "no epoch finished");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(!out.join("results.json").exists(), "killed before the end");
+}
+
 /// Runs skelfuse, asserts failure, returns stderr.
 pub fn fails(args: &[&str]) -> String {
     let out = run(args);
