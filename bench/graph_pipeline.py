@@ -16,7 +16,8 @@ One training epoch's input side, no model, batch 16, sequences of --frames frame
              the coordinates are normalized image coordinates), GenSkeFeat (joints),
              UniformSampleFrames (clip_len = --frames, one clip), PoseDecode, FormatGCNInput
              (one person), giving `[M, T, V, C]` per clip (C = 3: x, y and the keypoint
-             score, which GenSkeFeat appends; skelfuse's 2D body has C = 2).
+             score, which GenSkeFeat appends; skelfuse's 2D body has C = 2), batched as
+             `[C, V, T]`: bench/reference.py's PysklClips, what its `train --pyskl` trains on.
 Each figure is a separate process, the sides alternating (and swapping who goes first) over
 --rounds rounds; medians, the ratio (MMAction2's time / skelfuse's) and each process's peak
 resident memory (ru_maxrss: libtorch on skelfuse's side, torch and the interpreter on
@@ -29,7 +30,6 @@ trains on). They import scipy, which MMAction2's `--no-deps` install in the venv
 ~/.cache/skelfuse/mmaction-extra (the pip --target above) to the path where that exists.
 """
 import argparse
-import copy
 import json
 import os
 import statistics
@@ -45,35 +45,21 @@ def mmaction_side(a):
     """One run of MMAction2's pipeline: prints JSON like `skelfuse bench-pipeline` (the first
     epoch timed from loading the pickle, after the imports, as skelfuse's from opening the
     dataset, after loading libtorch)."""
-    import pickle
-
     import torch
 
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from reference import mmaction_pipeline
+    from reference import PysklClips, mmaction_pipeline
 
-    pipeline = mmaction_pipeline(a.frames, test_mode=False)
+    mmaction_pipeline(a.frames, test_mode=False)  # MMAction2 imported before the clock starts
     t0 = time.perf_counter()
-    with open(a.pickle, "rb") as f:
-        data = pickle.load(f)
-    names = set(data["split"]["train"])
-    clips = [c for c in data["annotations"] if c["frame_dir"] in names]
+    clips = PysklClips(a.pickle, "train", a.frames, train=True, seed=0)
 
-    class Clips(torch.utils.data.Dataset):
-        def __len__(self):
-            return len(clips)
-
-        def __getitem__(self, i):
-            # A deep copy, as MMAction2's BaseDataset gives its pipeline (PreNormalize2D works in place).
-            r = pipeline(dict(copy.deepcopy(clips[i]), start_index=0, modality="Pose"))
-            return torch.from_numpy(r["keypoint"]), r["label"]
-
-    loader = torch.utils.data.DataLoader(Clips(), batch_size=a.batch, shuffle=True, num_workers=a.workers, persistent_workers=a.workers > 0)
+    loader = torch.utils.data.DataLoader(clips, batch_size=a.batch, shuffle=True, num_workers=a.workers, persistent_workers=a.workers > 0)
     epochs = []
     shape = None
     for _ in range(2):
         n = 0
-        for x, _ in loader:
+        for (x,), _ in loader:
             n += len(x)
             shape = list(x.shape)
         epochs.append(time.perf_counter() - t0)
