@@ -15,6 +15,7 @@
 //! range; an encoded image never holds NaN or infinity.
 
 use crate::error::{CoreError, Result};
+use crate::graph_input::{uniform_sample, FrameSampling, GraphNorm, PreNorm};
 use crate::normalize::{NormStats, PartStats};
 use crate::resize::resize_bilinear_into;
 use crate::sequence::{Clip, Sequence};
@@ -35,7 +36,8 @@ pub const HAND_ROWS_MEDIAPIPE: usize = 42;
 /// The two graph encodings are not images: their rows are the joints, unresized (the body's,
 /// then with `graph-fused` the left hand's and the right hand's, the order of a fused graph),
 /// and their columns the frames, resampled to the width; the values are normalized as in the
-/// image encodings.
+/// image encodings. Their config can instead draw the frames and pre-normalize the coordinates
+/// as MMAction2 does ([`crate::graph_input`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Fusion {
     /// Body only, resized to H x W (the baseline).
@@ -236,11 +238,17 @@ pub struct EncodeConfig {
     /// Model input width W.
     pub width: usize,
     pub range: ValueRange,
+    /// Graph encodings: how the `width` frames are taken ([`crate::graph_input`]).
+    #[serde(default, skip_serializing_if = "FrameSampling::is_default")]
+    pub sample: FrameSampling,
+    /// Graph encodings: how coordinates are normalized ([`crate::graph_input`]).
+    #[serde(default, skip_serializing_if = "GraphNorm::is_default")]
+    pub normalize: GraphNorm,
 }
 
 impl EncodeConfig {
     pub fn new(fusion: Fusion, size: usize, range: ValueRange) -> Result<Self> {
-        let c = Self { fusion, height: size, width: size, range };
+        let c = Self { fusion, height: size, width: size, range, sample: FrameSampling::default(), normalize: GraphNorm::default() };
         c.validate()?;
         Ok(c)
     }
@@ -249,6 +257,12 @@ impl EncodeConfig {
         self.fusion.validate()?;
         if self.height == 0 || self.width == 0 {
             return Err(CoreError::Config(format!("image size {}x{} has a zero side", self.height, self.width)));
+        }
+        if !self.fusion.is_graph() && !(self.sample.is_default() && self.normalize.is_default()) {
+            return Err(CoreError::Config(format!(
+                "sample = \"uniform\" and normalize = \"pre-normalize\" are options of the graph encodings (graph-body, graph-fused), not of fusion {}",
+                self.fusion
+            )));
         }
         Ok(())
     }
@@ -274,13 +288,25 @@ struct PartMatrix {
     data: Vec<f32>,
 }
 
+/// How a part's coordinates become values: the dataset's statistics, or a `PreNormalize`.
+#[derive(Clone, Copy)]
+enum PartNorm<'a> {
+    Stats(&'a PartStats),
+    Pre(PreNorm),
+}
+
 impl PartMatrix {
-    fn from_sequence(seq: &Sequence, stats: &PartStats, channels: usize) -> Result<Self> {
-        if stats.dims() != seq.dims() {
-            return Err(CoreError::Incompatible(format!("{}: {}D joints with {}D statistics", seq.layout, seq.dims(), stats.dims())));
+    fn from_sequence(seq: &Sequence, norm: PartNorm, channels: usize) -> Result<Self> {
+        if let PartNorm::Stats(stats) = norm {
+            if stats.dims() != seq.dims() {
+                return Err(CoreError::Incompatible(format!("{}: {}D joints with {}D statistics", seq.layout, seq.dims(), stats.dims())));
+            }
         }
         let (t_n, j_n, d) = (seq.frames(), seq.joints(), seq.dims());
-        let (filled, seen) = seq.filled();
+        let (mut filled, seen) = seq.filled();
+        if let PartNorm::Pre(t) = norm {
+            filled.chunks_exact_mut(d).for_each(|v| t.apply(v));
+        }
         let mut data = vec![0.0; channels * j_n * t_n];
         for c in 0..d {
             for j in 0..j_n {
@@ -289,7 +315,11 @@ impl PartMatrix {
                 }
                 let row = &mut data[(c * j_n + j) * t_n..(c * j_n + j + 1) * t_n];
                 for (t, v) in row.iter_mut().enumerate() {
-                    *v = stats.apply(c, filled[(t * j_n + j) * d + c]);
+                    let x = filled[(t * j_n + j) * d + c];
+                    *v = match norm {
+                        PartNorm::Stats(stats) => stats.apply(c, x),
+                        PartNorm::Pre(_) => x,
+                    };
                 }
             }
         }
@@ -331,10 +361,18 @@ struct Parts {
 fn parts(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Parts> {
     cfg.validate()?;
     clip.validate()?;
+    let body_pre = match cfg.normalize {
+        GraphNorm::PreNormalize => Some(PreNorm::of_body(&clip.body).map_err(|e| CoreError::Incompatible(format!("clip {}: {e}", clip.id)))?),
+        GraphNorm::Stats => None,
+    };
+    let body_norm = body_pre.map_or(PartNorm::Stats(&stats.body), PartNorm::Pre);
     if !cfg.fusion.uses_hands() {
-        return Ok(Parts { body: PartMatrix::from_sequence(&clip.body, &stats.body, clip.body.dims())?, hands: None });
+        return Ok(Parts { body: PartMatrix::from_sequence(&clip.body, body_norm, clip.body.dims())?, hands: None });
     }
-    let hand_stats = stats.hands.as_ref().ok_or_else(|| CoreError::Incompatible(format!("fusion {} needs hand statistics", cfg.fusion)))?;
+    let hand_stats = match body_pre {
+        Some(_) => None,
+        None => Some(stats.hands.as_ref().ok_or_else(|| CoreError::Incompatible(format!("fusion {} needs hand statistics", cfg.fusion)))?),
+    };
     let reference_hand = clip
         .right_hand
         .as_ref()
@@ -349,11 +387,18 @@ fn parts(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Parts> {
             Some(s) if s.joints() != hand_joints || s.dims() != hand_dims => {
                 Err(CoreError::Incompatible(format!("clip {}: left and right hands differ in layout or dims", clip.id)))
             }
-            Some(s) => PartMatrix::from_sequence(s, hand_stats, channels),
+            Some(s) => {
+                let norm = match (body_pre, hand_stats) {
+                    (Some(b), _) => PartNorm::Pre(PreNorm::of_hand(s, &clip.body, b)),
+                    (None, Some(st)) => PartNorm::Stats(st),
+                    (None, None) => unreachable!("hand statistics are looked up without a PreNormalize"),
+                };
+                PartMatrix::from_sequence(s, norm, channels)
+            }
             None => Ok(PartMatrix::zeros(channels, hand_joints, t)),
         }
     };
-    let body = PartMatrix::from_sequence(&clip.body, &stats.body, channels)?;
+    let body = PartMatrix::from_sequence(&clip.body, body_norm, channels)?;
     let right = hand(&clip.right_hand)?;
     let left = hand(&clip.left_hand)?;
     Ok(Parts { body, hands: Some((right, left)) })
@@ -365,23 +410,21 @@ impl Parts {
         output_shapes(cfg, self.body.channels, self.body.channels, self.body.rows, hand_joints)
     }
 
-    /// Writes the images into `out` (one `[C, H, W]` slice per image, of [`Self::shapes`]).
-    fn write(&self, cfg: &EncodeConfig, out: &mut [&mut [f32]]) {
+    /// Writes the images into `out` (one `[C, H, W]` slice per image, of [`Self::shapes`]);
+    /// `seed` seeds a graph encoding's training draw of frames (none: evaluation's).
+    fn write(&self, cfg: &EncodeConfig, out: &mut [&mut [f32]], seed: Option<u64>) {
+        if cfg.fusion.is_graph() {
+            return self.write_graph(cfg, out, seed);
+        }
         let (h, w, range) = (cfg.height, cfg.width, cfg.range);
         let body = &self.body;
         let Some((right, left)) = &self.hands else {
-            // Joints stay rows for a graph model; only the frames are resampled.
-            let h = if cfg.fusion.is_graph() { body.rows } else { h };
             body.resize_into(h, w, range, out[0], h * w);
             return;
         };
         let both = || PartMatrix::vstack(&[right, left]);
         match cfg.fusion {
-            Fusion::Body | Fusion::GraphBody => unreachable!("no hands for the body fusions"),
-            Fusion::GraphFused => {
-                let all = PartMatrix::vstack(&[body, left, right]);
-                all.resize_into(all.rows, w, range, out[0], all.rows * w);
-            }
+            Fusion::Body | Fusion::GraphBody | Fusion::GraphFused => unreachable!("the body and graph fusions have no hand images"),
             Fusion::Naive => PartMatrix::vstack(&[body, right, left]).resize_into(h, w, range, out[0], h * w),
             Fusion::Stacked { scale } => {
                 let hands = both();
@@ -401,6 +444,30 @@ impl Parts {
             }
         }
     }
+
+    /// A graph encoding: the joints stay rows (body, then left and right hand), the frames are
+    /// resampled or drawn to the width; statistics-normalized values are scaled to the range.
+    fn write_graph(&self, cfg: &EncodeConfig, out: &mut [&mut [f32]], seed: Option<u64>) {
+        let all = match &self.hands {
+            Some((right, left)) => PartMatrix::vstack(&[&self.body, left, right]),
+            None => self.body.clone(),
+        };
+        let (rows, cols, w) = (all.rows, all.cols, cfg.width);
+        let m = cfg.range.max();
+        let pre = cfg.normalize == GraphNorm::PreNormalize;
+        let post = move |v: f32| if pre { v } else { (v * m).clamp(0.0, m) };
+        match cfg.sample {
+            FrameSampling::Resample => resize_bilinear_into(&all.data, all.channels, rows, cols, rows, w, out[0], rows * w, post),
+            FrameSampling::Uniform => {
+                let idx = uniform_sample(cols, w, seed);
+                for (dst, src) in out[0].chunks_exact_mut(w).zip(all.data.chunks_exact(cols)) {
+                    for (v, &t) in dst.iter_mut().zip(&idx) {
+                        *v = post(src[t]);
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Encodes one clip into the images of `cfg.fusion`, with statistics fitted on training data.
@@ -411,7 +478,7 @@ pub fn encode(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Vec<
     let p = parts(clip, stats, cfg)?;
     let shapes = p.shapes(cfg);
     let mut data: Vec<Vec<f32>> = shapes.iter().map(|(c, h, w)| vec![0.0; c * h * w]).collect();
-    p.write(cfg, &mut data.iter_mut().map(|d| d.as_mut_slice()).collect::<Vec<_>>());
+    p.write(cfg, &mut data.iter_mut().map(|d| d.as_mut_slice()).collect::<Vec<_>>(), None);
     Ok(data
         .into_iter()
         .zip(shapes)
@@ -423,6 +490,13 @@ pub fn encode(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Vec<
 /// [`encode`] written straight into `out`, one `[C, H, W]` slice per image of the fusion (of
 /// the lengths [`output_shapes`] gives), without intermediate images. Returns the shapes.
 pub fn encode_into(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig, out: &mut [&mut [f32]]) -> Result<Vec<(usize, usize, usize)>> {
+    encode_into_drawn(clip, stats, cfg, out, None)
+}
+
+/// [`encode_into`] with a training draw: `seed` seeds the frames a graph encoding with
+/// `sample = "uniform"` takes ([`crate::graph_input::uniform_sample`]; none: evaluation's fixed
+/// draw). Every other encoding ignores it.
+pub fn encode_into_drawn(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig, out: &mut [&mut [f32]], seed: Option<u64>) -> Result<Vec<(usize, usize, usize)>> {
     let p = parts(clip, stats, cfg)?;
     let shapes = p.shapes(cfg);
     if out.len() != shapes.len() || out.iter().zip(&shapes).any(|(o, (c, h, w))| o.len() != c * h * w) {
@@ -432,7 +506,7 @@ pub fn encode_into(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig, out: &mut
             out.iter().map(|o| o.len()).collect::<Vec<_>>()
         )));
     }
-    p.write(cfg, out);
+    p.write(cfg, out, seed);
     Ok(shapes)
 }
 

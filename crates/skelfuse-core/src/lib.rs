@@ -6,6 +6,8 @@
 //! - [`normalize`]: normalization statistics fitted on training clips.
 //! - [`resize`]: bilinear resize equal to PyTorch's `F.interpolate(align_corners=False)`.
 //! - [`encode`]: the skeleton-to-image encoding and every fusion variant.
+//! - [`graph_input`]: MMAction2's skeleton preprocessing (uniform frame sampling,
+//!   PreNormalize2D/3D) as options of the graph encodings.
 //! - [`synth`]: the synthetic assembly dataset.
 //! - [`segmentation`]: per-frame labels as segments, and the temporal segmentation metrics
 //!   (MoF, edit, F1@k, detection delay) as MS-TCN defines them.
@@ -13,6 +15,7 @@
 pub mod encode;
 pub mod error;
 pub mod geometry;
+pub mod graph_input;
 pub mod hands_file;
 pub mod io;
 pub mod layout;
