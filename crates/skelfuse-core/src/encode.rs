@@ -475,10 +475,16 @@ impl Parts {
 /// Errors where the clip has no frames, where a hand variant meets a clip without hands or
 /// statistics without hand statistics, or where dims and statistics disagree.
 pub fn encode(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig) -> Result<Vec<EncodedImage>> {
+    encode_drawn(clip, stats, cfg, None)
+}
+
+/// [`encode`] with a training draw of a graph encoding's frames seeded `seed` (none:
+/// evaluation's fixed draw; [`encode_into_drawn`]).
+pub fn encode_drawn(clip: &Clip, stats: &NormStats, cfg: &EncodeConfig, seed: Option<u64>) -> Result<Vec<EncodedImage>> {
     let p = parts(clip, stats, cfg)?;
     let shapes = p.shapes(cfg);
     let mut data: Vec<Vec<f32>> = shapes.iter().map(|(c, h, w)| vec![0.0; c * h * w]).collect();
-    p.write(cfg, &mut data.iter_mut().map(|d| d.as_mut_slice()).collect::<Vec<_>>(), None);
+    p.write(cfg, &mut data.iter_mut().map(|d| d.as_mut_slice()).collect::<Vec<_>>(), seed);
     Ok(data
         .into_iter()
         .zip(shapes)

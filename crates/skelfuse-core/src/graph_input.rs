@@ -13,7 +13,7 @@
 //!   [`GraphNorm::Stats`], is the image encodings' min-max normalization.
 
 use crate::error::{CoreError, Result};
-use crate::layout::{Layout, LayoutId};
+use crate::layout::Layout;
 use crate::sequence::{CoordSpace, Sequence};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -44,6 +44,14 @@ pub enum GraphNorm {
 impl FrameSampling {
     pub const NAMES: &'static [&'static str] = &["resample", "uniform"];
 
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "resample" => Ok(Self::Resample),
+            "uniform" => Ok(Self::Uniform),
+            _ => Err(CoreError::Config(format!("frame sampling {name:?}; valid: {}", Self::NAMES.join(", ")))),
+        }
+    }
+
     pub fn is_default(&self) -> bool {
         *self == Self::default()
     }
@@ -51,6 +59,14 @@ impl FrameSampling {
 
 impl GraphNorm {
     pub const NAMES: &'static [&'static str] = &["stats", "pre-normalize"];
+
+    pub fn from_name(name: &str) -> Result<Self> {
+        match name {
+            "stats" => Ok(Self::Stats),
+            "pre-normalize" => Ok(Self::PreNormalize),
+            _ => Err(CoreError::Config(format!("graph normalization {name:?}; valid: {}", Self::NAMES.join(", ")))),
+        }
+    }
 
     pub fn is_default(&self) -> bool {
         *self == Self::default()
@@ -268,14 +284,10 @@ fn rotation_onto(v: [f64; 3], target: [f64; 3]) -> Mat {
     ]
 }
 
-/// Whether `layout` can be pre-normalized in 3D (what a config check asks before training).
-pub fn check_pre_normalize_3d(layout: LayoutId) -> Result<()> {
-    SpineAxes::of(layout.layout()).map(|_| ())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::layout::LayoutId;
 
     #[test]
     fn ntu_axes_are_mmaction2_defaults() {

@@ -201,6 +201,60 @@ fn graph_encodings_are_the_normalized_joints_unresized() {
     assert!((long.data[3] - 1.25 * 25.5).abs() < 1e-3, "column 3 lies at frame 1.25: {}", long.data[3]);
 }
 
+/// MMAction2's preprocessing as graph-encoding options, hand-computed: `sample = "uniform"`
+/// takes exactly the frames `uniform_sample` draws (x = frame index, pre-normalized to
+/// `(x - cx) / cx`), the same for the same seed; `normalize = "pre-normalize"` moves a hand in
+/// the body's camera frame with the body (its wrist stays on the body's wrist), and a 3D body
+/// ends centred on its spine joint (joint 1 at the origin in the first frame), in metres.
+#[test]
+fn graph_preprocessing_draws_the_frames_and_pre_normalizes_hands_with_the_body() {
+    use skelfuse_core::graph_input::{uniform_sample, FrameSampling, GraphNorm};
+    let frames = 30;
+    let j = LayoutId::Coco17.num_joints();
+    let coords: Vec<f32> = (0..frames * j).flat_map(|i| [(i / j) as f32, 50.0]).collect();
+    let body = Sequence::from_coords(LayoutId::Coco17, CoordSpace::ImagePixels { width: 200, height: 100 }, frames, coords).unwrap();
+    let clip = Clip { id: "u".into(), label: 0, person: "p".into(), source: "t".into(), body, left_hand: None, right_hand: None };
+    let mut cfg = EncodeConfig::new(Fusion::GraphBody, 8, ValueRange::Unit).unwrap();
+    cfg.sample = FrameSampling::Uniform;
+    cfg.normalize = GraphNorm::PreNormalize;
+    let st = stats(2, 2);
+    let mut out = vec![0.0; 2 * j * 8];
+    skelfuse_core::encode::encode_into_drawn(&clip, &st, &cfg, &mut [&mut out], Some(5)).unwrap();
+    let want: Vec<f32> = uniform_sample(frames, 8, Some(5)).iter().map(|&t| (t as f32 - 100.0) / 100.0).collect();
+    for row in 0..j {
+        assert_eq!(out[row * 8..(row + 1) * 8], want[..], "x of joint {row}: the drawn frames");
+        assert!(out[(j + row) * 8..(j + row + 1) * 8].iter().all(|&y| y == 0.0), "y = 50 of a 100-pixel image is 0");
+    }
+    let fixed = &encode(&clip, &st, &cfg).unwrap()[0];
+    let eval_want: Vec<f32> = uniform_sample(frames, 8, None).iter().map(|&t| (t as f32 - 100.0) / 100.0).collect();
+    assert_eq!(fixed.data[..8], eval_want[..], "without a seed: the fixed draw");
+
+    // 3D: an NTU body in millimetres with a hand in the same camera frame, its wrist (joint 0)
+    // on the body's left wrist (joint 6).
+    let (bj, hj) = (LayoutId::Ntu25.num_joints(), LayoutId::MediaPipeHand21.num_joints());
+    let cam = CoordSpace::Camera { unit: LengthUnit::Mm };
+    let point = |t: usize, k: usize| [100.0 + 37.0 * k as f32 + t as f32, -200.0 + 11.0 * (k % 7) as f32, 2500.0 + 5.0 * (k % 5) as f32];
+    let body: Vec<f32> = (0..4 * bj).flat_map(|i| point(i / bj, i % bj)).collect();
+    let hand: Vec<f32> = (0..4 * hj).flat_map(|i| if i % hj == 0 { point(i / hj, 6) } else { point(i / hj, 40 + i % hj) }).collect();
+    let body = Sequence::from_coords(LayoutId::Ntu25, cam, 4, body).unwrap();
+    let left = Sequence::from_coords(LayoutId::MediaPipeHand21, cam, 4, hand).unwrap();
+    let clip = Clip { id: "n".into(), label: 0, person: "p".into(), source: "t".into(), body, left_hand: Some(left), right_hand: None };
+    let mut cfg = EncodeConfig::new(Fusion::GraphFused, 4, ValueRange::Unit).unwrap();
+    cfg.normalize = GraphNorm::PreNormalize;
+    let img = &encode(&clip, &stats(3, 3), &cfg).unwrap()[0];
+    let rows = bj + 2 * hj;
+    let at = |c: usize, row: usize, t: usize| img.data[(c * rows + row) * 4 + t];
+    for t in 0..4 {
+        for c in 0..3 {
+            assert!((at(c, 6, t) - at(c, bj, t)).abs() < 1e-6, "frame {t}, coordinate {c}: the hand's wrist on the body's wrist");
+        }
+    }
+    assert!((0..3).all(|c| at(c, 1, 0).abs() < 1e-6), "joint 1 of the first frame is the origin");
+    // Frame 1 is frame 0 moved 1 mm along the camera's x: 1 mm in any direction after the turn.
+    let moved: f32 = (0..3).map(|c| (at(c, 1, 1) - at(c, 1, 0)).powi(2)).sum::<f32>().sqrt();
+    assert!((moved - 1e-3).abs() < 1e-6, "metres: {moved}");
+}
+
 #[test]
 fn hand_variants_without_hands_are_errors() {
     let body = sequence(LayoutId::AzureKinect32, space(3), 4, &[1.0, 2.0], &[true]);

@@ -6,7 +6,8 @@
 
 use crate::dataset::{Dataset, Selection};
 use crate::error::{DataError, Result};
-use skelfuse_core::encode::{encode, encode_into, EncodeConfig, EncodedImage, Fusion, ValueRange};
+use skelfuse_core::encode::{encode_drawn, encode_into_drawn, EncodeConfig, EncodedImage, Fusion, ValueRange};
+use skelfuse_core::graph_input::clip_seed;
 use skelfuse_core::normalize::NormStats;
 
 /// The views, encoding and statistics that turn a clip of a dataset into model input.
@@ -47,10 +48,17 @@ impl ClipEncoder {
         Ok(Self { selection, encode, stats })
     }
 
-    /// Clip `i` of `ds` as the images of the fusion.
+    /// Clip `i` of `ds` as the images of the fusion (a graph encoding's frames: evaluation's
+    /// fixed draw).
     pub fn encode_clip(&self, ds: &Dataset, i: usize) -> Result<Vec<EncodedImage>> {
+        self.encode_clip_drawn(ds, i, None)
+    }
+
+    /// [`Self::encode_clip`] with a graph encoding's training draw of frames seeded `seed`
+    /// (none: the fixed draw; [`skelfuse_core::encode::encode_into_drawn`]).
+    pub fn encode_clip_drawn(&self, ds: &Dataset, i: usize, seed: Option<u64>) -> Result<Vec<EncodedImage>> {
         let clip = ds.clip(i, self.selection)?;
-        encode(&clip, &self.stats, &self.encode).map_err(|e| DataError::clip(&clip.id, e))
+        encode_drawn(&clip, &self.stats, &self.encode, seed).map_err(|e| DataError::clip(&clip.id, e))
     }
 
     /// The `(channels, height, width)` of each image of clip `i` of `ds` (the same for every
@@ -62,9 +70,10 @@ impl ClipEncoder {
     /// Clips `clips` of `ds` written into `out`: one buffer per image of the fusion, holding
     /// `clips.len()` consecutive `[C, H, W]` images of `sizes[k]` values each (clip `clips[n]`
     /// at row `n`). Encoded on `threads` threads (0: one per core), each writing its own rows;
-    /// the values do not depend on the thread count. The first clip that fails to encode ends
-    /// the call with its error.
-    pub fn encode_clips_into(&self, ds: &Dataset, clips: &[usize], out: &mut [&mut [f32]], sizes: &[usize], threads: usize) -> Result<()> {
+    /// the values do not depend on the thread count. `draw` seeds a pass's training draw of a
+    /// graph encoding's frames (clip `i` draws with [`clip_seed`]`(draw, i)`; none: the fixed
+    /// draw). The first clip that fails to encode ends the call with its error.
+    pub fn encode_clips_into(&self, ds: &Dataset, clips: &[usize], out: &mut [&mut [f32]], sizes: &[usize], threads: usize, draw: Option<u64>) -> Result<()> {
         if out.len() != sizes.len() || out.iter().zip(sizes).any(|(o, &s)| o.len() != s * clips.len()) {
             return Err(DataError::Selection(format!(
                 "output buffers of {:?} values for {} clips of {sizes:?} values",
@@ -93,7 +102,8 @@ impl ClipEncoder {
                         for (k, &i) in chunk.iter().enumerate() {
                             let mut rows: Vec<&mut [f32]> = outs.iter_mut().zip(sizes).map(|(o, &size)| &mut o[k * size..(k + 1) * size]).collect();
                             let clip = ds.clip(i, self.selection)?;
-                            encode_into(&clip, &self.stats, &self.encode, &mut rows).map_err(|e| DataError::clip(&clip.id, e))?;
+                            let seed = draw.map(|pass| clip_seed(pass, i));
+                            encode_into_drawn(&clip, &self.stats, &self.encode, &mut rows, seed).map_err(|e| DataError::clip(&clip.id, e))?;
                         }
                         Ok(())
                     })

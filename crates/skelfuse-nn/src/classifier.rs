@@ -183,7 +183,7 @@ impl Classifier {
             let mut bufs: Vec<Vec<f32>> = sizes.iter().map(|&s| vec![0.0; s * part.len()]).collect();
             {
                 let mut rows: Vec<&mut [f32]> = bufs.iter_mut().map(Vec::as_mut_slice).collect();
-                coder.encode_clips_into(ds, part, &mut rows, &sizes, 0)?;
+                coder.encode_clips_into(ds, part, &mut rows, &sizes, 0, None)?;
             }
             let inputs: Vec<ImageBatch> = shapes.iter().zip(bufs).map(|(&(c, h, w), data)| (vec![part.len(), c, h, w], data)).collect();
             for p in self.probabilities(&inputs)? {

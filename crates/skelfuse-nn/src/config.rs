@@ -9,6 +9,7 @@ pub use crate::settings::InitRule;
 use crate::settings::{AdamImpl, MemoryFormat, Precision};
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::{Fusion, ValueRange};
+use skelfuse_core::graph_input::{FrameSampling, GraphNorm};
 use skelfuse_data::windows::WindowSpec;
 use skelfuse_data::Selection;
 use std::fmt;
@@ -45,6 +46,16 @@ pub struct EncodingConfig {
     /// `byte` (0-255, ResNet) or `unit` (0-1, Swin).
     #[serde(default)]
     pub range: ValueRange,
+    /// Graph encodings: `resample` (default: the frames resampled to `size`) or `uniform`
+    /// (MMAction2's UniformSampleFrames: one frame drawn from each of `size` equal segments,
+    /// anew every training epoch; evaluation takes one fixed draw).
+    #[serde(default, skip_serializing_if = "FrameSampling::is_default")]
+    pub sample: FrameSampling,
+    /// Graph encodings: `stats` (default: the dataset's min-max statistics) or `pre-normalize`
+    /// (MMAction2's PreNormalize2D/3D: image coordinates to [-1, 1]; a 3D body centred on its
+    /// spine and turned to its spine and shoulders, in metres).
+    #[serde(default, skip_serializing_if = "GraphNorm::is_default")]
+    pub normalize: GraphNorm,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -208,6 +219,11 @@ impl TrainConfig {
             }
             (None, true) => return Err(NnError::Config(format!("fusion {fusion} is a graph encoding, for stgcn, stgcn++ or aagcn; {arch} reads images"))),
             _ => {}
+        }
+        if !fusion.is_graph() && !(self.encoding.sample.is_default() && self.encoding.normalize.is_default()) {
+            return Err(NnError::Config(format!(
+                "encoding.sample and encoding.normalize are options of the graph encodings (graph-body, graph-fused), not of fusion {fusion}"
+            )));
         }
         if fusion.image_names().len() > 1 && arch != Arch::Swinv2T {
             return Err(NnError::Config(format!("fusion {fusion} feeds several images, which only swinv2_t takes (not {arch})")));

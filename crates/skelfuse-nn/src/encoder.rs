@@ -99,7 +99,7 @@ impl EncoderState {
             // SAFETY: `tensors` come fresh from `empty_images` with these sizes and count, and
             // nothing else touches them until the slices are dropped at the end of this block.
             let mut buffers = unsafe { image_buffers(&tensors, &sizes, idx.len()) };
-            self.clip_encoder().encode_clips_into(ds, &idx, &mut buffers, &sizes, threads)?;
+            self.clip_encoder().encode_clips_into(ds, &idx, &mut buffers, &sizes, threads, None)?;
         }
         Ok((tensors, labels))
     }
@@ -162,7 +162,18 @@ pub use skelfuse_data::encoding::encoding_threads;
 
 /// The encoder of a training config on a dataset.
 pub fn encoder_state(cfg: &TrainConfig, ds: &Dataset) -> Result<EncoderState> {
-    encoder_for(ds, cfg.encoding.fusion, cfg.encoding.size, cfg.encoding.range, cfg.data.select)
+    let mut enc = encoder_for(ds, cfg.encoding.fusion, cfg.encoding.size, cfg.encoding.range, cfg.data.select)?;
+    enc.encode.sample = cfg.encoding.sample;
+    enc.encode.normalize = cfg.encoding.normalize;
+    enc.encode.validate()?;
+    if enc.encode.normalize == skelfuse_core::graph_input::GraphNorm::PreNormalize {
+        for (key, info) in &enc.views {
+            if key.part == skelfuse_core::Part::Body && info.space.dims() == 3 {
+                skelfuse_core::graph_input::SpineAxes::of(info.layout.layout())?;
+            }
+        }
+    }
+    Ok(enc)
 }
 
 /// The encoder of `fusion` at `size` x `size` for the views `select` (default: the dataset's

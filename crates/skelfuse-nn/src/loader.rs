@@ -9,7 +9,8 @@
 
 use crate::encoder::{empty_images, image_buffers, EncoderState};
 use crate::error::{NnError, Result};
-use skelfuse_core::encode::encode_into;
+use skelfuse_core::encode::encode_into_drawn;
+use skelfuse_core::graph_input::clip_seed;
 use skelfuse_data::Dataset;
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::time::{Duration, Instant};
@@ -25,11 +26,15 @@ pub struct LoaderConfig {
     /// Encode into page-locked host memory, so that the copy to a GPU does not block the host
     /// ([`crate::compute::to_device`]); needs a libtorch with CUDA.
     pub pin: bool,
+    /// A training pass's seed: a graph encoding with `sample = "uniform"` draws each clip's
+    /// frames from it and the clip's index ([`skelfuse_core::graph_input::clip_seed`]), so the
+    /// draw does not depend on the thread count. None (evaluation): the fixed draw.
+    pub draw: Option<u64>,
 }
 
 impl Default for LoaderConfig {
     fn default() -> Self {
-        Self { threads: 0, depth: 2, pin: false }
+        Self { threads: 0, depth: 2, pin: false, draw: None }
     }
 }
 
@@ -56,7 +61,8 @@ pub struct PassStats {
 }
 
 /// Encodes clips `batch` of `ds` (indices) into one batch.
-fn encode_batch(ds: &Dataset, enc: &EncoderState, shapes: &[(usize, usize, usize)], batch: &[usize], pin: bool) -> Result<Batch> {
+fn encode_batch(ds: &Dataset, enc: &EncoderState, shapes: &[(usize, usize, usize)], batch: &[usize], cfg: LoaderConfig) -> Result<Batch> {
+    let pin = cfg.pin;
     let (tensors, sizes) = empty_images(shapes, batch.len(), pin)?;
     {
         // SAFETY: `tensors` come fresh from `empty_images` with these sizes and count, and
@@ -64,7 +70,8 @@ fn encode_batch(ds: &Dataset, enc: &EncoderState, shapes: &[(usize, usize, usize
         let mut buffers = unsafe { image_buffers(&tensors, &sizes, batch.len()) };
         for (k, &i) in batch.iter().enumerate() {
             let mut rows: Vec<&mut [f32]> = buffers.iter_mut().zip(&sizes).map(|(b, &size)| &mut b[k * size..(k + 1) * size]).collect();
-            encode_into(&ds.clip(i, enc.selection)?, &enc.stats, &enc.encode, &mut rows)?;
+            let seed = cfg.draw.map(|pass| clip_seed(pass, i));
+            encode_into_drawn(&ds.clip(i, enc.selection)?, &enc.stats, &enc.encode, &mut rows, seed)?;
         }
     }
     let labels: Vec<i64> = batch.iter().map(|&i| ds.manifest.clips[i].label as i64).collect();
@@ -99,7 +106,7 @@ pub fn for_each_batch(
             let shapes = &shapes;
             scope.spawn(move || {
                 for batch in batches.iter().skip(w).step_by(threads) {
-                    let b = encode_batch(ds, enc, shapes, batch, cfg.pin);
+                    let b = encode_batch(ds, enc, shapes, batch, cfg);
                     let failed = b.is_err();
                     if tx.send(b).is_err() || failed {
                         break; // the consumer stopped, or this error ends the pass

@@ -177,7 +177,9 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
         let mut loss_sum = 0.0;
         let mut lr = 0.0;
         let mut done = 0;
-        let pass = for_each_batch(&ds, &enc, &batches, loader, &mut |step, batch| {
+        // The epoch's seed also draws a graph encoding's frames (sample = "uniform").
+        let draw = LoaderConfig { draw: Some(rng.random()), ..loader };
+        let pass = for_each_batch(&ds, &enc, &batches, draw, &mut |step, batch| {
             let xs: Vec<Tensor> = batch.images.iter().map(|t| compute::to_device(t, device)).collect();
             let ys = compute::to_device(&batch.labels, device);
             let logits = model.forward_t(&xs, true)?;

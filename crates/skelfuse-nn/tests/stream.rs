@@ -162,3 +162,41 @@ fn the_streaming_loader_gives_the_in_memory_batches_in_order_on_any_thread_count
         assert_eq!((taken, stats.batches), (2, 2));
     }
 }
+
+/// A graph encoding with `sample = "uniform"`: a training pass draws each clip's frames from
+/// the pass seed and the clip (the same batches on any thread count, other batches with
+/// another seed); evaluation (no seed) takes the fixed draw, which is what encoding a split
+/// gives.
+#[test]
+fn uniform_frame_draws_depend_on_the_pass_seed_and_the_clip_only() {
+    use skelfuse_core::graph_input::{FrameSampling, GraphNorm};
+    use skelfuse_nn::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
+    let ds = dataset();
+    let mut cfg = config("graph-fused", "body3d+hands3d");
+    cfg.encoding.size = 8;
+    cfg.encoding.sample = FrameSampling::Uniform;
+    cfg.encoding.normalize = GraphNorm::PreNormalize;
+    let enc = encoder_state(&cfg, ds).unwrap();
+    let clips = split_clips(ds, "train");
+    let batches = batches_of(&clips, 4);
+    let pass = |draw: Option<u64>, threads: usize| -> Vec<tch::Tensor> {
+        let mut out = Vec::new();
+        for_each_batch(ds, &enc, &batches, LoaderConfig { threads, draw, ..LoaderConfig::default() }, &mut |_, b| {
+            out.push(b.images[0].shallow_clone());
+            Ok(true)
+        })
+        .unwrap();
+        out
+    };
+    let same = |a: &[tch::Tensor], b: &[tch::Tensor]| a.iter().zip(b).all(|(x, y)| x.equal(y));
+    let (one, three) = (pass(Some(7), 1), pass(Some(7), 3));
+    assert!(same(&one, &three), "a pass's draw does not depend on the thread count");
+    assert!(!same(&one, &pass(Some(8), 2)), "another pass seed draws other frames");
+    let (split, _) = enc.encode_split(ds, "train").unwrap();
+    let fixed = tch::Tensor::cat(&pass(None, 2), 0);
+    assert!(fixed.equal(&split[0]), "evaluation takes the fixed draw, as encoding the split does");
+    assert!(!fixed.equal(&tch::Tensor::cat(&one, 0)));
+    // Pre-normalized: metres about the spine, not statistics in [0, 1].
+    let (lo, hi) = (fixed.min().double_value(&[]), fixed.max().double_value(&[]));
+    assert!(lo < -0.05 && hi < 3.0, "pre-normalized coordinates span {lo}..{hi}");
+}

@@ -9,6 +9,7 @@ use pyo3::exceptions::{PyException, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use skelfuse_core::encode::{Fusion, ValueRange};
+use skelfuse_core::graph_input::{FrameSampling, GraphNorm};
 use skelfuse_data::encoding::ClipEncoder;
 use skelfuse_data::{DataError, Dataset, Selection};
 use skelfuse_hands::estimator::{place_in_body, Estimator, RuntimeChoice, DEFAULT_CROP, DEFAULT_MAX_DIST};
@@ -91,18 +92,32 @@ impl NativeDataset {
         views_dict(py, &data)
     }
 
-    /// Clip `i` encoded as `skelfuse train` encodes it: one float32 array [C, H, W] per image.
-    #[pyo3(signature = (i, fusion, size, select, range))]
-    fn encode<'py>(&self, py: Python<'py>, i: usize, fusion: &str, size: usize, select: Option<&str>, range: &str) -> PyResult<Vec<Bound<'py, PyArray3<f32>>>> {
+    /// Clip `i` encoded as `skelfuse train` encodes it: one float32 array [C, H, W] per image
+    /// (`seed`: a graph encoding's training draw of frames; none: evaluation's fixed draw).
+    #[pyo3(signature = (i, fusion, size, select, range, sample, normalize, seed))]
+    #[allow(clippy::too_many_arguments)] // the Python method's keyword arguments
+    fn encode<'py>(
+        &self,
+        py: Python<'py>,
+        i: usize,
+        fusion: &str,
+        size: usize,
+        select: Option<&str>,
+        range: &str,
+        sample: &str,
+        normalize: &str,
+        seed: Option<u64>,
+    ) -> PyResult<Vec<Bound<'py, PyArray3<f32>>>> {
         self.check(i)?;
-        let enc = self.encoder(fusion, size, select, range)?;
-        let images = py.detach(|| enc.encode_clip(&self.ds, i)).map_err(data_err)?;
+        let enc = self.encoder(fusion, size, select, range, sample, normalize)?;
+        let images = py.detach(|| enc.encode_clip_drawn(&self.ds, i, seed)).map_err(data_err)?;
         images.into_iter().map(|im| PyArray1::from_vec(py, im.data).reshape([im.channels, im.height, im.width])).collect()
     }
 
     /// Clips `clips` encoded into one float32 array [N, C, H, W] per image, on `threads`
-    /// threads (0: one per core) with the GIL released.
-    #[pyo3(signature = (clips, fusion, size, select, range, threads))]
+    /// threads (0: one per core) with the GIL released (`seed`: a pass's training draw of a
+    /// graph encoding's frames, as a training epoch draws them; none: the fixed draw).
+    #[pyo3(signature = (clips, fusion, size, select, range, threads, sample, normalize, seed))]
     #[allow(clippy::too_many_arguments)] // the Python method's keyword arguments
     fn encode_clips<'py>(
         &self,
@@ -113,11 +128,14 @@ impl NativeDataset {
         select: Option<&str>,
         range: &str,
         threads: usize,
+        sample: &str,
+        normalize: &str,
+        seed: Option<u64>,
     ) -> PyResult<Vec<Bound<'py, PyArray4<f32>>>> {
         for &i in &clips {
             self.check(i)?;
         }
-        let enc = self.encoder(fusion, size, select, range)?;
+        let enc = self.encoder(fusion, size, select, range, sample, normalize)?;
         let Some(&first) = clips.first() else {
             return Err(PyValueError::new_err("no clips to encode"));
         };
@@ -130,7 +148,7 @@ impl NativeDataset {
             // reach them until this function returns them.
             let mut buffers: Vec<&mut [f32]> = arrays.iter().map(|a| unsafe { a.as_slice_mut() }).collect::<Result<_, _>>()?;
             let ds = &self.ds;
-            py.detach(|| enc.encode_clips_into(ds, &clips, &mut buffers, &sizes, threads)).map_err(data_err)?;
+            py.detach(|| enc.encode_clips_into(ds, &clips, &mut buffers, &sizes, threads, seed)).map_err(data_err)?;
         }
         Ok(arrays)
     }
@@ -144,8 +162,13 @@ impl NativeDataset {
         Ok(())
     }
 
-    fn encoder(&self, fusion: &str, size: usize, select: Option<&str>, range: &str) -> PyResult<ClipEncoder> {
-        ClipEncoder::new(&self.ds, fusion_of(fusion)?, size, range_of(range)?, selection_of(select)?).map_err(data_err)
+    fn encoder(&self, fusion: &str, size: usize, select: Option<&str>, range: &str, sample: &str, normalize: &str) -> PyResult<ClipEncoder> {
+        let mut enc = ClipEncoder::new(&self.ds, fusion_of(fusion)?, size, range_of(range)?, selection_of(select)?).map_err(data_err)?;
+        let value = |e: skelfuse_core::CoreError| PyValueError::new_err(e.to_string());
+        enc.encode.sample = FrameSampling::from_name(sample).map_err(value)?;
+        enc.encode.normalize = GraphNorm::from_name(normalize).map_err(value)?;
+        enc.encode.validate().map_err(value)?;
+        Ok(enc)
     }
 }
 

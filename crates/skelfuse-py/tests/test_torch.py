@@ -52,6 +52,34 @@ def test_skeleton_sequences_are_the_graph_encodings_as_a_graph_model_takes_them(
         SkeletonSequences(synth_dir, "train", fusion="stacked-s4")
 
 
+def test_skeleton_sequences_take_mmaction2s_preprocessing_as_a_run_does(synth_dir):
+    native = skelfuse.Dataset(synth_dir)
+    opts = dict(fusion="graph-fused", size=8, range="unit", sample="uniform", normalize="pre-normalize")
+    fixed, _ = native.encode_split("train", **opts)
+    drawn, _ = native.encode_split("train", seed=3, **opts)
+    assert not np.array_equal(fixed, drawn)
+    assert np.array_equal(drawn, native.encode_split("train", seed=3, threads=1, **opts)[0])
+    # Pre-normalized: metres about the spine, centred (joint 1 of the first frame is the origin
+    # before the frames are drawn), not statistics in [0, 1].
+    assert fixed.min() < -0.05
+    ev = SkeletonSequences(synth_dir, "train", fusion="graph-fused", frames=8, sample="uniform", normalize="pre-normalize")
+    assert np.array_equal(ev[2][0][0].permute(2, 1, 0).numpy(), fixed[2])
+    assert torch.equal(ev[2][0], ev[2][0]), "without draw, every access takes the fixed draw"
+    train = SkeletonSequences(synth_dir, "train", fusion="graph-fused", frames=8, sample="uniform", normalize="pre-normalize", draw=True)
+    torch.manual_seed(0)
+    a = [train[k][0] for k in range(4)]
+    torch.manual_seed(0)
+    b = [train[k][0] for k in range(4)]
+    torch.manual_seed(1)
+    c = [train[k][0] for k in range(4)]
+    assert all(torch.equal(x, y) for x, y in zip(a, b)), "torch's seed decides the draws"
+    assert not all(torch.equal(x, y) for x, y in zip(a, c))
+    with pytest.raises(ValueError, match="graph encodings"):
+        native.encode(0, fusion="stacked-s4", size=32, sample="uniform")
+    with pytest.raises(ValueError, match="valid: resample, uniform"):
+        native.encode(0, fusion="graph-body", size=8, sample="random")
+
+
 def test_bad_settings_fail_at_construction(synth_dir):
     with pytest.raises(ValueError):
         SkeletonImages(synth_dir, "train", fusion="stackd")

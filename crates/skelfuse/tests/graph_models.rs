@@ -9,7 +9,7 @@
 mod common;
 
 use common::{fails, ok, run, scratch, with_stdin};
-use serde_json::Value;
+use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use tch::Tensor;
@@ -111,13 +111,16 @@ fn json(text: &str) -> Value {
     serde_json::from_str(text).unwrap_or_else(|e| panic!("{e}: {text}"))
 }
 
-/// ST-GCN++ on the body and both hands in one graph trains as an image run does: it learns, a
-/// copy killed with SIGKILL after its first epoch resumes to the same results, `eval`
-/// reproduces its test metrics, `predict`, `stream` and `segment` read the run (its ONNX
-/// export is in `export_onnx.rs`).
+/// ST-GCN++ on the body and both hands in one graph, with MMAction2's preprocessing (frames
+/// drawn anew each epoch by UniformSampleFrames, PreNormalize3D), trains as an image run does:
+/// it learns, a copy killed with SIGKILL after its first epoch resumes to the same results (the
+/// same draws), `eval` reproduces its test metrics (the fixed draw), `predict`, `stream` and
+/// `segment` read the run (the default preprocessing's ONNX export is in `export_onnx.rs`).
 #[test]
 fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
     let (d, data, cfg) = graph_setup("graph-train", "stgcn++", "graph-fused");
+    let text = std::fs::read_to_string(&cfg).unwrap().replace("[encoding]\n", "[encoding]\nsample = \"uniform\"\nnormalize = \"pre-normalize\"\n");
+    std::fs::write(&cfg, text).unwrap();
     let out = d.join("run");
     let (data, out_s) = (data.to_str().unwrap(), out.to_str().unwrap());
     ok(&["train", "--config", cfg.to_str().unwrap(), "--data", data, "--out", out_s, "--quiet"]);
@@ -126,7 +129,7 @@ fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
     let macc = r["test"]["macc"].as_f64().unwrap();
     assert!(macc > 2.0 / 8.0, "test mAcc {macc} should be well above chance (0.125)");
     let norm = json(&std::fs::read_to_string(out.join("normalization.json")).unwrap());
-    assert_eq!(norm["encode"]["fusion"], "graph-fused");
+    assert_eq!((&norm["encode"]["fusion"], &norm["encode"]["sample"], &norm["encode"]["normalize"]), (&json!("graph-fused"), &json!("uniform"), &json!("pre-normalize")));
     let cut = d.join("run-cut");
     common::killed_after_first_epoch(&["train", "--config", cfg.to_str().unwrap(), "--data", data, "--out", cut.to_str().unwrap(), "--quiet"], &cut);
     ok(&["train", "--resume", cut.to_str().unwrap(), "--quiet"]);
@@ -159,17 +162,19 @@ fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
 }
 
 /// What a graph config cannot be is refused before anything is written: an image fusion for a
-/// graph model, a graph encoding for an image model, a graph-fused run on views without hands.
+/// graph model, a graph encoding for an image model, a graph-fused run on views without hands,
+/// MMAction2's frame sampling on an image encoding.
 #[test]
 fn graph_configs_that_do_not_fit_are_refused() {
-    for (arch, fusion, select, says) in [
+    for (arch, fusion, edit, says) in [
         ("stgcn++", "stacked-s4", None, "reads the graph encodings"),
         ("resnet18", "graph-body", None, "is a graph encoding"),
-        ("aagcn", "graph-fused", Some("body3d"), "encodes hands"),
+        ("aagcn", "graph-fused", Some(("[data]\n", "select = \"body3d\"\n")), "encodes hands"),
+        ("resnet18", "stacked-s4", Some(("[encoding]\n", "sample = \"uniform\"\n")), "options of the graph encodings"),
     ] {
         let (d, data, cfg) = graph_setup(&format!("graph-refuse-{arch}-{fusion}"), arch, fusion);
-        if let Some(sel) = select {
-            let text = std::fs::read_to_string(&cfg).unwrap().replace("[data]\n", &format!("[data]\nselect = \"{sel}\"\n"));
+        if let Some((section, line)) = edit {
+            let text = std::fs::read_to_string(&cfg).unwrap().replace(section, &format!("{section}{line}"));
             std::fs::write(&cfg, text).unwrap();
         }
         let out = d.join("run");

@@ -198,13 +198,23 @@ class Dataset:
         size: int = 224,
         select: Optional[str] = None,
         range: str = "byte",
+        sample: str = "resample",
+        normalize: str = "stats",
+        seed: Optional[int] = None,
     ) -> Union[np.ndarray, Tuple[np.ndarray, ...]]:
         """The clip as model input, exactly as ``skelfuse train`` encodes it: a float32
         ``[C, H, W]`` array, or a tuple of them for ``multi2`` (body, hands) and ``multi3``
         (body, left, right); for ``graph-body`` / ``graph-fused`` ``[C, joints, size]`` (the
-        joints unresized, the frames resampled to ``size``). ``select`` picks the stored views (default: the 3D body where
-        stored, hands of the same dims); ``range`` is ``"byte"`` (0-255) or ``"unit"`` (0-1)."""
-        images = self._native.encode(self.index(clip), fusion, int(size), select, range)
+        joints unresized, the frames resampled to ``size``). ``select`` picks the stored views
+        (default: the 3D body where stored, hands of the same dims); ``range`` is ``"byte"``
+        (0-255) or ``"unit"`` (0-1).
+
+        The graph encodings take MMAction2's preprocessing as a run's ``[encoding]`` does:
+        ``sample="uniform"`` draws one frame from each of ``size`` equal segments
+        (UniformSampleFrames; ``seed`` seeds a training draw, none gives evaluation's fixed
+        draw), ``normalize="pre-normalize"`` replaces the dataset statistics with
+        PreNormalize2D/3D."""
+        images = self._native.encode(self.index(clip), fusion, int(size), select, range, sample, normalize, None if seed is None else int(seed))
         return images[0] if len(images) == 1 else tuple(images)
 
     def encode_split(
@@ -215,11 +225,16 @@ class Dataset:
         select: Optional[str] = None,
         range: str = "byte",
         threads: int = 0,
+        sample: str = "resample",
+        normalize: str = "stats",
+        seed: Optional[int] = None,
     ) -> Tuple[Union[np.ndarray, Tuple[np.ndarray, ...]], np.ndarray]:
         """Every clip of ``split`` encoded: ``(images, labels)`` with images float32
         ``[N, C, H, W]`` (a tuple of them for the multi variants) and labels int64 ``[N]``.
-        Runs on ``threads`` threads (0: one per core) with the GIL released."""
-        return self.encode_clips(self._split(split), fusion, size, select, range, threads)
+        Runs on ``threads`` threads (0: one per core) with the GIL released. ``sample``,
+        ``normalize``: as in ``encode``; ``seed`` seeds one training pass's draw of frames
+        (each clip draws from it and its index, as a training epoch does)."""
+        return self.encode_clips(self._split(split), fusion, size, select, range, threads, sample, normalize, seed)
 
     def encode_clips(
         self,
@@ -229,10 +244,13 @@ class Dataset:
         select: Optional[str] = None,
         range: str = "byte",
         threads: int = 0,
+        sample: str = "resample",
+        normalize: str = "stats",
+        seed: Optional[int] = None,
     ) -> Tuple[Union[np.ndarray, Tuple[np.ndarray, ...]], np.ndarray]:
         """``encode_split`` for any list of clips: ``(images, labels)``."""
         idx = [self.index(c) for c in clips]
-        images = self._native.encode_clips(idx, fusion, int(size), select, range, int(threads))
+        images = self._native.encode_clips(idx, fusion, int(size), select, range, int(threads), sample, normalize, None if seed is None else int(seed))
         labels = np.array([self._manifest["clips"][i]["label"] for i in idx], dtype=np.int64)
         return (images[0] if len(images) == 1 else tuple(images)), labels
 

@@ -85,13 +85,37 @@ class SkeletonSequences(SkeletonImages):
     body, then with ``graph-fused`` the left and the right hand, the coordinates), the values
     exactly as ``skelfuse train`` feeds a graph run of the same encoding (its ``[C, V, T]``
     graph encoding, transposed); a DataLoader batches them into ``[N, 1, T, V, C]``.
+
+    ``sample`` and ``normalize`` are a run's ``[encoding]`` options: ``sample="uniform"``
+    (MMAction2's UniformSampleFrames) with ``draw=True`` draws an item's frames anew at every
+    access, from torch's random generator (so ``torch.manual_seed`` and each DataLoader
+    worker's seed decide them), as training does; with ``draw=False`` (default) every access
+    takes evaluation's fixed draw. ``normalize="pre-normalize"`` is PreNormalize2D/3D.
     """
 
-    def __init__(self, path: Union[str, "os.PathLike[str]"], split: str, fusion: str = "graph-fused", frames: int = 64, select: Optional[str] = None, range: str = "unit"):
+    def __init__(
+        self,
+        path: Union[str, "os.PathLike[str]"],
+        split: str,
+        fusion: str = "graph-fused",
+        frames: int = 64,
+        select: Optional[str] = None,
+        range: str = "unit",
+        sample: str = "resample",
+        normalize: str = "stats",
+        draw: bool = False,
+    ):
         if fusion not in ("graph-body", "graph-fused"):
             raise ValueError(f"fusion {fusion!r} makes images; SkeletonSequences reads graph-body or graph-fused (SkeletonImages reads images)")
+        self.sample = sample
+        self.normalize = normalize
+        self.draw = bool(draw)
         super().__init__(path, split, fusion=fusion, size=frames, select=select, range=range)
+        if self.indices:
+            Dataset(self.path).encode(self.indices[0], fusion, self.size, select, range, sample, normalize)
 
     def __getitem__(self, k: int) -> Tuple[torch.Tensor, torch.Tensor]:
-        seq, label = super().__getitem__(k)
-        return seq.permute(2, 1, 0).unsqueeze(0).contiguous(), label
+        seed = int(torch.randint(0, 2**63 - 1, ())) if self.draw else None
+        seq = self._dataset().encode(self.indices[k], self.fusion, self.size, self.select, self.range, self.sample, self.normalize, seed)
+        label = torch.tensor(int(self._labels[k]), dtype=torch.int64)
+        return torch.from_numpy(seq).permute(2, 1, 0).unsqueeze(0).contiguous(), label
