@@ -42,7 +42,7 @@ def main():
     p.add_argument("--runs", default="/tmp/skelfuse-accuracy", help="where both sides' run folders go")
     p.add_argument("--json", required=True)
     p.add_argument("--mmaction-pipeline", action="store_true", help="the peer trains on MMAction2's pipeline over the dataset's pyskl export (graph-body)")
-    p.add_argument("--log", help="JSON lines of finished runs: read first (those side/seed pairs are not run again, if their setup matches) and appended to as runs finish")
+    p.add_argument("--log", help="JSON lines of finished runs: read first (a side/seed pair is not run again where its logged command is the one this call would run) and appended to as runs finish")
     a = p.parse_args()
     with open(a.config, "rb") as f:
         cfg = tomllib.load(f)
@@ -54,7 +54,10 @@ def main():
         "range": enc.get("range", "byte"), "batch": cfg["optim"]["batch_size"], "epochs": epochs, "max_lr": max_lr,
         "weight_decay": cfg["optim"].get("weight_decay", 0.0), "select": cfg.get("data", {}).get("select"), "skelfuse_init": a.init,
         "peer_pipeline": "mmaction2" if a.mmaction_pipeline else "skelfuse-encoding",
+        "sample": enc.get("sample", "resample"), "normalize": enc.get("normalize", "stats"),
     }
+    if not a.mmaction_pipeline and (setup["sample"], setup["normalize"]) != ("resample", "stats"):
+        sys.exit(f"{a.config}: sample / normalize are MMAction2's preprocessing; compare them with --mmaction-pipeline (the peer on skelfuse's encoding reads neither)")
     pyskl = None
     if a.mmaction_pipeline:
         if setup["fusion"] != "graph-body":
@@ -63,37 +66,46 @@ def main():
         os.makedirs(a.runs, exist_ok=True)
         subprocess.run([a.bin, "export", "--format", "pyskl", "--data", a.data, "--select", "body2d", "--out", pyskl], check=True, stdout=subprocess.DEVNULL)
     seeds = [int(s) for s in a.seeds.split(",")]
+
+    def command(side, seed, out):
+        if side == "skelfuse":
+            return [a.bin, "train", "--config", a.config, "--data", a.data, "--seed", str(seed), "--epochs", str(epochs), "--max-lr", str(max_lr), "--init", a.init, "--out", out, "--quiet"]
+        cmd = [a.python, os.path.join(ROOT, "bench", "reference.py"), "train", "--data", a.data, "--arch", setup["arch"], "--fusion", setup["fusion"],
+               "--size", str(setup["size"]), "--range", setup["range"], "--batch", str(setup["batch"]), "--epochs", str(epochs),
+               "--max-lr", str(max_lr), "--weight-decay", str(setup["weight_decay"]), "--seed", str(seed), "--out", out]
+        if setup["select"]:
+            cmd += ["--select", setup["select"]]
+        if pyskl:
+            cmd += ["--pyskl", pyskl]
+        return cmd
+
+    def out_dir(side, seed):
+        return os.path.join(a.runs, os.path.basename(a.data.rstrip("/")), f"{side}-seed{seed}")
+
     runs = []
     done = {}
     if a.log and os.path.exists(a.log):
+        # A logged run is reused only where its command is the one this call would run.
         with open(a.log) as f:
             for line in f:
                 r = json.loads(line)
-                same_peer = r["side"] == "skelfuse" or ("--pyskl" in r["command"]) == a.mmaction_pipeline
-                if same_peer and f"--epochs {epochs} " in r["command"] and f"--max-lr {max_lr} " in r["command"] and f" {a.data} " in r["command"] + " ":
+                if r["command"] == " ".join(command(r["side"], r["seed"], out_dir(r["side"], r["seed"]))):
                     done[(r["side"], r["seed"])] = r
     for seed in seeds:
         for side in ["skelfuse", "pytorch"]:
             if (side, seed) in done:
                 runs.append(done[(side, seed)])
                 continue
-            out = os.path.join(a.runs, os.path.basename(a.data.rstrip("/")), f"{side}-seed{seed}")
+            out = out_dir(side, seed)
             subprocess.run(["rm", "-rf", out], check=True)
             t0 = time.time()
+            cmd = command(side, seed, out)
             if side == "skelfuse":
-                cmd = [a.bin, "train", "--config", a.config, "--data", a.data, "--seed", str(seed), "--epochs", str(epochs), "--max-lr", str(max_lr), "--init", a.init, "--out", out, "--quiet"]
                 subprocess.run(cmd, check=True)
                 with open(os.path.join(out, "results.json")) as f:
                     r = json.load(f)
                 res = {"test_macc": r["test"]["macc"], "test_top1": r["test"]["top1"], "best_epoch": r.get("best_epoch")}
             else:
-                cmd = [a.python, os.path.join(ROOT, "bench", "reference.py"), "train", "--data", a.data, "--arch", setup["arch"], "--fusion", setup["fusion"],
-                       "--size", str(setup["size"]), "--range", setup["range"], "--batch", str(setup["batch"]), "--epochs", str(epochs),
-                       "--max-lr", str(max_lr), "--weight-decay", str(setup["weight_decay"]), "--seed", str(seed), "--out", out]
-                if setup["select"]:
-                    cmd += ["--select", setup["select"]]
-                if pyskl:
-                    cmd += ["--pyskl", pyskl]
                 proc = subprocess.run(cmd, check=True, capture_output=True, text=True)
                 r = json.loads(proc.stdout.strip().splitlines()[-1])
                 res = {"test_macc": r["test_macc"], "test_top1": r["test_top1"], "best_epoch": r["best_epoch"]}

@@ -129,7 +129,10 @@ fn a_graph_run_on_the_fused_graph_trains_evaluates_predicts_and_streams() {
     let macc = r["test"]["macc"].as_f64().unwrap();
     assert!(macc > 2.0 / 8.0, "test mAcc {macc} should be well above chance (0.125)");
     let norm = json(&std::fs::read_to_string(out.join("normalization.json")).unwrap());
-    assert_eq!((&norm["encode"]["fusion"], &norm["encode"]["sample"], &norm["encode"]["normalize"]), (&json!("graph-fused"), &json!("uniform"), &json!("pre-normalize")));
+    assert_eq!(
+        (&norm["encode"]["fusion"], &norm["encode"]["sample"], &norm["encode"]["normalize"]),
+        (&json!("graph-fused"), &json!("uniform"), &json!("pre-normalize"))
+    );
     let cut = d.join("run-cut");
     common::killed_after_first_epoch(&["train", "--config", cfg.to_str().unwrap(), "--data", data, "--out", cut.to_str().unwrap(), "--quiet"], &cut);
     ok(&["train", "--resume", cut.to_str().unwrap(), "--quiet"]);

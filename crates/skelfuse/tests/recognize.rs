@@ -271,6 +271,29 @@ fn a_run_on_mediapipe_keypoints_recognizes_a_video_as_it_does_holistic_output() 
     assert!(cyan(&o) > cyan(&f) + 200, "no skeleton drawn: {} vs {} cyan pixels", cyan(&o), cyan(&f));
 }
 
+/// A graph run (ST-GCN on the fused graph of MediaPipe's body and both hands, with MMAction2's
+/// UniformSampleFrames and PreNormalize2D) recognizes a video as it does `holistic`'s lines.
+#[test]
+fn a_graph_run_recognizes_a_video_as_it_does_holistic_output() {
+    let Some(s) = setup() else { return };
+    let cfg = tiny_config(&s.dir, "body2d+hands2d");
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("fusion = \"stacked-s4\"", "fusion = \"graph-fused\"\nsample = \"uniform\"\nnormalize = \"pre-normalize\"")
+        .replace("arch = \"resnet18\"", "arch = \"stgcn\"")
+        .replace("size = 32", "size = 16")
+        .replace("range = \"byte\"", "range = \"unit\"");
+    let graph_cfg = s.dir.join("tiny-graph.toml");
+    std::fs::write(&graph_cfg, text).unwrap();
+    let run = s.dir.join("run-bisindo7-graph");
+    let _ = std::fs::remove_dir_all(&run);
+    let data = s.dir.join("bisindo7");
+    ok(&["train", "--config", graph_cfg.to_str().unwrap(), "--data", data.to_str().unwrap(), "--out", run.to_str().unwrap(), "--quiet"]);
+    let norm: Value = serde_json::from_str(&std::fs::read_to_string(run.join("normalization.json")).unwrap()).unwrap();
+    assert_eq!((&norm["encode"]["fusion"], &norm["encode"]["normalize"]), (&serde_json::json!("graph-fused"), &serde_json::json!("pre-normalize")));
+    video_and_skeletons_agree(s, &run, "graph");
+}
+
 #[test]
 fn a_run_trained_on_holistic_output_recognizes_a_video_as_it_does_holistic_output() {
     let Some(s) = setup() else { return };
