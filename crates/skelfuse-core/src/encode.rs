@@ -258,7 +258,8 @@ impl EncodeConfig {
         if self.height == 0 || self.width == 0 {
             return Err(CoreError::Config(format!("image size {}x{} has a zero side", self.height, self.width)));
         }
-        if !self.fusion.is_graph() && !(self.sample.is_default() && self.normalize.is_default()) {
+        let mmaction = !self.sample.is_default() || !self.normalize.is_default();
+        if mmaction && !self.fusion.is_graph() {
             return Err(CoreError::Config(format!(
                 "sample = \"uniform\" and normalize = \"pre-normalize\" are options of the graph encodings (graph-body, graph-fused), not of fusion {}",
                 self.fusion

@@ -220,7 +220,8 @@ impl TrainConfig {
             (None, true) => return Err(NnError::Config(format!("fusion {fusion} is a graph encoding, for stgcn, stgcn++ or aagcn; {arch} reads images"))),
             _ => {}
         }
-        if !fusion.is_graph() && !(self.encoding.sample.is_default() && self.encoding.normalize.is_default()) {
+        let mmaction = !self.encoding.sample.is_default() || !self.encoding.normalize.is_default();
+        if mmaction && !fusion.is_graph() {
             return Err(NnError::Config(format!(
                 "encoding.sample and encoding.normalize are options of the graph encodings (graph-body, graph-fused), not of fusion {fusion}"
             )));

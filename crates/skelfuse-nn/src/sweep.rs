@@ -15,6 +15,8 @@
 //!                                   # graph-fused
 //! frames = 64                       # optional: the graph encodings' frames (default: the
 //!                                   # base's encoding.size)
+//! sample = "uniform"                # optional: the graph encodings' encoding.sample and
+//! normalize = "pre-normalize"       # encoding.normalize (image runs keep the defaults)
 //! max_lrs = [0.001, 0.003]
 //! seeds = [0, 1]
 //! ```
@@ -27,6 +29,7 @@ use crate::run_dir::{EpochRecord, Results, RunDir, RunStatus};
 use crate::settings::Arch;
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::Fusion;
+use skelfuse_core::graph_input::{FrameSampling, GraphNorm};
 use skelfuse_data::Selection;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -47,6 +50,12 @@ pub struct SweepConfig {
     /// The graph encodings' frames (their `encoding.size`); default: the base's size.
     #[serde(default)]
     pub frames: Option<usize>,
+    /// The graph encodings' frame sampling (`encoding.sample`); default: the base's.
+    #[serde(default)]
+    pub sample: Option<FrameSampling>,
+    /// The graph encodings' normalization (`encoding.normalize`); default: the base's.
+    #[serde(default)]
+    pub normalize: Option<GraphNorm>,
     pub max_lrs: Vec<f64>,
     pub seeds: Vec<u64>,
 }
@@ -88,8 +97,14 @@ impl SweepConfig {
                         let mut c = base.clone();
                         c.model.arch = model;
                         c.encoding.fusion = f;
-                        if let (true, Some(frames)) = (f.is_graph(), self.frames) {
-                            c.encoding.size = frames;
+                        if f.is_graph() {
+                            c.encoding.size = self.frames.unwrap_or(c.encoding.size);
+                            c.encoding.sample = self.sample.unwrap_or(c.encoding.sample);
+                            c.encoding.normalize = self.normalize.unwrap_or(c.encoding.normalize);
+                        } else {
+                            // MMAction2's preprocessing is the graph encodings' alone.
+                            c.encoding.sample = FrameSampling::default();
+                            c.encoding.normalize = GraphNorm::default();
                         }
                         if self.select.is_some() {
                             c.data.select = self.select;

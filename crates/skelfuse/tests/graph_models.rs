@@ -199,7 +199,7 @@ fn a_sweep_of_image_and_graph_models_pairs_each_with_its_encodings_and_reports_b
     std::fs::write(
         &sweep,
         format!(
-            "name = \"mix\"\nbase = \"{}\"\nepochs = 1\nmodels = [\"resnet18\", \"stgcn\"]\nfusions = [\"body\", \"graph-body\", \"graph-fused\"]\nframes = 12\nmax_lrs = [0.002]\nseeds = [0]\n",
+            "name = \"mix\"\nbase = \"{}\"\nepochs = 1\nmodels = [\"resnet18\", \"stgcn\"]\nfusions = [\"body\", \"graph-body\", \"graph-fused\"]\nframes = 12\nsample = \"uniform\"\nmax_lrs = [0.002]\nseeds = [0]\n",
             cfg.file_name().unwrap().to_str().unwrap()
         ),
     )
@@ -216,7 +216,9 @@ fn a_sweep_of_image_and_graph_models_pairs_each_with_its_encodings_and_reports_b
     ids.sort();
     assert_eq!(ids, ["resnet18_body_lr0.002_s0", "stgcn_graph-body_lr0.002_s0", "stgcn_graph-fused_lr0.002_s0"], "{said}");
     let graph_cfg = std::fs::read_to_string(runs.join("stgcn_graph-body_lr0.002_s0/config.toml")).unwrap();
-    assert!(graph_cfg.contains("size = 12"), "{graph_cfg}");
+    assert!(graph_cfg.contains("size = 12") && graph_cfg.contains("sample = \"uniform\""), "{graph_cfg}");
+    let image_cfg = std::fs::read_to_string(runs.join("resnet18_body_lr0.002_s0/config.toml")).unwrap();
+    assert!(!image_cfg.contains("sample"), "the image run keeps its own encoding: {image_cfg}");
     let report = ok(&["report", "--runs", runs.to_str().unwrap(), "--out", out.join("report").to_str().unwrap()]);
     for setup in ["resnet18 body", "stgcn graph-body", "stgcn graph-fused"] {
         assert!(report.contains(setup), "{setup}: {report}");
