@@ -55,10 +55,26 @@ impl FrameSampling {
     pub fn is_default(&self) -> bool {
         *self == Self::default()
     }
+
+    /// The spelling in a config (`resample`, `uniform`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Resample => "resample",
+            Self::Uniform => "uniform",
+        }
+    }
 }
 
 impl GraphNorm {
     pub const NAMES: &'static [&'static str] = &["stats", "pre-normalize"];
+
+    /// The spelling in a config (`stats`, `pre-normalize`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Stats => "stats",
+            Self::PreNormalize => "pre-normalize",
+        }
+    }
 
     pub fn from_name(name: &str) -> Result<Self> {
         match name {

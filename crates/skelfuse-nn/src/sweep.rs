@@ -160,20 +160,18 @@ pub fn collect(runs: &Path) -> Result<Vec<RunSummary>> {
         let rd = RunDir::new(&dir);
         let cfg = rd.read_config()?;
         let results = rd.read_results()?.expect("listed for its results.json");
-        let input = rd.read_encoder()?.selection;
+        let enc = rd.read_encoder()?;
+        let input = enc.selection;
         let history = rd.read_history()?;
         let (model, fusion) = (cfg.model.arch, cfg.encoding.fusion);
-        out.push(RunSummary {
-            setup: format!("{model} {fusion} {input}"),
-            dir,
-            model,
-            fusion,
-            input,
-            max_lr: cfg.optim.schedule.max_lr,
-            seed: cfg.seed,
-            results,
-            history,
-        });
+        // A graph run's MMAction2 preprocessing is part of its setup (where not the default).
+        let mut setup = format!("{model} {fusion} {input}");
+        for (default, name) in [(enc.encode.sample.is_default(), enc.encode.sample.name()), (enc.encode.normalize.is_default(), enc.encode.normalize.name())] {
+            if !default {
+                setup = format!("{setup} {name}");
+            }
+        }
+        out.push(RunSummary { setup, dir, model, fusion, input, max_lr: cfg.optim.schedule.max_lr, seed: cfg.seed, results, history });
     }
     Ok(out)
 }

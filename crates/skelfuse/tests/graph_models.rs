@@ -220,7 +220,8 @@ fn a_sweep_of_image_and_graph_models_pairs_each_with_its_encodings_and_reports_b
     let image_cfg = std::fs::read_to_string(runs.join("resnet18_body_lr0.002_s0/config.toml")).unwrap();
     assert!(!image_cfg.contains("sample"), "the image run keeps its own encoding: {image_cfg}");
     let report = ok(&["report", "--runs", runs.to_str().unwrap(), "--out", out.join("report").to_str().unwrap()]);
-    for setup in ["resnet18 body", "stgcn graph-body", "stgcn graph-fused"] {
+    // The graph runs' preprocessing is part of their setup, so that a report keeps it apart.
+    for setup in ["resnet18 body body3d |", "stgcn graph-body body3d uniform |", "stgcn graph-fused body3d+hands3d uniform |"] {
         assert!(report.contains(setup), "{setup}: {report}");
     }
 }
