@@ -258,14 +258,14 @@ impl EncodeConfig {
         if self.height == 0 || self.width == 0 {
             return Err(CoreError::Config(format!("image size {}x{} has a zero side", self.height, self.width)));
         }
-        let mmaction = !self.sample.is_default() || !self.normalize.is_default();
-        if mmaction && !self.fusion.is_graph() {
-            return Err(CoreError::Config(format!(
-                "sample = \"uniform\" and normalize = \"pre-normalize\" are options of the graph encodings (graph-body, graph-fused), not of fusion {}",
-                self.fusion
-            )));
-        }
-        Ok(())
+        crate::graph_input::check_fusion(self.fusion, self.sample, self.normalize)
+    }
+
+    /// This encoding with a graph encoding's frame sampling and normalization, checked.
+    pub fn with_graph_input(self, sample: FrameSampling, normalize: GraphNorm) -> Result<Self> {
+        let c = Self { sample, normalize, ..self };
+        c.validate()?;
+        Ok(c)
     }
 }
 

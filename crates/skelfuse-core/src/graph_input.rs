@@ -12,6 +12,7 @@
 //!   joint) is the z axis and its shoulders (right to left) the x axis, in metres. The default,
 //!   [`GraphNorm::Stats`], is the image encodings' min-max normalization.
 
+use crate::encode::Fusion;
 use crate::error::{CoreError, Result};
 use crate::layout::Layout;
 use crate::sequence::{CoordSpace, Sequence};
@@ -87,6 +88,16 @@ impl GraphNorm {
     pub fn is_default(&self) -> bool {
         *self == Self::default()
     }
+}
+
+/// Refuses MMAction2's preprocessing (anything but the defaults) on an image fusion.
+pub fn check_fusion(fusion: Fusion, sample: FrameSampling, normalize: GraphNorm) -> Result<()> {
+    if (sample.is_default() && normalize.is_default()) || fusion.is_graph() {
+        return Ok(());
+    }
+    Err(CoreError::Config(format!(
+        "encoding.sample and encoding.normalize are options of the graph encodings (graph-body, graph-fused), not of fusion {fusion}"
+    )))
 }
 
 /// The seed of evaluation's fixed draw (MMAction2's test-mode seed).

@@ -220,12 +220,7 @@ impl TrainConfig {
             (None, true) => return Err(NnError::Config(format!("fusion {fusion} is a graph encoding, for stgcn, stgcn++ or aagcn; {arch} reads images"))),
             _ => {}
         }
-        let mmaction = !self.encoding.sample.is_default() || !self.encoding.normalize.is_default();
-        if mmaction && !fusion.is_graph() {
-            return Err(NnError::Config(format!(
-                "encoding.sample and encoding.normalize are options of the graph encodings (graph-body, graph-fused), not of fusion {fusion}"
-            )));
-        }
+        skelfuse_core::graph_input::check_fusion(fusion, self.encoding.sample, self.encoding.normalize)?;
         if fusion.image_names().len() > 1 && arch != Arch::Swinv2T {
             return Err(NnError::Config(format!("fusion {fusion} feeds several images, which only swinv2_t takes (not {arch})")));
         }

@@ -163,9 +163,7 @@ pub use skelfuse_data::encoding::encoding_threads;
 /// The encoder of a training config on a dataset.
 pub fn encoder_state(cfg: &TrainConfig, ds: &Dataset) -> Result<EncoderState> {
     let mut enc = encoder_for(ds, cfg.encoding.fusion, cfg.encoding.size, cfg.encoding.range, cfg.data.select)?;
-    enc.encode.sample = cfg.encoding.sample;
-    enc.encode.normalize = cfg.encoding.normalize;
-    enc.encode.validate()?;
+    enc.encode = enc.encode.with_graph_input(cfg.encoding.sample, cfg.encoding.normalize)?;
     if enc.encode.normalize == skelfuse_core::graph_input::GraphNorm::PreNormalize {
         for (key, info) in &enc.views {
             if key.part == skelfuse_core::Part::Body && info.space.dims() == 3 {

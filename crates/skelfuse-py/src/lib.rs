@@ -165,9 +165,8 @@ impl NativeDataset {
     fn encoder(&self, fusion: &str, size: usize, select: Option<&str>, range: &str, sample: &str, normalize: &str) -> PyResult<ClipEncoder> {
         let mut enc = ClipEncoder::new(&self.ds, fusion_of(fusion)?, size, range_of(range)?, selection_of(select)?).map_err(data_err)?;
         let value = |e: skelfuse_core::CoreError| PyValueError::new_err(e.to_string());
-        enc.encode.sample = FrameSampling::from_name(sample).map_err(value)?;
-        enc.encode.normalize = GraphNorm::from_name(normalize).map_err(value)?;
-        enc.encode.validate().map_err(value)?;
+        let (sample, normalize) = (FrameSampling::from_name(sample).map_err(value)?, GraphNorm::from_name(normalize).map_err(value)?);
+        enc.encode = enc.encode.with_graph_input(sample, normalize).map_err(value)?;
         Ok(enc)
     }
 }

@@ -51,7 +51,7 @@ class SkeletonImages(torch.utils.data.Dataset):
         self._pid = os.getpid()
         # Encode one clip now, so that a bad fusion / selection fails here, not in a worker.
         if self.indices:
-            ds.encode(self.indices[0], fusion, self.size, select, range)
+            self._encode(self.indices[0], draw=False)
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -62,8 +62,13 @@ class SkeletonImages(torch.utils.data.Dataset):
             self._pid = os.getpid()
         return self._ds
 
+    def _encode(self, i: int, draw: bool = True):
+        """Clip ``i`` of the dataset as this adapter encodes it (numpy); ``draw=False`` never
+        draws frames (the construction-time check leaves torch's random generator alone)."""
+        return self._dataset().encode(i, self.fusion, self.size, self.select, self.range)
+
     def __getitem__(self, k: int) -> Tuple[Union[torch.Tensor, Tuple[torch.Tensor, ...]], torch.Tensor]:
-        images = self._dataset().encode(self.indices[k], self.fusion, self.size, self.select, self.range)
+        images = self._encode(self.indices[k])
         label = torch.tensor(int(self._labels[k]), dtype=torch.int64)
         if isinstance(images, tuple):
             return tuple(torch.from_numpy(im) for im in images), label
@@ -111,11 +116,11 @@ class SkeletonSequences(SkeletonImages):
         self.normalize = normalize
         self.draw = bool(draw)
         super().__init__(path, split, fusion=fusion, size=frames, select=select, range=range)
-        if self.indices:
-            Dataset(self.path).encode(self.indices[0], fusion, self.size, select, range, sample, normalize)
+
+    def _encode(self, i: int, draw: bool = True):
+        seed = int(torch.randint(0, 2**63 - 1, ())) if draw and self.draw else None
+        return self._dataset().encode(i, self.fusion, self.size, self.select, self.range, self.sample, self.normalize, seed)
 
     def __getitem__(self, k: int) -> Tuple[torch.Tensor, torch.Tensor]:
-        seed = int(torch.randint(0, 2**63 - 1, ())) if self.draw else None
-        seq = self._dataset().encode(self.indices[k], self.fusion, self.size, self.select, self.range, self.sample, self.normalize, seed)
-        label = torch.tensor(int(self._labels[k]), dtype=torch.int64)
-        return torch.from_numpy(seq).permute(2, 1, 0).unsqueeze(0).contiguous(), label
+        seq, label = super().__getitem__(k)
+        return seq.permute(2, 1, 0).unsqueeze(0).contiguous(), label
