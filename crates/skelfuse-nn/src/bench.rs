@@ -21,16 +21,19 @@ pub struct StepTiming {
     pub adam: AdamImpl,
     pub precision: Precision,
     pub memory_format: MemoryFormat,
-    /// Median seconds per training step (forward, backward, Adam update), after one warm-up.
+    /// Median seconds per training step (forward, backward, Adam update), after one warm-up
+    /// (the upper one of an even count, as `bench/reference.py` takes it).
     pub step_s_median: f64,
+    /// Seconds of each timed step, in order.
+    pub step_s: Vec<f64>,
     /// Median seconds of the Adam update alone (within the step).
     pub adam_s_median: f64,
     pub images_per_s: f64,
 }
 
-/// Medians of `steps` training steps (after one warm-up) of the trainable variables of `vs`
-/// with the loss `loss` computes, and of their Adam update alone, seconds.
-fn time_steps(vs: &tch::nn::VarStore, device: Device, steps: usize, adam: AdamImpl, loss: impl Fn() -> Result<Tensor>) -> Result<(f64, f64)> {
+/// `steps` training steps (after one warm-up) of the trainable variables of `vs` with the loss
+/// `loss` computes: each step's seconds, their median, and the median of the Adam update alone.
+fn time_steps(vs: &tch::nn::VarStore, device: Device, steps: usize, adam: AdamImpl, loss: impl Fn() -> Result<Tensor>) -> Result<(Vec<f64>, f64, f64)> {
     let params: BTreeMap<String, Tensor> = vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
     let mut opt = Adam::with_impl(0.0, adam);
     let sync = || {
@@ -60,11 +63,8 @@ fn time_steps(vs: &tch::nn::VarStore, device: Device, steps: usize, adam: AdamIm
             adam_times.push(adam_s);
         }
     }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    Ok((median(&mut times), median(&mut adam_times)))
+    let (med, adam_med) = (median(times.clone()), median(adam_times));
+    Ok((times, med, adam_med))
 }
 
 /// Times `steps` training steps of `arch` on random `[batch, channels, height, width]` input.
@@ -87,7 +87,7 @@ pub fn train_steps(
     model.set_compute(precision, memory_format)?;
     let xs: Vec<Tensor> = (0..images).map(|_| Tensor::rand([batch, channels, height, width], (Kind::Float, device))).collect();
     let ys = Tensor::randint(10, [batch], (Kind::Int64, device));
-    let (med, adam_med) = time_steps(&model.vs, device, steps, adam, || Ok(model.forward_t(&xs, true)?.cross_entropy_for_logits(&ys)))?;
+    let (step_s, med, adam_med) = time_steps(&model.vs, device, steps, adam, || Ok(model.forward_t(&xs, true)?.cross_entropy_for_logits(&ys)))?;
     Ok(StepTiming {
         arch,
         device: format!("{device:?}"),
@@ -100,6 +100,7 @@ pub fn train_steps(
         precision,
         memory_format,
         step_s_median: med,
+        step_s,
         adam_s_median: adam_med,
         images_per_s: batch as f64 / med,
     })
@@ -312,8 +313,11 @@ pub struct GraphStepTiming {
     pub channels: i64,
     pub steps: usize,
     pub adam: AdamImpl,
-    /// Median seconds per training step (forward, backward, Adam update), after one warm-up.
+    /// Median seconds per training step (forward, backward, Adam update), after one warm-up
+    /// (the upper one of an even count, as `bench/reference.py` takes it).
     pub step_s_median: f64,
+    /// Seconds of each timed step, in order.
+    pub step_s: Vec<f64>,
     /// Median seconds of the Adam update alone (within the step).
     pub adam_s_median: f64,
     pub clips_per_s: f64,
@@ -340,7 +344,7 @@ pub fn graph_train_steps(
     let joints = graph.num_node as i64;
     let x = Tensor::randn([batch, persons, frames, joints, channels], (Kind::Float, device));
     let ys = Tensor::randint(10, [batch], (Kind::Int64, device));
-    let (med, adam_med) = time_steps(&model.vs, device, steps, adam, || Ok(model.forward_t(&x, true)?.cross_entropy_for_logits(&ys)))?;
+    let (step_s, med, adam_med) = time_steps(&model.vs, device, steps, adam, || Ok(model.forward_t(&x, true)?.cross_entropy_for_logits(&ys)))?;
     Ok(GraphStepTiming {
         arch,
         graph: graph.name.clone(),
@@ -354,6 +358,7 @@ pub fn graph_train_steps(
         steps,
         adam,
         step_s_median: med,
+        step_s,
         adam_s_median: adam_med,
         clips_per_s: batch as f64 / med,
     })

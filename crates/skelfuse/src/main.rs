@@ -1,6 +1,7 @@
 //! The skelfuse command-line tool: parses the arguments into typed values, dispatches to the
 //! command's module (`cmd::*`), and prints errors with the flag that fixes them.
 
+mod alloc;
 mod cli;
 mod cmd;
 mod overlay;
@@ -12,6 +13,7 @@ use cli::{Cli, Command};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    alloc::keep_freed_memory();
     // Rust ignores SIGPIPE, which turns a closed stdout (`skelfuse inspect D | head -1`) into a
     // panic. Take the default action instead: the process ends quietly, as Unix tools do.
     // Sockets are unaffected (std writes them with MSG_NOSIGNAL), so `stream --listen` survives

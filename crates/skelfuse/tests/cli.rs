@@ -759,6 +759,27 @@ fn invalid_parameter_values_are_refused_at_parse_time_with_the_valid_ones() {
     assert!(help.contains("stacked-s4") && help.contains("body2d+hands3d"), "{help}");
 }
 
+/// The allocator serves libtorch's tensors and keeps freed memory (BENCHMARKS.md: a training
+/// step on the fused graph took 1.3x as long with glibc's, which gives large buffers back on
+/// every free); `MIMALLOC_PURGE_DELAY` still sets the option, which checks the option's index.
+#[test]
+fn the_allocator_serves_libtorch_and_keeps_freed_memory() {
+    let args = ["bench-step", "--arch", "stgcn", "--layout", "coco_17", "--batch", "1", "--persons", "1", "--frames", "8", "--steps", "1", "--device", "cpu"];
+    let t: Value = serde_json::from_str(&ok(&args)).unwrap();
+    let a = &t["allocator"];
+    assert_eq!(a["name"], "mimalloc", "{t}");
+    assert_eq!(a["purge_delay_ms"], -1, "{t}");
+    assert_eq!(a["serves_libtorch"], true, "{t}");
+    assert!(a["version"].as_i64().unwrap() >= 30000, "{t}");
+    assert_eq!(t["step_s"].as_array().map(Vec::len), Some(1), "{t}");
+    // libtorch alone is over 100 MiB resident.
+    assert!(t["peak_rss_mb"].as_f64().unwrap() > 100.0, "{t}");
+    let out = common::bin().args(args).env("MIMALLOC_PURGE_DELAY", "1234").output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(t["allocator"]["purge_delay_ms"], 1234, "{t}");
+}
+
 #[test]
 fn one_fusion_spelling_works_wherever_a_fusion_is_named() {
     let json =

@@ -129,7 +129,7 @@ pub fn step(a: BenchStepArgs) -> Result<()> {
         crate::cli::AnyArch::Graph(g) => {
             let graph = crate::cli::graph_of(g, a.layout, a.hands)?;
             let t = skelfuse_nn::bench::graph_train_steps(g, &graph, device, a.batch, a.persons, a.frames, a.channels, a.steps.max(1), a.adam)?;
-            println!("{}", serde_json::to_string(&t)?);
+            println!("{}", crate::alloc::with_allocator(&t)?);
             return Ok(());
         }
         crate::cli::AnyArch::Image(arch) => arch,
@@ -150,7 +150,7 @@ pub fn step(a: BenchStepArgs) -> Result<()> {
         a.precision,
         a.memory_format,
     )?;
-    println!("{}", serde_json::to_string(&t)?);
+    println!("{}", crate::alloc::with_allocator(&t)?);
     Ok(())
 }
 
@@ -160,7 +160,7 @@ pub fn pipeline(a: BenchPipelineArgs) -> Result<()> {
         PipelineTask::Encode => skelfuse_nn::bench::encode_throughput(&a.data, a.fusion, a.size, range, a.select, a.repeats.max(1))?,
         PipelineTask::Input => skelfuse_nn::bench::input_epoch(&a.data, a.fusion, a.size, range, a.select, a.batch.max(1), a.threads, a.repeats.max(1))?,
     };
-    println!("{}", serde_json::to_string(&t)?);
+    println!("{}", crate::alloc::with_allocator(&t)?);
     Ok(())
 }
 
@@ -182,6 +182,6 @@ pub fn stream(a: BenchStreamArgs) -> Result<()> {
         let refs: Vec<(&str, &tch::Tensor)> = names.iter().map(String::as_str).zip(input.iter()).collect();
         tch::Tensor::write_safetensors(&refs, format!("{}.input.safetensors", out.display()))?;
     }
-    println!("{}", serde_json::to_string(&t)?);
+    println!("{}", crate::alloc::with_allocator(&t)?);
     Ok(())
 }

@@ -50,7 +50,7 @@ pub fn run(a: BenchModelArgs) -> Result<()> {
             "inputs": images.iter().map(|im| [im.channels, im.height, im.width]).collect::<Vec<_>>(),
             "windows": ms.len(), "load_s": load_s, "first_ms": first_ms,
             "median_ms": q(0.5), "p10_ms": q(0.1), "p90_ms": q(0.9), "mean_ms": ms.iter().sum::<f64>() / ms.len() as f64,
-            "classes": first.len(),
+            "classes": first.len(), "allocator": crate::alloc::allocator(), "peak_rss_mb": crate::alloc::peak_rss_mb(),
         })
     );
     Ok(())
