@@ -51,7 +51,7 @@ pub fn allocator() -> Allocator {
 
 #[cfg(feature = "torch")]
 fn serves_libtorch() -> Option<bool> {
-    let t = tch::Tensor::zeros([64 << 20], (tch::Kind::Uint8, tch::Device::Cpu));
+    let t = tch::Tensor::zeros([1 << 20], (tch::Kind::Uint8, tch::Device::Cpu));
     // SAFETY: asks mimalloc whether an address lies in its heap; the tensor outlives the call.
     Some(unsafe { mi::mi_is_in_heap_region(t.data_ptr()) })
 }
