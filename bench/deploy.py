@@ -54,7 +54,7 @@ def size(paths):
 
 
 def links_libtorch(binary):
-    return "libtorch" in run(["ldd", os.path.join(os.path.dirname(binary), "skelfuse-main")])
+    return "libtorch" in run(["ldd", binary])
 
 
 def config(out, arch, size_px):
@@ -87,7 +87,7 @@ def main():
     data = os.path.join(a.out, "data")
     if not os.path.exists(os.path.join(data, "manifest.json")):
         run([DEFAULT, "synth", "--out", data, "--persons", "4", "--clips-per-class", "2", "--recordings-per-person", "0", "--seed", "1"])
-    bins = lambda b: [b, os.path.join(os.path.dirname(b), "skelfuse-main")]
+    bins = lambda b: [b]
     result = {"cpu": cpu_model(), "cores": os.cpu_count(), "runs": a.runs, "ort_library": os.path.basename(ort_lib), "setups": []}
     for arch, px, windows in SETUPS:
         r = os.path.join(a.out, f"run-{arch}-{px}")

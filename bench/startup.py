@@ -1,4 +1,4 @@
-"""Start-up of the installed-style `skelfuse` (the launcher, then skelfuse-main): the time from
+"""Start-up of the installed-style `skelfuse` (one binary): the time from
 launch to the first frame read, for `pose`, `recognize` and `stream`, and launch to exit for
 `--version`, median of several runs each; and `scripts/dev true` once its Python checks are
 cached (launch to exit).
@@ -7,9 +7,9 @@ cached (launch to exit).
     scripts/dev cargo build --release -p skelfuse --all-features
     env -i PATH=/usr/bin:/bin HOME=$HOME python3 bench/startup.py [--runs 5] [--json OUT]
 
-(run with nothing set, as an installed command runs: libtorch through skelfuse-main's run path,
-ONNX Runtime from the launcher's default.) Timed with strace (-f -ttt, execve and openat only,
-through seccomp-bpf so that other system calls run untraced): launch is the launcher's execve;
+(run with nothing set, as an installed command runs: libtorch through the binary's run path,
+ONNX Runtime from the build's default.) Timed with strace (-f -ttt, execve and openat only,
+through seccomp-bpf so that other system calls run untraced): launch is the binary's execve;
 the first frame read is the first openat of a file in the frame folder (pose, recognize), or
 the execve of the ffmpeg that decodes the video (stream --video). The frames: 8 PNGs of a 640 x
 480 window over the ultralytics bus photo (scripts/hand-models.sh fetches it). recognize and

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # The deploy build: the `skelfuse` binary without libtorch (`--no-default-features --features
 # deploy`: exported runs on ONNX Runtime, the pose, holistic and hand models, the live page),
-# copied with its program into DIR (default target/deploy/: skelfuse, skelfuse-main), and checked
+# copied into DIR (default target/deploy/skelfuse), and checked
 # to link no libtorch. It shares the target folder and every dependency build with the default
 # build; target/release/skelfuse is the deploy build until the next default build or test run.
 #
 # Usage: scripts/dev scripts/deploy-build.sh [DIR]   (scripts/dev names the venv's ONNX Runtime as
-# the launcher's default; on the target machine set ORT_DYLIB_PATH instead)
+# the program's default; on the target machine set ORT_DYLIB_PATH instead)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-target/deploy}
@@ -24,13 +24,11 @@ fi
 mkdir -p "$out"
 # Copied without their symbol tables (a fifth of the program's size; backtraces keep function
 # names only where the build has them).
-for b in skelfuse skelfuse-main; do
-  cp target/release/$b "$out/.$b.tmp"
-  if command -v strip >/dev/null; then strip "$out/.$b.tmp"; fi
-  mv "$out/.$b.tmp" "$out/$b"
-done
-if ldd "$out/skelfuse-main" | grep -E 'libtorch|libc10'; then
-  echo "deploy-build: $out/skelfuse-main links libtorch" >&2
+cp target/release/skelfuse "$out/.skelfuse.tmp"
+if command -v strip >/dev/null; then strip "$out/.skelfuse.tmp"; fi
+mv "$out/.skelfuse.tmp" "$out/skelfuse"
+if grep -E 'libtorch|libc10' <<<"$(ldd "$out/skelfuse")"; then
+  echo "deploy-build: $out/skelfuse links libtorch" >&2
   exit 1
 fi
-echo "deploy build in $out: $(du -sh "$out" | cut -f1) (skelfuse-main $(du -h "$out/skelfuse-main" | cut -f1)), no libtorch"
+echo "deploy build in $out: $(du -h "$out/skelfuse" | cut -f1), no libtorch"

@@ -3,8 +3,7 @@
 # temporary root (reusing the release build of the README's test command: same profile, same
 # features), then the binary run from another folder with an environment holding only PATH and
 # HOME: --version, layouts, and a tiny synth + train --epochs 1 (libtorch through the rpath,
-# nothing from scripts/dev). The launcher `skelfuse` links no libtorch (so that it can say
-# where libtorch went; its unit tests check that message) and `skelfuse-main` carries the
+# nothing from scripts/dev). The one binary `skelfuse` carries the
 # venv's torch/lib as its run path.
 #   scripts/dev scripts/install-check.sh
 set -euo pipefail
@@ -15,15 +14,13 @@ start=$(date +%s%N)
 cargo install --quiet --locked --all-features --path crates/skelfuse --root "$root/prefix" --no-track
 echo "install-check: cargo install took $((($(date +%s%N) - start) / 1000000)) ms"
 bin="$root/prefix/bin/skelfuse"
-test -x "$bin" && test -x "$root/prefix/bin/skelfuse-main"
+test -x "$bin"
+# One binary: nothing else is installed beside it.
+[ "$(ls "$root/prefix/bin")" = skelfuse ] || { echo "install-check: installed $(ls "$root/prefix/bin" | tr '\n' ' ')" >&2; exit 1; }
 # Outputs are read whole before they are matched: under pipefail, `cmd | grep -q` fails with
 # SIGPIPE (141) whenever grep exits before cmd has written everything.
 has() { grep -q -- "$1" <<<"$2"; }
-if has libtorch "$(ldd "$bin")"; then
-  echo "install-check: the launcher links libtorch" >&2
-  exit 1
-fi
-has 'R[UN]*PATH.*torch/lib' "$(readelf -d "$root/prefix/bin/skelfuse-main")" || { echo "install-check: skelfuse-main has no run path to torch/lib" >&2; exit 1; }
+has 'R[UN]*PATH.*torch/lib' "$(readelf -d "$bin")" || { echo "install-check: skelfuse has no run path to torch/lib" >&2; exit 1; }
 mkdir -p "$root/home" "$root/work"
 clean() { (cd "$root/work" && env -i PATH=/usr/bin:/bin HOME="$root/home" "$@"); }
 has '^skelfuse ' "$(clean "$bin" --version)"

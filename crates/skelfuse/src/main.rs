@@ -4,11 +4,12 @@
 mod alloc;
 mod cli;
 mod cmd;
+mod hints;
 mod overlay;
 mod png;
 mod report;
 
-use clap::Parser;
+use clap::{CommandFactory, FromArgMatches};
 use cli::{Cli, Command};
 use std::process::ExitCode;
 
@@ -22,7 +23,10 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    let cli = Cli::parse_from(cli::rewrite_import_format(std::env::args_os().collect()));
+    ort_default();
+    let matches = Cli::command().get_matches_from(cli::rewrite_import_format(std::env::args_os().collect()));
+    let ran = hints::Ran::of(&matches);
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     match run(cli) {
         Ok(code) => code,
         Err(err) => {
@@ -37,11 +41,21 @@ fn main() -> ExitCode {
                 }
                 last = text;
             }
-            if let Some(h) = hint(&err) {
+            if let Some(h) = hints::hint(&err, &ran, hints::Built::THIS) {
                 eprintln!("  hint: {h}");
             }
             ExitCode::from(1)
         }
+    }
+}
+
+/// ONNX Runtime's library where `ORT_DYLIB_PATH` does not name one: the library the build
+/// named (build.rs), while it exists. Set before any thread starts, so that every runtime of
+/// the process and its child processes see the same library.
+fn ort_default() {
+    const ORT_LIB: &str = env!("SKELFUSE_ORT_LIB");
+    if std::env::var_os("ORT_DYLIB_PATH").is_none() && !ORT_LIB.is_empty() && std::path::Path::new(ORT_LIB).exists() {
+        std::env::set_var("ORT_DYLIB_PATH", ORT_LIB);
     }
 }
 
@@ -74,50 +88,4 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Recognize(a) => cmd::recognize::run(a),
     }
     .map(|()| ExitCode::SUCCESS)
-}
-
-/// The command-line option that answers a library error, where one does (the libraries state
-/// what went wrong and name no flags).
-fn hint(err: &anyhow::Error) -> Option<&'static str> {
-    use skelfuse_data::DataError;
-    use skelfuse_hands::HandsError;
-    use skelfuse_nn::NnError;
-    for cause in err.chain() {
-        if let Some(e) = cause.downcast_ref::<DataError>() {
-            match e {
-                DataError::Exists(_) => return Some("pass --force to replace it"),
-                DataError::BadFiles(_) => return Some("pass --skip-bad to import the rest"),
-                DataError::SelectionWithoutHands(_) => return Some("pass a --select with hands (+hands2d or +hands3d), or a fusion without hands"),
-                DataError::SelectionUnavailable { .. } => return Some("pass one of the dataset's selections with --select"),
-                DataError::UnnamedLayout { .. } => return Some("name the layout with --layout NAME or --layout FILE.toml"),
-                _ => {}
-            }
-        }
-        if let Some(e) = cause.downcast_ref::<NnError>() {
-            match e {
-                NnError::RunExists(_) => return Some("use --resume to continue it, or another --out"),
-                NnError::NoTrainingSplit { .. } => {
-                    return Some("evaluate it with a run trained elsewhere: eval --run RUN --data DIR --split test, or predict --run RUN --data DIR")
-                }
-                NnError::NoCuda => return Some("--device cuda needs a libtorch that sees a GPU; use --device cpu or auto"),
-                NnError::NotExported(_) => return Some("write it on the training machine first: skelfuse export --run RUN --format onnx"),
-                NnError::StaleExport { .. } => return Some("export it again: skelfuse export --run RUN --format onnx"),
-                NnError::OnnxOnCuda => return Some("pass --device cpu (or auto) with --model-runtime ort or tract"),
-                _ => {}
-            }
-        }
-        if let Some(skelfuse_nn::stream::StreamError::ZeroWindow) = cause.downcast_ref() {
-            return Some("pass --window and --stride of at least 1");
-        }
-        if let Some(e) = cause.downcast_ref::<HandsError>() {
-            match e {
-                HandsError::NoOrtLibrary => return Some("--runtime ort loads ONNX Runtime at run time: set ORT_DYLIB_PATH, or use --runtime tract"),
-                HandsError::OrtNotBuilt => return Some("this build leaves out ONNX Runtime (built with --no-default-features): rebuild with the default features or `--features ort` for --runtime ort, or use --runtime tract"),
-                HandsError::TractNotBuilt => return Some("this build leaves out tract (an optional feature): rebuild with `--features tract` for --runtime tract, or use --runtime ort"),
-                HandsError::MissingModels { .. } => return Some("--models DIR names another folder of the converted models"),
-                _ => {}
-            }
-        }
-    }
-    None
 }

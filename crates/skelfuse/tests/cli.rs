@@ -1219,6 +1219,72 @@ fn ci_runs_the_readme_test_command() {
     assert!(ci.lines().any(|l| l.trim() == command), ".ci/run does not run the README's test command {command:?}");
 }
 
+/// The README's first command, as `scripts/readme-command.sh first` reads it from README.md, is
+/// what `.ci/run` builds first: no step before it builds anything (only `cargo fmt`, and set-up
+/// in the background that runs no cargo), so that a binary or step the first command needs but
+/// does not build fails CI. (CI was green once while that command failed on a fresh clone:
+/// CI's own build had built the binary the command ran.)
+#[test]
+fn ci_runs_the_readme_first_command_first() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let out = std::process::Command::new("bash").arg(root.join("scripts/readme-command.sh")).arg("first").output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let first = String::from_utf8(out.stdout).unwrap().trim().to_string();
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    assert!(readme.lines().any(|l| l == first) && first.contains("cargo run") && first.ends_with(" demo"), "{first:?}");
+    let ci = std::fs::read_to_string(root.join(".ci/run")).unwrap();
+    let lines: Vec<&str> = ci.lines().map(str::trim).filter(|l| !l.starts_with('#')).collect();
+    let at = lines.iter().position(|l| *l == "step first-command bash -c \"$first\"").expect(".ci/run runs the first command as a step");
+    assert!(lines[..at].contains(&"first=$(scripts/readme-command.sh first)"), "{:?}", &lines[..at]);
+    for l in &lines[..at] {
+        let builds = l.contains("cargo ") && !l.contains("cargo fmt");
+        assert!(!builds && !l.contains("scripts/dev") && !l.contains("deploy-build"), ".ci/run builds before the first command: {l}");
+    }
+}
+
+/// The feature sets each crate is compiled with, per `cargo tree` (`{p} {f}` lines, the package
+/// name and version to its sets of features; a crate built for the host and the target can
+/// have two).
+fn feature_sets(args: &[&str]) -> std::collections::BTreeMap<String, std::collections::BTreeSet<String>> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .current_dir(&root)
+        .args(["tree", "--locked", "--offline", "--prefix", "none", "-f", "{p}|{f}"])
+        .args(args)
+        .output()
+        .expect("cargo tree runs");
+    assert!(out.status.success(), "cargo tree {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    let mut sets: std::collections::BTreeMap<String, std::collections::BTreeSet<String>> = Default::default();
+    for line in String::from_utf8(out.stdout).unwrap().lines() {
+        let Some((pkg, features)) = line.trim_end_matches(" (*)").split_once('|') else { continue };
+        // "name vX.Y.Z (path or proc-macro)": the name and version.
+        let pkg: Vec<&str> = pkg.split_whitespace().take(2).collect();
+        sets.entry(pkg.join(" ")).or_default().insert(features.trim().to_string());
+    }
+    sets
+}
+
+/// Every crate that the README's first command compiles (`-p skelfuse`, default features) is
+/// compiled with the same features by the tests (`--workspace --all-features`, dev-dependencies
+/// too), so that CI's test build after the first command compiles only what tract adds (and
+/// the crates with a `tract` feature) instead of every crate above one whose features differ
+/// (the feature pins in crates/skelfuse/Cargo.toml).
+#[test]
+fn feature_pins_unify_the_first_command_and_the_tests() {
+    let first = feature_sets(&["-p", "skelfuse", "-e", "normal,build"]);
+    let tests = feature_sets(&["--workspace", "--all-features", "-e", "normal,build,dev"]);
+    assert!(first.len() > 100 && tests.len() > first.len(), "{} {}", first.len(), tests.len());
+    let ours = ["skelfuse ", "skelfuse-hands ", "skelfuse-nn "];
+    let differ: Vec<String> = first
+        .iter()
+        .filter(|(pkg, _)| !ours.iter().any(|o| pkg.starts_with(o)))
+        .filter(|(pkg, sets)| !tests.get(*pkg).is_some_and(|t| sets.is_subset(t)))
+        .map(|(pkg, sets)| format!("{pkg}: {sets:?} -> {:?}", tests.get(pkg)))
+        .collect();
+    assert!(differ.is_empty(), "compiled with other features by the tests than by the first command:\n{}", differ.join("\n"));
+}
+
 /// The shell scripts run under `set -o pipefail`, where `cmd | grep -q PATTERN` (or `| head`)
 /// fails with SIGPIPE (141) whenever the reader exits before `cmd` has written everything: CI
 /// failed once that way, by chance, on `skelfuse layouts | grep -q`. Outputs are read whole

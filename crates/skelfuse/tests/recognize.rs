@@ -157,10 +157,9 @@ fn an_exported_run_recognizes_a_video_on_onnx_runtime_and_tract_as_on_libtorch()
     // The deploy build (no libtorch): links none, runs the exported run as libtorch does, and
     // says what it leaves out.
     if let Some(deploy) = common::deploy_bin() {
-        let main = deploy.with_file_name("skelfuse-main");
-        let o = std::process::Command::new("ldd").arg(&main).output().expect("ldd runs");
+        let o = std::process::Command::new("ldd").arg(&deploy).output().expect("ldd runs");
         let linked = String::from_utf8_lossy(&o.stdout);
-        assert!(o.status.success() && !linked.contains("libtorch") && !linked.contains("libc10"), "{} links: {linked}", main.display());
+        assert!(o.status.success() && !linked.contains("libtorch") && !linked.contains("libc10"), "{} links: {linked}", deploy.display());
         let mut a = args("auto");
         a.truncate(a.len() - 3);
         a.push("--quiet");

@@ -51,7 +51,8 @@ pub fn load(run: &Path, runtime: RuntimeArg, device: DeviceChoice, threads: Opti
         let ort_failed = runtime == RuntimeArg::Ort && matches!(e, skelfuse_nn::NnError::Runtime { .. });
         let e = anyhow::Error::new(e);
         if ort_failed {
-            e.context("--model-runtime ort: the run's model.onnx did not load on ONNX Runtime; --model-runtime tract needs no library")
+            let tract = if cfg!(feature = "tract") { "; --model-runtime tract needs no library" } else { "" };
+            e.context(format!("--model-runtime ort: the run's model.onnx did not load on ONNX Runtime{tract}"))
         } else {
             e
         }
