@@ -15,7 +15,7 @@ import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from machine import cpu_model  # noqa: E402
+from common import cpu_model  # noqa: E402
 
 ap = argparse.ArgumentParser()
 ap.add_argument("report")

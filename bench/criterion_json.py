@@ -8,7 +8,7 @@ import json
 import os
 import sys
 
-from machine import cpu_model
+from common import cpu_model
 
 
 def main():

@@ -24,21 +24,15 @@ import json
 import os
 import shutil
 import statistics
-import subprocess
 import sys
 import time
 
-from machine import cpu_model
+from common import cpu_model, run
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEFAULT = os.path.join(ROOT, "target/release/skelfuse")
 DEPLOY = os.path.join(ROOT, "target/deploy/skelfuse")
 SETUPS = [("resnet18", 64, 100), ("resnet50", 224, 30)]
-
-
-def run(cmd, **kw):
-    print("+", " ".join(map(str, cmd)), file=sys.stderr)
-    return subprocess.run(list(map(str, cmd)), check=True, capture_output=True, text=True, **kw).stdout
 
 
 def size(paths):

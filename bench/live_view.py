@@ -20,18 +20,14 @@ import os
 import socket
 import statistics
 import subprocess
-import sys
 import time
+
+from common import run, free_port
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PHOTO = os.path.expanduser("~/.cache/skelfuse/hand-models/photos/bus.png")
 SIZES = [(640, 480), (1280, 720)]
 MODES = ["without --http", "--http, no page", "--http, page open"]
-
-
-def run(cmd, **kw):
-    print("+", " ".join(map(str, cmd)), file=sys.stderr)
-    return subprocess.run(list(map(str, cmd)), check=True, capture_output=True, text=True, **kw).stdout
 
 
 def video(out, w, h, seconds):
@@ -41,12 +37,6 @@ def video(out, w, h, seconds):
              "-loop", "1", "-i", PHOTO, "-filter_complex", f"[1]scale=-2:{h}[p];[0][p]overlay=x='{w // 8}+20*t':y=0:shortest=1",
              "-c:v", "libx264", "-pix_fmt", "yuv420p", "-r", "30", path])
     return path
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def http(port, method, path):

@@ -38,7 +38,7 @@ import cv2
 import mediapipe as mp
 
 from bisindo7_run import train_run
-from machine import cpu_model
+from common import cpu_model
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

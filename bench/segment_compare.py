@@ -18,8 +18,8 @@ Prints one JSON object (bench/results/segment_compare.json).
 import argparse
 import json
 import os
-import subprocess
-import sys
+
+from common import run, mean_by_key
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 KEYS = ["mof", "edit", "f1@10", "f1@25", "f1@50"]
@@ -33,19 +33,8 @@ HA4M_PARENTS = ["", "pelvis", "spine_navel", "spine_chest", "spine_chest", "clav
                 "head", "head", "head"]
 
 
-def run(cmd, log):
-    cmd = list(map(str, cmd))
-    log.append(" ".join(cmd))
-    print("+", " ".join(cmd), file=sys.stderr)
-    return subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
-
-
 def pick(m):
     return {k: m[k] for k in KEYS}
-
-
-def mean(rows):
-    return {k: sum(r[k] for r in rows) / len(rows) for k in KEYS}
 
 
 def main():
@@ -104,7 +93,7 @@ def main():
         ms = mstcn(d, "body_3d")
         folds.append({"test": test, "val": val, "train": train, "skelfuse": pick(sk), "skelfuse_smoothing_from_val": {**pick(tuned), "min_segment": best},
                       "val_f1@25_edit_by_min_segment": {str(k2): v2 for k2, v2 in val_scores.items()}, "mstcn": pick(ms)})
-    out["ha4m"] = {"folds": folds, "mean": {m: mean([f[m] for f in folds]) for m in ["skelfuse", "skelfuse_smoothing_from_val", "mstcn"]}}
+    out["ha4m"] = {"folds": folds, "mean": {m: mean_by_key([f[m] for f in folds], KEYS) for m in ["skelfuse", "skelfuse_smoothing_from_val", "mstcn"]}}
     print(json.dumps(out, indent=1))
 
 

@@ -20,23 +20,12 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
-import sys
 import time
+
+from common import run, mean_by_key
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 KEYS = ["mof", "edit", "f1@10", "f1@25", "f1@50"]
-
-
-def run(cmd, log):
-    cmd = list(map(str, cmd))
-    log.append(" ".join(cmd))
-    print("+", " ".join(cmd), file=sys.stderr)
-    return subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
-
-
-def mean(rows):
-    return {k: sum(r[k] for r in rows) / len(rows) for k in KEYS}
 
 
 def main():
@@ -80,9 +69,9 @@ def main():
     out["ha4m"] = {
         "folds": folds,
         "mean": {
-            "unrefined": mean([f["train_only"]["unrefined"] for f in folds]),
-            "refined_on_train": mean([f["train_only"]["refined"] for f in folds]),
-            "refined_on_train_val": mean([f["train_val"]["refined"] for f in folds]),
+            "unrefined": mean_by_key([f["train_only"]["unrefined"] for f in folds], KEYS),
+            "refined_on_train": mean_by_key([f["train_only"]["refined"] for f in folds], KEYS),
+            "refined_on_train_val": mean_by_key([f["train_val"]["refined"] for f in folds], KEYS),
         },
     }
     print(json.dumps(out, indent=1))

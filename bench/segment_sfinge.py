@@ -19,18 +19,11 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
-import sys
+
+from common import run
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 KEYS = ["mof", "edit", "f1@10", "f1@25", "f1@50"]
-
-
-def run(cmd, log):
-    cmd = list(map(str, cmd))
-    log.append(" ".join(cmd))
-    print("+", " ".join(cmd), file=sys.stderr)
-    return subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
 
 
 def main():

@@ -26,7 +26,7 @@ import tempfile
 import time
 
 from bisindo7_run import train_run
-from machine import cpu_model
+from common import cpu_model
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

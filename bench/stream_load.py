@@ -23,9 +23,7 @@ import tempfile
 import threading
 import time
 
-
-def run(cmd, **kw):
-    return subprocess.run(cmd, check=True, capture_output=True, text=True, **kw).stdout
+from common import run, free_port
 
 
 def rss_kb(pid):
@@ -34,14 +32,6 @@ def rss_kb(pid):
             if line.startswith("VmRSS:"):
                 return int(line.split()[1])
     return 0
-
-
-def free_port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def client(addr, frames, fps, seconds, out):

@@ -21,7 +21,7 @@ import subprocess
 import tempfile
 import time
 
-from machine import cpu_model
+from common import cpu_model
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
