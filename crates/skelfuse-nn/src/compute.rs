@@ -10,7 +10,7 @@
 //! no loss scaling.
 
 use crate::error::{NnError, Result};
-pub use crate::settings::{MemoryFormat, Precision};
+pub use crate::models::settings::{MemoryFormat, Precision};
 use std::os::raw::{c_char, c_int};
 use tch::{Device, Tensor};
 
@@ -36,7 +36,7 @@ pub fn bf16_native(device: Device) -> bool {
 /// libtorch sees GPUs; true where it is loaded. The binaries link `libtorch_cpu.so` alone (the
 /// linker's `--as-needed` drops the CUDA libraries, whose symbols nothing calls), which keeps
 /// every command's start free of the CUDA libraries (about 0.2 s): only a command that asks
-/// for a device ([`crate::config::DeviceChoice::resolve`]) loads them, and a libtorch without
+/// for a device ([`crate::run::config::DeviceChoice::resolve`]) loads them, and a libtorch without
 /// CUDA (a CPU wheel) simply has no such file. Looked up by name, so the dynamic loader
 /// searches as it did for `libtorch_cpu.so` (`LD_LIBRARY_PATH`, then the run path) and finds
 /// the CUDA half of the same libtorch.
@@ -136,7 +136,7 @@ pub fn to_device(t: &Tensor, device: Device) -> Tensor {
 
 #[cfg(test)]
 mod tests {
-    use crate::config::DeviceChoice;
+    use crate::run::config::DeviceChoice;
 
     /// The binaries link libtorch_cpu alone; asking for a device loads libtorch's CUDA half, so
     /// that a GPU is seen where there is one (and the CPU is the answer where there is none).

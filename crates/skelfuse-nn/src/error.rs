@@ -47,7 +47,7 @@ pub enum NnError {
     #[error("{0}")]
     Data(#[from] skelfuse_data::DataError),
     #[error("{0}")]
-    Stream(#[from] crate::stream::StreamError),
+    Stream(#[from] crate::infer::stream::StreamError),
     #[error("{0}")]
     Core(#[from] skelfuse_core::CoreError),
     #[error("{path}: {source}")]

@@ -7,8 +7,8 @@
 //! missing) and must give the logits within 1e-4.
 
 use skelfuse_core::layout::LayoutId;
-use skelfuse_nn::gcn::{classes_of, GcnConfig, GcnModel, GraphArch};
-use skelfuse_nn::graph::{Graph, GraphMode};
+use skelfuse_nn::models::gcn::{classes_of, GcnConfig, GcnModel, GraphArch};
+use skelfuse_nn::models::graph::{Graph, GraphMode};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

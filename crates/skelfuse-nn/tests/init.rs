@@ -10,8 +10,8 @@
 //! default for timm's std 0.02 or PyTorch's default, a post-norm scale of 1 for 0.
 
 use serde_json::Value;
-use skelfuse_nn::init::InitRule;
-use skelfuse_nn::model::{Arch, Model};
+use skelfuse_nn::models::init::InitRule;
+use skelfuse_nn::models::model::{Arch, Model};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -62,7 +62,7 @@ fn fresh(arch: Arch, in_channels: i64, images: usize, seeds: &[i64]) -> BTreeMap
         tch::manual_seed(seed);
         let model = match arch.graph() {
             Some(g) => {
-                let graph = skelfuse_nn::graph::Graph::of_layout(skelfuse_core::LayoutId::Coco17).unwrap();
+                let graph = skelfuse_nn::models::graph::Graph::of_layout(skelfuse_core::LayoutId::Coco17).unwrap();
                 Model::graph(g, &graph, g.default_mode(), in_channels, 7, Device::Cpu, InitRule::Pytorch).unwrap()
             }
             None => Model::with_init(arch, in_channels, 7, images, Device::Cpu, InitRule::Pytorch).unwrap(),
@@ -198,7 +198,7 @@ fn two_channel_stems_follow_the_same_rules() {
 fn two_channel_adaptation_is_timms() {
     let Some(dir) = references() else { return };
     let t: BTreeMap<String, Tensor> = Tensor::read_safetensors(dir.join("adapt.safetensors")).unwrap().into_iter().collect();
-    let ours = skelfuse_nn::weights::adapt_in_channels(&t["weight"], &[96, 2, 4, 4]).unwrap();
+    let ours = skelfuse_nn::models::weights::adapt_in_channels(&t["weight"], &[96, 2, 4, 4]).unwrap();
     let diff = (&ours - &t["adapted"]).abs().max().double_value(&[]);
     assert!(diff <= 1e-6, "max abs diff {diff} from timm's adapt_input_conv");
 }

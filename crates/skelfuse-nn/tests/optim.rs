@@ -1,8 +1,8 @@
 //! The schedule and the optimizer against numbers printed by PyTorch (scripts beside them in
 //! tests/fixtures/).
 
-use skelfuse_nn::adam::{Adam, AdamImpl};
-use skelfuse_nn::schedule::OneCycle;
+use skelfuse_nn::train::adam::{Adam, AdamImpl};
+use skelfuse_nn::train::schedule::OneCycle;
 use std::collections::BTreeMap;
 use tch::{Kind, Tensor};
 
@@ -210,7 +210,7 @@ fn shipped_configs_parse_and_validate_their_settings() {
         let name = p.file_name().unwrap().to_string_lossy().into_owned();
         let in_paper = p.parent().is_some_and(|d| d.ends_with("paper"));
         if name.starts_with("sweep-") || (in_paper && !name.starts_with("base-")) {
-            let s = skelfuse_nn::sweep::SweepConfig::from_toml(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            let s = skelfuse_nn::train::sweep::SweepConfig::from_toml(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             let runs = s.expand(None).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             assert!(!runs.is_empty());
             if in_paper {
@@ -227,8 +227,8 @@ fn shipped_configs_parse_and_validate_their_settings() {
                 paper += 1;
             }
         } else if p.extension().is_some_and(|x| x == "toml") {
-            let mut cfg = skelfuse_nn::config::TrainConfig::from_toml(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-            cfg.device = skelfuse_nn::config::DeviceChoice::Cpu;
+            let mut cfg = skelfuse_nn::run::config::TrainConfig::from_toml(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            cfg.device = skelfuse_nn::run::config::DeviceChoice::Cpu;
             cfg.validate().unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             n += 1;
         }

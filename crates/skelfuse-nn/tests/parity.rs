@@ -3,7 +3,7 @@
 //! loaded by name into skelfuse's models; eval-mode logits must match within 1e-4.
 
 use skelfuse_nn::compute::{self, MemoryFormat, Precision};
-use skelfuse_nn::model::{classes_in, Arch, Model};
+use skelfuse_nn::models::model::{classes_in, Arch, Model};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use tch::{Device, Tensor};
@@ -117,8 +117,8 @@ fn a_torch_save_pth_file_loads_too() {
 #[test]
 fn torch_save_views_of_shared_storages_are_read_as_torch_wrote_them() {
     let Some(dir) = references() else { return };
-    let got = skelfuse_nn::weights::read(&dir.join("views.pth")).unwrap();
-    let want = skelfuse_nn::weights::read(&dir.join("views.safetensors")).unwrap();
+    let got = skelfuse_nn::models::weights::read(&dir.join("views.pth")).unwrap();
+    let want = skelfuse_nn::models::weights::read(&dir.join("views.safetensors")).unwrap();
     assert_eq!(got.keys().collect::<Vec<_>>(), want.keys().collect::<Vec<_>>());
     for (k, w) in &want {
         let g = &got[k];

@@ -1,8 +1,8 @@
-//! The refinement stages (`skelfuse_nn::refine`): forward and loss against PyTorch
+//! The refinement stages (`skelfuse_nn::models::refine`): forward and loss against PyTorch
 //! (`tests/fixtures/make_refine_reference.py`, run here with the Python that SKELFUSE_PYTHON
 //! names), and training that makes flickering per-frame probabilities into whole segments.
 
-use skelfuse_nn::refine::{RefineSettings, Refiner};
+use skelfuse_nn::models::refine::{RefineSettings, Refiner};
 use std::collections::BTreeMap;
 use std::path::Path;
 use tch::{Device, Tensor};
@@ -49,7 +49,7 @@ fn noisy(seed: u64) -> (Vec<Vec<f32>>, Vec<usize>) {
 }
 
 fn accuracy(probs: &[Vec<f32>], truth: &[usize]) -> f64 {
-    let hit = probs.iter().zip(truth).filter(|(p, &t)| skelfuse_nn::segment::argmax(p) == Some(t)).count();
+    let hit = probs.iter().zip(truth).filter(|(p, &t)| skelfuse_nn::infer::segment::argmax(p) == Some(t)).count();
     hit as f64 / truth.len() as f64
 }
 
@@ -71,7 +71,7 @@ fn training_turns_flickering_probabilities_into_segments() {
     // Saved and loaded, the same numbers; bad input is refused.
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("refine-saved");
     std::fs::create_dir_all(&dir).unwrap();
-    let info = skelfuse_nn::refine::RefineInfo {
+    let info = skelfuse_nn::models::refine::RefineInfo {
         settings,
         classes: ["a", "b", "c"].map(String::from).to_vec(),
         window: 16,

@@ -6,9 +6,9 @@ use proptest::prelude::*;
 use skelfuse_core::synth::SynthConfig;
 use skelfuse_data::synth::synthetic_dataset;
 use skelfuse_data::Dataset;
-use skelfuse_nn::config::TrainConfig;
-use skelfuse_nn::encoder::encoder_state;
-use skelfuse_nn::stream::{frame_line, Streamer};
+use skelfuse_nn::infer::stream::{frame_line, Streamer};
+use skelfuse_nn::run::config::TrainConfig;
+use skelfuse_nn::run::encoder::encoder_state;
 use std::sync::OnceLock;
 
 fn dataset() -> &'static Dataset {
@@ -115,7 +115,7 @@ fn split_encoding_is_the_same_on_any_number_of_threads_and_equals_clip_encoding(
             }
         }
         for (k, &i) in train.iter().enumerate() {
-            for (img, split) in skelfuse_nn::encoder::tensors(&enc.encode_clip(ds, i).unwrap()).iter().zip(&one) {
+            for (img, split) in skelfuse_nn::run::encoder::tensors(&enc.encode_clip(ds, i).unwrap()).iter().zip(&one) {
                 assert!(img.equal(&split.get(k as i64)), "{fusion}: clip {i}");
             }
         }
@@ -124,7 +124,7 @@ fn split_encoding_is_the_same_on_any_number_of_threads_and_equals_clip_encoding(
 
 #[test]
 fn the_streaming_loader_gives_the_in_memory_batches_in_order_on_any_thread_count() {
-    use skelfuse_nn::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
+    use skelfuse_nn::train::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
     let ds = dataset();
     for (fusion, select) in [("stacked-s2", "body3d+hands2d"), ("multi3", "body3d+hands3d"), ("body", "body2d")] {
         let enc = encoder_state(&config(fusion, select), ds).unwrap();
@@ -170,7 +170,7 @@ fn the_streaming_loader_gives_the_in_memory_batches_in_order_on_any_thread_count
 #[test]
 fn uniform_frame_draws_depend_on_the_pass_seed_and_the_clip_only() {
     use skelfuse_core::graph_input::{FrameSampling, GraphNorm};
-    use skelfuse_nn::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
+    use skelfuse_nn::train::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
     let ds = dataset();
     let mut cfg = config("graph-fused", "body3d+hands3d");
     cfg.encoding.size = 8;

@@ -408,10 +408,10 @@ fn lines<T: serde::Serialize>(frames: &[T]) -> PyResult<String> {
 }
 
 /// An exported run (its `model.onnx`) on ONNX Runtime or tract: pose / holistic frames in, the
-/// windows of `skelfuse recognize` out (`skelfuse_nn::recognizer`).
+/// windows of `skelfuse recognize` out (`skelfuse_nn::infer::recognizer`).
 #[pyclass(frozen, module = "skelfuse._skelfuse")]
 struct NativeRecognizer {
-    inner: std::sync::Mutex<skelfuse_nn::recognizer::Recognizer>,
+    inner: std::sync::Mutex<skelfuse_nn::infer::recognizer::Recognizer>,
     top: usize,
 }
 
@@ -424,14 +424,14 @@ impl NativeRecognizer {
     #[new]
     #[pyo3(signature = (run, runtime, window, stride, fps, top))]
     fn new(run: PathBuf, runtime: &str, window: usize, stride: usize, fps: f64, top: usize) -> PyResult<Self> {
-        use skelfuse_nn::classifier::ModelRuntime;
+        use skelfuse_nn::infer::classifier::ModelRuntime;
         let rt = match runtime {
             "auto" => ModelRuntime::Auto,
             "ort" => ModelRuntime::Ort,
             "tract" => ModelRuntime::Tract,
             other => return Err(PyValueError::new_err(format!("runtime {other:?}: auto, ort or tract"))),
         };
-        let r = skelfuse_nn::recognizer::Recognizer::load(&run, rt, None, window, stride, fps).map_err(nn_err)?;
+        let r = skelfuse_nn::infer::recognizer::Recognizer::load(&run, rt, None, window, stride, fps).map_err(nn_err)?;
         Ok(Self { inner: std::sync::Mutex::new(r), top })
     }
 
@@ -456,8 +456,8 @@ impl NativeRecognizer {
     #[getter]
     fn estimation(&self) -> &'static str {
         match self.inner.lock().unwrap_or_else(|e| e.into_inner()).views().estimation() {
-            skelfuse_nn::video::Estimation::Holistic => "holistic",
-            skelfuse_nn::video::Estimation::Pose => "pose",
+            skelfuse_nn::infer::video::Estimation::Holistic => "holistic",
+            skelfuse_nn::infer::video::Estimation::Pose => "pose",
         }
     }
 

@@ -6,9 +6,9 @@ use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand, ValueEnum};
 use skelfuse_core::encode::{Fusion, ValueRange};
 use skelfuse_data::Selection;
-use skelfuse_nn::config::DeviceChoice;
 #[cfg(feature = "torch")]
-use skelfuse_nn::settings::{AdamImpl, Arch, MemoryFormat, Precision};
+use skelfuse_nn::models::settings::{AdamImpl, Arch, MemoryFormat, Precision};
+use skelfuse_nn::run::config::DeviceChoice;
 
 pub use skelfuse_data::import::cli::{layout_arg, rewrite_import_format};
 
@@ -40,7 +40,7 @@ pub(crate) fn arch() -> impl TypedValueParser<Value = Arch> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum AnyArch {
     Image(Arch),
-    Graph(skelfuse_nn::gcn::GraphArch),
+    Graph(skelfuse_nn::models::gcn::GraphArch),
 }
 
 /// The image models' and the graph models' names.
@@ -55,11 +55,11 @@ pub(crate) fn any_arch() -> impl TypedValueParser<Value = AnyArch> {
 /// The graph a graph model runs on: `--layout`'s, or with `--hands` the body and both hands.
 #[cfg(feature = "torch")]
 pub(crate) fn graph_of(
-    arch: skelfuse_nn::gcn::GraphArch,
+    arch: skelfuse_nn::models::gcn::GraphArch,
     layout: Option<skelfuse_core::LayoutId>,
     hands: Option<skelfuse_core::LayoutId>,
-) -> anyhow::Result<skelfuse_nn::graph::Graph> {
-    use skelfuse_nn::graph::Graph;
+) -> anyhow::Result<skelfuse_nn::models::graph::Graph> {
+    use skelfuse_nn::models::graph::Graph;
     let Some(layout) = layout else { anyhow::bail!("{arch} needs --layout, the skeleton's layout (with --hands for a body and both hands in one graph)") };
     Ok(match hands {
         Some(hand) => Graph::fused(layout, hand)?.0,
@@ -68,8 +68,8 @@ pub(crate) fn graph_of(
 }
 
 #[cfg(feature = "torch")]
-pub(crate) fn graph_mode() -> impl TypedValueParser<Value = skelfuse_nn::graph::GraphMode> {
-    use skelfuse_nn::graph::GraphMode;
+pub(crate) fn graph_mode() -> impl TypedValueParser<Value = skelfuse_nn::models::graph::GraphMode> {
+    use skelfuse_nn::models::graph::GraphMode;
     PossibleValuesParser::new(GraphMode::NAMES).map(|s| GraphMode::parse(&s).unwrap_or_else(|e| panic!("listed mode {s:?} does not parse: {e}")))
 }
 

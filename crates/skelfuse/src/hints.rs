@@ -96,7 +96,7 @@ pub fn hint(err: &anyhow::Error, ran: &Ran, built: Built) -> Option<String> {
                 return h;
             }
         }
-        if let Some(skelfuse_nn::stream::StreamError::ZeroWindow) = cause.downcast_ref() {
+        if let Some(skelfuse_nn::infer::stream::StreamError::ZeroWindow) = cause.downcast_ref() {
             return (has("--window") && has("--stride")).then(|| "pass --window and --stride of at least 1".into());
         }
         if let Some(e) = cause.downcast_ref::<HandsError>() {
@@ -169,7 +169,7 @@ mod tests {
             NnError::NotExported(PathBuf::from("run/model.onnx")).into(),
             NnError::StaleExport { path: PathBuf::from("run/model.onnx"), why: "weights".into() }.into(),
             NnError::OnnxOnCuda.into(),
-            skelfuse_nn::stream::StreamError::ZeroWindow.into(),
+            skelfuse_nn::infer::stream::StreamError::ZeroWindow.into(),
             HandsError::MissingModels { path: PathBuf::from("models") }.into(),
             HandsError::NoOrtLibrary.into(),
             HandsError::OrtNotBuilt.into(),

@@ -4,6 +4,8 @@
 mod alloc;
 mod cli;
 mod cmd;
+#[cfg(test)]
+mod doc_commands;
 mod hints;
 mod overlay;
 mod png;

@@ -17,7 +17,7 @@ use anyhow::{anyhow, Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-use skelfuse_nn::sweep::{best_run, by_setup, table, table_markdown, RunSummary, SetupRow, TABLE_HEADERS};
+use skelfuse_nn::train::sweep::{best_run, by_setup, table, table_markdown, RunSummary, SetupRow, TABLE_HEADERS};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
@@ -233,7 +233,7 @@ fn boxplot_svg(runs: &[RunSummary]) -> Result<String> {
         let start = x;
         for ((model, fusion), rs) in boxes {
             let values = rs.iter().filter_map(|r| r.results.test.as_ref().map(|t| 100.0 * t.macc)).collect();
-            let diverged = rs.iter().filter(|r| r.results.status == skelfuse_nn::run_dir::RunStatus::Diverged).count();
+            let diverged = rs.iter().filter(|r| r.results.status == skelfuse_nn::run::dir::RunStatus::Diverged).count();
             items.push((x, BoxItem { label: format!("{model} {fusion}"), model: model.clone(), values, diverged }));
             x += 1.0;
         }
@@ -319,7 +319,7 @@ fn curves_svg(setup: &str, runs: &[&RunSummary]) -> Result<String> {
         // Losses above the divergence threshold would flatten every other curve.
         let losses: Vec<f64> = runs.iter().flat_map(|r| r.history.iter().map(|h| h.train_loss)).filter(|l| l.is_finite() && *l < 100.0).collect();
         let lmax = losses.iter().copied().fold(0.0, f64::max).max(1e-3) * 1.05;
-        let series = |r: &RunSummary, f: &dyn Fn(&skelfuse_nn::run_dir::EpochRecord) -> f64, cap: f64| -> Vec<(i32, f64)> {
+        let series = |r: &RunSummary, f: &dyn Fn(&skelfuse_nn::run::dir::EpochRecord) -> f64, cap: f64| -> Vec<(i32, f64)> {
             r.history.iter().map(|h| (h.epoch as i32, f(h))).filter(|(_, v)| v.is_finite() && *v <= cap).collect()
         };
         draw_lines(&panels[0], "training loss", epochs, 0.0..lmax, runs, &|r| series(r, &|h| h.train_loss, lmax), SeriesLabelPosition::UpperRight)?;
@@ -351,7 +351,7 @@ fn draw_lines(
     chart.configure_mesh().x_desc("epoch").y_desc(y_desc).label_style((FONT, 12)).x_labels(epochs.clamp(2, 12)).draw().map_err(pe)?;
     for (k, r) in runs.iter().enumerate() {
         let c = PALETTE[k % PALETTE.len()];
-        let diverged = if r.results.status == skelfuse_nn::run_dir::RunStatus::Diverged { ", diverged" } else { "" };
+        let diverged = if r.results.status == skelfuse_nn::run::dir::RunStatus::Diverged { ", diverged" } else { "" };
         let pts = points(r);
         chart.draw_series(pts.iter().map(|p| Circle::new(*p, 2, c.filled()))).map_err(pe)?;
         chart

@@ -1265,8 +1265,9 @@ fn feature_sets(args: &[&str]) -> std::collections::BTreeMap<String, std::collec
     sets
 }
 
-/// Every crate that the README's first command compiles (`-p skelfuse`, default features) is
-/// compiled with the same features by the tests (`--workspace --all-features`, dev-dependencies
+/// Every crate that the README's first command compiles (`-p skelfuse`, default features), and
+/// every crate that the installed command compiles, is compiled with the same features by the
+/// tests (`--workspace --all-features`, dev-dependencies
 /// too), so that CI's test build after the first command compiles only what tract adds (and
 /// the crates with a `tract` feature) instead of every crate above one whose features differ
 /// (the feature pins in crates/skelfuse/Cargo.toml).
@@ -1283,6 +1284,34 @@ fn feature_pins_unify_the_first_command_and_the_tests() {
         .map(|(pkg, sets)| format!("{pkg}: {sets:?} -> {:?}", tests.get(pkg)))
         .collect();
     assert!(differ.is_empty(), "compiled with other features by the tests than by the first command:\n{}", differ.join("\n"));
+    // `cargo install --all-features` (scripts/install-check.sh) compiles nothing the tests did not.
+    let install = feature_sets(&["-p", "skelfuse", "--all-features", "-e", "normal,build"]);
+    let differ: Vec<String> = install
+        .iter()
+        .filter(|(pkg, sets)| !tests.get(*pkg).is_some_and(|t| sets.is_subset(t)))
+        .map(|(pkg, sets)| format!("{pkg}: {sets:?} -> {:?}", tests.get(pkg)))
+        .collect();
+    assert!(differ.is_empty(), "compiled with other features by the install than by the tests:\n{}", differ.join("\n"));
+}
+
+/// skelfuse-nn in rooms by purpose: a short map of top-level modules, and inference (`infer/`)
+/// never reaching into the training module.
+#[test]
+fn the_model_crate_is_in_rooms_and_inference_imports_no_training() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../skelfuse-nn/src");
+    let lib = std::fs::read_to_string(src.join("lib.rs")).unwrap();
+    let modules: Vec<&str> = lib.lines().filter(|l| l.starts_with("pub mod ") || l.starts_with("mod ")).collect();
+    assert!(modules.len() <= 8, "skelfuse-nn/src/lib.rs declares {} modules: {modules:?}", modules.len());
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(src.join("infer")).unwrap().flatten() {
+        let text = std::fs::read_to_string(entry.path()).unwrap();
+        for (n, line) in text.lines().enumerate() {
+            if line.contains("crate::train") {
+                found.push(format!("infer/{}:{}: {}", entry.file_name().to_string_lossy(), n + 1, line.trim()));
+            }
+        }
+    }
+    assert!(found.is_empty(), "inference imports the training module:\n{}", found.join("\n"));
 }
 
 /// The shell scripts run under `set -o pipefail`, where `cmd | grep -q PATTERN` (or `| head`)

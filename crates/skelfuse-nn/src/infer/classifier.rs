@@ -5,11 +5,11 @@
 //! segmentation and evaluation all classify through [`Classifier`]. Also the checks of a dataset
 //! against a run (views, classes) that every use of a trained run makes.
 
-use crate::run::config::DeviceChoice;
-use crate::run::encoder::EncoderState;
 use crate::error::{NnError, Result};
-use crate::run::metrics::Metrics;
+use crate::run::config::DeviceChoice;
 use crate::run::dir::{sha256_file, RunDir};
+use crate::run::encoder::EncoderState;
+use crate::run::metrics::Metrics;
 use skelfuse_core::encode::EncodedImage;
 use skelfuse_data::Dataset;
 use skelfuse_hands::runtime::{Network, Runtime};
@@ -221,8 +221,9 @@ fn load_onnx(path: &Path, rt: Runtime, threads: Option<usize>) -> Result<(Networ
     };
     let what = match rt {
         Runtime::Ort => format!(
-            "loading {} on ONNX Runtime (its library: $ORT_DYLIB_PATH, the libonnxruntime.so of the PyPI onnxruntime wheel, in onnxruntime/capi/; tract needs none)",
-            path.display()
+            "loading {} on ONNX Runtime (its library: $ORT_DYLIB_PATH, the libonnxruntime.so of the PyPI onnxruntime wheel, in onnxruntime/capi/{})",
+            path.display(),
+            if cfg!(feature = "tract") { "; tract needs none" } else { "" }
         ),
         Runtime::Tract => format!("loading {} on tract", path.display()),
     };

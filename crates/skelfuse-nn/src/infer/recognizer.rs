@@ -7,12 +7,12 @@
 //! [`Windows`] and [`classify`] are apart so that the cutting can run beside the estimation and
 //! the model on another thread; [`Recognizer::push`] does both.
 
-use crate::infer::classifier::{Classifier, ModelRuntime};
-use crate::run::config::DeviceChoice;
-use crate::run::encoder::EncoderState;
 use crate::error::{NnError, Result};
+use crate::infer::classifier::{Classifier, ModelRuntime};
 use crate::infer::stream::{Streamer, Window};
 use crate::infer::video::VideoViews;
+use crate::run::config::DeviceChoice;
+use crate::run::encoder::EncoderState;
 use skelfuse_core::pose_file::FramePose;
 use std::collections::VecDeque;
 use std::path::Path;

@@ -13,9 +13,9 @@
 //! `min_segment` frames ([`skelfuse_core::segmentation::remove_short_segments`] offline,
 //! [`skelfuse_core::segmentation::debounce`] online, which looks at no later frame).
 
+use crate::error::{NnError, Result};
 use crate::infer::classifier::Classifier;
 use crate::run::encoder::EncoderState;
-use crate::error::{NnError, Result};
 use serde::Serialize;
 use skelfuse_core::encode::{encode, EncodedImage};
 use skelfuse_core::segmentation::{debounce, remove_short_segments};

@@ -19,8 +19,8 @@
 //! [`VideoViews::of`], naming the view. A frame without a pose gives a body with every joint
 //! missing; a hand not found gives no hand, as in training.
 
-use crate::run::encoder::EncoderState;
 use crate::infer::stream::FrameLine;
+use crate::run::encoder::EncoderState;
 use skelfuse_core::hands_file::HandSide;
 use skelfuse_core::pose_file::{FramePose, POSE_LANDMARKS};
 use skelfuse_core::{CoordSpace, LayoutId, Part};

@@ -3,7 +3,6 @@
 //! clip, given to them as `[N, 1, T, V, C]`).
 
 use crate::compute::{self, MemoryFormat, Precision};
-use crate::run::encoder::EncoderState;
 use crate::error::{NnError, Result};
 use crate::models::gcn::{GcnConfig, GraphArch};
 use crate::models::graph::{Graph, GraphMode};
@@ -12,6 +11,7 @@ use crate::models::resnet::{ResNet, ResNetConfig};
 pub use crate::models::settings::Arch;
 use crate::models::swin::{split_patch_embed, SwinConfig, SwinV2};
 use crate::models::weights::{self, LoadReport};
+use crate::run::encoder::EncoderState;
 use skelfuse_core::encode::Fusion;
 use std::path::Path;
 use tch::nn::{self, ModuleT};

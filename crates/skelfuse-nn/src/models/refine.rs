@@ -13,7 +13,7 @@
 use crate::error::{NnError, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use tch::nn::{self, Module, OptimizerConfig};
+use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
 /// The refiner's shape and training settings.
@@ -97,7 +97,7 @@ impl Stage {
 /// The refinement stages of a run.
 pub struct Refiner {
     pub vs: nn::VarStore,
-    pub(crate) stages: Vec<Stage>,
+    stages: Vec<Stage>,
     pub classes: usize,
     pub settings: RefineSettings,
 }

@@ -3,10 +3,10 @@
 //! TOML, on the command line, in run ids and in JSON.
 
 use crate::error::{NnError, Result};
-use crate::train::schedule::OneCycle;
 use crate::models::settings::Arch;
 pub use crate::models::settings::InitRule;
 use crate::models::settings::{AdamImpl, MemoryFormat, Precision};
+use crate::train::schedule::OneCycle;
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::{Fusion, ValueRange};
 use skelfuse_core::graph_input::{FrameSampling, GraphNorm};

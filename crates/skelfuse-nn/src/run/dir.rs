@@ -11,9 +11,9 @@
 //! ```
 //! Every file is written to a temporary name and renamed.
 
+use crate::error::{NnError, Result};
 use crate::run::config::TrainConfig;
 use crate::run::encoder::EncoderState;
-use crate::error::{NnError, Result};
 use crate::run::metrics::Metrics;
 use serde::{Deserialize, Serialize};
 #[cfg(feature = "torch")]

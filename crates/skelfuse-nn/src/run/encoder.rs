@@ -1,8 +1,8 @@
 //! The encoder a run keeps: selection, encoding, normalization statistics and classes, so that
 //! training, evaluation, prediction and streaming encode alike; and encoding whole splits.
 
-use crate::run::config::TrainConfig;
 use crate::error::Result;
+use crate::run::config::TrainConfig;
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::{encode, EncodeConfig, EncodedImage, Fusion, ValueRange};
 use skelfuse_core::normalize::NormStats;

@@ -1,9 +1,9 @@
 //! Timing of training steps on random input, for the device check and benchmarks.
 
-use crate::train::adam::{Adam, AdamImpl};
 use crate::compute::{MemoryFormat, Precision};
 use crate::error::Result;
 use crate::models::model::{Arch, Model};
+use crate::train::adam::{Adam, AdamImpl};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::time::Instant;

@@ -10,18 +10,18 @@
 //! with the same shuffling (seeded per epoch), schedule position and optimizer state: it ends
 //! with the metrics of an uninterrupted run. The files are those of [`RunDir`].
 
-use crate::train::adam::Adam;
-pub use crate::infer::load::load_run;
-use crate::infer::load::load_model_tensors;
-pub use crate::infer::classifier::{check_views, eval_batch, eval_clips, open_data, run_labels};
 use crate::compute;
-use crate::run::config::TrainConfig;
-use crate::run::encoder::{encoder_state, EncoderState};
 use crate::error::{NnError, Result};
-use crate::train::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
-use crate::run::metrics::Metrics;
+pub use crate::infer::classifier::{check_views, eval_batch, eval_clips, open_data, run_labels};
+use crate::infer::load::load_model_tensors;
+pub use crate::infer::load::load_run;
 use crate::models::model::Model;
+use crate::run::config::TrainConfig;
 use crate::run::dir::{read_json, save_tensors, write_json, EpochRecord, Results, RunDir, RunState, RunStatus, SplitResult};
+use crate::run::encoder::{encoder_state, EncoderState};
+use crate::run::metrics::Metrics;
+use crate::train::adam::Adam;
+use crate::train::loader::{batches_of, for_each_batch, split_clips, LoaderConfig};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

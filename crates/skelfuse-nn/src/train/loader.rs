@@ -7,8 +7,8 @@
 //! channel; the consumer takes batch 0, 1, 2, ... in turn, so the order (and therefore every
 //! number computed from the batches) does not depend on the thread count or on timing.
 
-use crate::run::encoder::{empty_images, image_buffers, EncoderState};
 use crate::error::{NnError, Result};
+use crate::run::encoder::{empty_images, image_buffers, EncoderState};
 use skelfuse_core::encode::encode_into_drawn;
 use skelfuse_core::graph_input::clip_seed;
 use skelfuse_data::Dataset;

@@ -23,10 +23,10 @@
 //! An image model runs with each image fusion, a graph model with each graph encoding.
 //! Run ids spell the recipe: `<model>_<fusion>_lr<max_lr>_s<seed>`.
 
-use crate::run::config::TrainConfig;
 use crate::error::{NnError, Result};
-use crate::run::dir::{EpochRecord, Results, RunDir, RunStatus};
 use crate::models::settings::Arch;
+use crate::run::config::TrainConfig;
+use crate::run::dir::{EpochRecord, Results, RunDir, RunStatus};
 use serde::{Deserialize, Serialize};
 use skelfuse_core::encode::Fusion;
 use skelfuse_core::graph_input::{FrameSampling, GraphNorm};

@@ -8,12 +8,12 @@ use skelfuse_core::encode::Fusion;
 use skelfuse_core::synth::SynthConfig;
 use skelfuse_data::synth::synthetic_dataset;
 use skelfuse_data::Selection;
-use skelfuse_nn::adam::AdamImpl;
 use skelfuse_nn::compute::MemoryFormat;
 use skelfuse_nn::compute::Precision;
-use skelfuse_nn::config::DeviceChoice;
-use skelfuse_nn::model::Arch;
-use skelfuse_nn::model::Model;
+use skelfuse_nn::models::model::Arch;
+use skelfuse_nn::models::model::Model;
+use skelfuse_nn::run::config::DeviceChoice;
+use skelfuse_nn::train::adam::AdamImpl;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -128,7 +128,7 @@ pub fn step(a: BenchStepArgs) -> Result<()> {
     let arch = match a.arch {
         crate::cli::AnyArch::Graph(g) => {
             let graph = crate::cli::graph_of(g, a.layout, a.hands)?;
-            let t = skelfuse_nn::bench::graph_train_steps(g, &graph, device, a.batch, a.persons, a.frames, a.channels, a.steps.max(1), a.adam)?;
+            let t = skelfuse_nn::train::bench::graph_train_steps(g, &graph, device, a.batch, a.persons, a.frames, a.channels, a.steps.max(1), a.adam)?;
             println!("{}", crate::alloc::with_allocator(&t)?);
             return Ok(());
         }
@@ -137,7 +137,7 @@ pub fn step(a: BenchStepArgs) -> Result<()> {
     if a.layout.is_some() {
         anyhow::bail!("--layout and --hands are for the graph models; {arch} reads images");
     }
-    let t = skelfuse_nn::bench::train_steps(
+    let t = skelfuse_nn::train::bench::train_steps(
         arch,
         device,
         a.batch,
@@ -157,8 +157,8 @@ pub fn step(a: BenchStepArgs) -> Result<()> {
 pub fn pipeline(a: BenchPipelineArgs) -> Result<()> {
     let range = a.range.into();
     let t = match a.task {
-        PipelineTask::Encode => skelfuse_nn::bench::encode_throughput(&a.data, a.fusion, a.size, range, a.select, a.repeats.max(1))?,
-        PipelineTask::Input => skelfuse_nn::bench::input_epoch(&a.data, a.fusion, a.size, range, a.select, a.batch.max(1), a.threads, a.repeats.max(1))?,
+        PipelineTask::Encode => skelfuse_nn::train::bench::encode_throughput(&a.data, a.fusion, a.size, range, a.select, a.repeats.max(1))?,
+        PipelineTask::Input => skelfuse_nn::train::bench::input_epoch(&a.data, a.fusion, a.size, range, a.select, a.batch.max(1), a.threads, a.repeats.max(1))?,
     };
     println!("{}", crate::alloc::with_allocator(&t)?);
     Ok(())
@@ -170,10 +170,10 @@ pub fn stream(a: BenchStreamArgs) -> Result<()> {
     cfg.encoding.fusion = a.fusion;
     cfg.encoding.size = a.size;
     cfg.encoding.range = a.range.into();
-    let enc = skelfuse_nn::encoder::encoder_state(&cfg, &ds)?;
+    let enc = skelfuse_nn::run::encoder::encoder_state(&cfg, &ds)?;
     tch::manual_seed(0);
-    let model = Model::for_encoder(a.arch, &enc, tch::Device::Cpu, skelfuse_nn::init::InitRule::Tch)?;
-    let (t, input) = skelfuse_nn::bench::window_latency(&model, &enc, &ds, a.window, a.windows.max(1))?;
+    let model = Model::for_encoder(a.arch, &enc, tch::Device::Cpu, skelfuse_nn::models::init::InitRule::Tch)?;
+    let (t, input) = skelfuse_nn::train::bench::window_latency(&model, &enc, &ds, a.window, a.windows.max(1))?;
     if let Some(out) = &a.save {
         let vars: Vec<(String, tch::Tensor)> = model.vs.variables().into_iter().collect();
         let refs: Vec<(&str, &tch::Tensor)> = vars.iter().map(|(k, v)| (k.as_str(), v)).collect();

@@ -6,7 +6,7 @@ use super::classifier::ModelRuntimeArgs;
 use anyhow::Result;
 use clap::Args;
 use serde_json::json;
-use skelfuse_nn::config::DeviceChoice;
+use skelfuse_nn::run::config::DeviceChoice;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -42,7 +42,7 @@ pub fn run(a: BenchModelArgs) -> Result<()> {
     let mut sorted = ms.clone();
     sorted.sort_by(f64::total_cmp);
     let q = |f: f64| sorted[((sorted.len() - 1) as f64 * f).round() as usize];
-    let cfg = skelfuse_nn::run_dir::RunDir::new(&a.run).read_config()?;
+    let cfg = skelfuse_nn::run::dir::RunDir::new(&a.run).read_config()?;
     println!(
         "{}",
         json!({

@@ -1,12 +1,12 @@
 //! `--model-runtime`: what runs a run's model in `recognize`, `stream`, `predict`, `eval` and
-//! `segment` (the model itself is [`skelfuse_nn::classifier::Classifier`]).
+//! `segment` (the model itself is [`skelfuse_nn::infer::classifier::Classifier`]).
 
 use anyhow::Result;
 use clap::{Args, ValueEnum};
-pub use skelfuse_nn::classifier::Classifier;
-use skelfuse_nn::classifier::ModelRuntime;
-use skelfuse_nn::config::DeviceChoice;
-use skelfuse_nn::encoder::EncoderState;
+pub use skelfuse_nn::infer::classifier::Classifier;
+use skelfuse_nn::infer::classifier::ModelRuntime;
+use skelfuse_nn::run::config::DeviceChoice;
+use skelfuse_nn::run::encoder::EncoderState;
 use std::path::Path;
 
 /// `--model-runtime`.

@@ -12,8 +12,8 @@ use skelfuse_core::encode::{encode, EncodeConfig, Fusion};
 use skelfuse_core::synth::FINGER_ONLY_CLASSES;
 use skelfuse_data::summary::summarize;
 use skelfuse_data::Dataset;
-use skelfuse_nn::config::TrainConfig;
-use skelfuse_nn::run_dir::Results;
+use skelfuse_nn::run::config::TrainConfig;
+use skelfuse_nn::run::dir::Results;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 

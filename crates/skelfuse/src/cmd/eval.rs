@@ -4,8 +4,8 @@
 use super::classifier::RuntimeArg;
 use anyhow::{Context, Result};
 use clap::Args;
-use skelfuse_nn::config::DeviceChoice;
-use skelfuse_nn::run_dir::RunDir;
+use skelfuse_nn::run::config::DeviceChoice;
+use skelfuse_nn::run::dir::RunDir;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -33,7 +33,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let cfg = rd.read_config()?;
     let classes = rd.read_encoder()?.classes;
     let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
-    let ds = skelfuse_nn::classifier::open_data(&cfg.data, &data).with_context(|| format!("cannot read the dataset in {}", data.display()))?;
+    let ds = skelfuse_nn::infer::classifier::open_data(&cfg.data, &data).with_context(|| format!("cannot read the dataset in {}", data.display()))?;
     let m = match a.model.model_runtime {
         // libtorch: through the training's input pipeline and compute settings.
         #[cfg(feature = "torch")]

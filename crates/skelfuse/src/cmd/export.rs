@@ -121,32 +121,24 @@ impl Drop for Scratch {
 #[cfg(feature = "torch")]
 fn onnx(a: &ExportArgs) -> Result<()> {
     let Some(run) = a.run.as_ref() else { bail!("export --format onnx needs --run RUN (the run whose model to write)") };
-    let rd = skelfuse_nn::run_dir::RunDir::new(run);
-    match rd.read_results()? {
-        None => bail!("{}: the run has not finished (no results.json); export a finished run", run.display()),
-        Some(r) if r.status == skelfuse_nn::run_dir::RunStatus::Diverged => bail!(
-            "{}: the run diverged ({}); its weights are not a model to deploy: train it again (a lower max_lr) and export that",
-            run.display(),
-            r.message.as_deref().unwrap_or("results.json")
-        ),
-        Some(_) => {}
-    }
-    let (cfg, enc, model) = skelfuse_nn::train::load_run(run, tch::Device::Cpu).with_context(|| format!("loading the run {}", run.display()))?;
+    let rd = skelfuse_nn::run::dir::RunDir::new(run);
+    refuse_unfinished(&rd, run)?;
+    let (cfg, enc, model) = skelfuse_nn::infer::load::load_run(run, tch::Device::Cpu).with_context(|| format!("loading the run {}", run.display()))?;
     // A graph model is exported on the run's graph, in its mode.
     let graph = match cfg.model.arch.graph() {
         Some(g) => {
-            let graph = skelfuse_nn::model::graph_of_encoder(&enc)?;
+            let graph = skelfuse_nn::models::model::graph_of_encoder(&enc)?;
             Some(json!({"num_node": graph.num_node, "inward": graph.inward, "center": graph.center, "mode": g.default_mode().name()}))
         }
         None => None,
     };
     let out = a.out.clone().unwrap_or_else(|| run.join("model.onnx"));
-    let images = skelfuse_nn::encoder::tensors(&enc.example_window().context("encoding an example window of the run's views")?);
+    let images = skelfuse_nn::run::encoder::tensors(&enc.example_window().context("encoding an example window of the run's views")?);
     let names: Vec<&str> = enc.encode.fusion.image_names().to_vec();
     let shapes: Vec<Vec<i64>> = images.iter().map(|t| t.size()).collect();
     let padded = match cfg.model.arch {
-        skelfuse_nn::model::Arch::Swinv2T => {
-            let sc = skelfuse_nn::swin::SwinConfig::tiny(enc.channels, enc.classes.len() as i64, images.len());
+        skelfuse_nn::models::model::Arch::Swinv2T => {
+            let sc = skelfuse_nn::models::swin::SwinConfig::tiny(enc.channels, enc.classes.len() as i64, images.len());
             Some([sc.padded_len(shapes[0][1]), sc.padded_len(shapes[0][2])])
         }
         _ => None,
@@ -162,7 +154,7 @@ fn onnx(a: &ExportArgs) -> Result<()> {
         "skelfuse.inputs": serde_json::to_string(&inputs)?,
         "skelfuse.value_range": serde_json::to_string(&range)?,
         "skelfuse.encoder": serde_json::to_string(&enc)?,
-        "skelfuse.weights_sha256": skelfuse_nn::run_dir::sha256_file(&weights)?,
+        "skelfuse.weights_sha256": skelfuse_nn::run::dir::sha256_file(&weights)?,
         "skelfuse.run": run.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
     });
     let dir = Scratch::new()?;
@@ -183,30 +175,7 @@ fn onnx(a: &ExportArgs) -> Result<()> {
     if !o.status.success() {
         bail!("{} could not write the ONNX graph of {}: {}", python.display(), run.display(), String::from_utf8_lossy(&o.stderr).trim());
     }
-    // The graph on ONNX Runtime against libtorch, on the example window and on random input.
-    let batch: Vec<tch::Tensor> =
-        images.iter().map(|t| tch::Tensor::cat(&[t.unsqueeze(0), tch::Tensor::rand_like(&t.unsqueeze(0)) * range[1] as f64], 0)).collect();
-    let torch_logits = tch::no_grad(|| model.forward_t(&batch, false))?;
-    let torch_logits: Vec<f32> = Vec::<f32>::try_from(torch_logits.contiguous().view([-1]))?;
-    let net_inputs: Vec<(Vec<usize>, Vec<f32>)> =
-        batch.iter().map(|t| Ok((t.size().iter().map(|&d| d as usize).collect(), Vec::<f32>::try_from(t.contiguous().view([-1]))?))).collect::<Result<_>>()?;
-    let net = skelfuse_hands::runtime::Network::load(&partial, skelfuse_hands::runtime::Runtime::Ort, &[], None)?;
-    let outs = net.run(&net_inputs)?;
-    let ort_logits = &outs.first().context("the ONNX graph has no output")?.1;
-    if torch_logits.iter().any(|v| !v.is_finite()) {
-        bail!("the run {}'s model gives non-finite logits on an example window; nothing written", run.display());
-    }
-    if ort_logits.len() != torch_logits.len() || ort_logits.iter().any(|v| !v.is_finite()) {
-        bail!("the ONNX graph of {} gives {} logits, not {} finite ones; nothing written", run.display(), ort_logits.len(), torch_logits.len());
-    }
-    let diff = ort_logits.iter().zip(&torch_logits).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
-    let scale = torch_logits.iter().fold(1f32, |m, v| m.max(v.abs()));
-    if diff > EXPORT_TOLERANCE * scale {
-        bail!(
-            "the ONNX graph of {} differs from the run's model by {diff} (more than {EXPORT_TOLERANCE} of the largest logit, {scale}); nothing written",
-            run.display()
-        );
-    }
+    let (diff, scale) = check_on_ort(run, &model, &images, range[1], &partial)?;
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
     }
@@ -223,6 +192,50 @@ fn onnx(a: &ExportArgs) -> Result<()> {
         bytes.len() as f64 / 1e6
     );
     Ok(())
+}
+
+/// A finished run that did not diverge, or why not.
+#[cfg(feature = "torch")]
+fn refuse_unfinished(rd: &skelfuse_nn::run::dir::RunDir, run: &Path) -> Result<()> {
+    match rd.read_results()? {
+        None => bail!("{}: the run has not finished (no results.json); export a finished run", run.display()),
+        Some(r) if r.status == skelfuse_nn::run::dir::RunStatus::Diverged => bail!(
+            "{}: the run diverged ({}); its weights are not a model to deploy: train it again (a lower max_lr) and export that",
+            run.display(),
+            r.message.as_deref().unwrap_or("results.json")
+        ),
+        Some(_) => Ok(()),
+    }
+}
+
+/// The graph written to `partial` on ONNX Runtime against the run's model on libtorch, on the
+/// example window `images` and on random input up to `max`: the largest difference of their
+/// logits and the largest logit, or why the graph is not kept.
+#[cfg(feature = "torch")]
+fn check_on_ort(run: &Path, model: &skelfuse_nn::models::model::Model, images: &[tch::Tensor], max: f32, partial: &Path) -> Result<(f32, f32)> {
+    let batch: Vec<tch::Tensor> = images.iter().map(|t| tch::Tensor::cat(&[t.unsqueeze(0), tch::Tensor::rand_like(&t.unsqueeze(0)) * max as f64], 0)).collect();
+    let torch_logits = tch::no_grad(|| model.forward_t(&batch, false))?;
+    let torch_logits: Vec<f32> = Vec::<f32>::try_from(torch_logits.contiguous().view([-1]))?;
+    let net_inputs: Vec<(Vec<usize>, Vec<f32>)> =
+        batch.iter().map(|t| Ok((t.size().iter().map(|&d| d as usize).collect(), Vec::<f32>::try_from(t.contiguous().view([-1]))?))).collect::<Result<_>>()?;
+    let net = skelfuse_hands::runtime::Network::load(partial, skelfuse_hands::runtime::Runtime::Ort, &[], None)?;
+    let outs = net.run(&net_inputs)?;
+    let ort_logits = &outs.first().context("the ONNX graph has no output")?.1;
+    if torch_logits.iter().any(|v| !v.is_finite()) {
+        bail!("the run {}'s model gives non-finite logits on an example window; nothing written", run.display());
+    }
+    if ort_logits.len() != torch_logits.len() || ort_logits.iter().any(|v| !v.is_finite()) {
+        bail!("the ONNX graph of {} gives {} logits, not {} finite ones; nothing written", run.display(), ort_logits.len(), torch_logits.len());
+    }
+    let diff = ort_logits.iter().zip(&torch_logits).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    let scale = torch_logits.iter().fold(1f32, |m, v| m.max(v.abs()));
+    if diff > EXPORT_TOLERANCE * scale {
+        bail!(
+            "the ONNX graph of {} differs from the run's model by {diff} (more than {EXPORT_TOLERANCE} of the largest logit, {scale}); nothing written",
+            run.display()
+        );
+    }
+    Ok((diff, scale))
 }
 
 #[cfg(not(feature = "torch"))]

@@ -6,9 +6,9 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use skelfuse_core::encode::Fusion;
 use skelfuse_core::LayoutId;
-use skelfuse_nn::gcn::{GcnConfig, GcnModel, GraphArch};
-use skelfuse_nn::graph::GraphMode;
-use skelfuse_nn::model::{classes_of, Model};
+use skelfuse_nn::models::gcn::{GcnConfig, GcnModel, GraphArch};
+use skelfuse_nn::models::graph::GraphMode;
+use skelfuse_nn::models::model::{classes_of, Model};
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -73,9 +73,9 @@ pub fn run(a: ForwardArgs) -> Result<()> {
         }
         inputs.push(t.to_kind(tch::Kind::Float));
     }
-    let weights = skelfuse_nn::hub::resolve(&a.weights, arch)?;
+    let weights = skelfuse_nn::models::hub::resolve(&a.weights, arch)?;
     // Read once: the head gives the class count, then the model takes the tensors.
-    let tensors = skelfuse_nn::weights::read(&weights)?;
+    let tensors = skelfuse_nn::models::weights::read(&weights)?;
     let classes = classes_of(&tensors, &weights, arch)?;
     let mut model = Model::new(arch, inputs[0].size()[1], classes, n_images, tch::Device::Cpu)?;
     let report = model.load_read(&weights, tensors)?;
@@ -105,8 +105,8 @@ fn run_graph(a: &ForwardArgs, arch: GraphArch) -> Result<()> {
         bail!("{}: input has shape {:?}; expected [clips, persons, frames, joints, coordinates]", a.input.display(), x.size());
     }
     let weights = PathBuf::from(&a.weights);
-    let w = skelfuse_nn::weights::read(&weights)?;
-    let classes = skelfuse_nn::gcn::classes_of(&w, &weights)?;
+    let w = skelfuse_nn::models::weights::read(&weights)?;
+    let classes = skelfuse_nn::models::gcn::classes_of(&w, &weights)?;
     let s = x.size();
     let mut config = GcnConfig::new(arch, s[4], classes, s[1]);
     if let Some(m) = a.graph_mode {

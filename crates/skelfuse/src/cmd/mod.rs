@@ -62,12 +62,12 @@ pub fn json_lines<T: serde::Serialize>(items: &[T]) -> Result<String> {
 
 #[cfg(feature = "torch")]
 /// The demo's training config, `configs/demo.toml`, built in.
-pub fn demo_config() -> skelfuse_nn::config::TrainConfig {
-    skelfuse_nn::config::TrainConfig::from_toml_str(include_str!("../../../../configs/demo.toml")).expect("the built-in config parses")
+pub fn demo_config() -> skelfuse_nn::run::config::TrainConfig {
+    skelfuse_nn::run::config::TrainConfig::from_toml_str(include_str!("../../../../configs/demo.toml")).expect("the built-in config parses")
 }
 
 #[cfg(feature = "torch")]
 /// `configs/synthetic-small.toml` (the longer `demo --full`, and the benchmarks'), built in.
-pub fn builtin_config() -> skelfuse_nn::config::TrainConfig {
-    skelfuse_nn::config::TrainConfig::from_toml_str(include_str!("../../../../configs/synthetic-small.toml")).expect("the built-in config parses")
+pub fn builtin_config() -> skelfuse_nn::run::config::TrainConfig {
+    skelfuse_nn::run::config::TrainConfig::from_toml_str(include_str!("../../../../configs/synthetic-small.toml")).expect("the built-in config parses")
 }

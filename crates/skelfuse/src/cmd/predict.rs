@@ -38,12 +38,12 @@ pub fn ranked(model: &Classifier, classes: &[String], images: &[EncodedImage], t
     Ok(top_of(&model.probabilities_of(images)?, classes, top))
 }
 
-pub use skelfuse_nn::classifier::top_of;
+pub use skelfuse_nn::infer::classifier::top_of;
 
 pub fn run(a: PredictArgs) -> Result<()> {
-    let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, skelfuse_nn::config::DeviceChoice::Cpu, None)?;
+    let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, skelfuse_nn::run::config::DeviceChoice::Cpu, None)?;
     let ds = super::open(&a.data)?;
-    skelfuse_nn::classifier::check_views(&ds, &enc)?;
+    skelfuse_nn::infer::classifier::check_views(&ds, &enc)?;
     let i = ds.find_clip(&a.clip)?;
     let images = match a.start {
         Some(start) => {

@@ -1,13 +1,13 @@
-//! `skelfuse refine`: trains a temporal refinement stage ([`skelfuse_nn::refine`]) over a
+//! `skelfuse refine`: trains a temporal refinement stage ([`skelfuse_nn::models::refine`]) over a
 //! window-trained run's offline per-frame probabilities of the recordings of some splits, and
 //! keeps it in the run (`refine.safetensors`, `refine.json`), where `segment` (offline) uses it.
 
 use crate::cli::device;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use skelfuse_nn::config::DeviceChoice;
-use skelfuse_nn::refine::{RefineInfo, RefineSettings, Refiner};
-use skelfuse_nn::segment::{clip_probabilities, filled, SegmentOptions};
+use skelfuse_nn::infer::segment::{clip_probabilities, filled, SegmentOptions};
+use skelfuse_nn::models::refine::{RefineInfo, RefineSettings, Refiner};
+use skelfuse_nn::run::config::DeviceChoice;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -58,8 +58,8 @@ pub struct RefineArgs {
 pub fn run(a: RefineArgs) -> Result<()> {
     let t0 = Instant::now();
     let device = a.device.resolve()?;
-    let (cfg, enc, model) = skelfuse_nn::train::load_run(&a.run, device)?;
-    let model = skelfuse_nn::classifier::Classifier::Torch(Box::new(model));
+    let (cfg, enc, model) = skelfuse_nn::infer::load::load_run(&a.run, device)?;
+    let model = skelfuse_nn::infer::classifier::Classifier::Torch(Box::new(model));
     let Some(trained) = cfg.data.windows else {
         bail!("the run {} was trained on clips: a refinement stage refines a run trained on windows of recordings ([data] windows), whose last class is the background", a.run.display());
     };
@@ -76,7 +76,7 @@ pub fn run(a: RefineArgs) -> Result<()> {
     let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
     let ds = super::open(&data)?;
     ds.require_recordings(&data, "refine")?;
-    skelfuse_nn::train::check_views(&ds, &enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), data.display()))?;
+    skelfuse_nn::infer::classifier::check_views(&ds, &enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), data.display()))?;
     let recs: Vec<usize> = a.splits.iter().flat_map(|s| ds.split_recordings(s)).collect();
     if recs.is_empty() {
         let splits: std::collections::BTreeSet<&str> = ds.manifest.recordings.iter().map(|r| r.split.as_str()).collect();

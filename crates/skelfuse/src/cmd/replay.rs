@@ -35,7 +35,7 @@ pub fn run(a: ReplayArgs) -> Result<()> {
     let ds = super::open(&a.data)?;
     let sel = match (a.select, &a.run) {
         (Some(s), _) => s,
-        (None, Some(run)) => skelfuse_nn::run_dir::RunDir::new(run).read_encoder()?.selection,
+        (None, Some(run)) => skelfuse_nn::run::dir::RunDir::new(run).read_encoder()?.selection,
         (None, None) => *ds.selections().first().ok_or_else(|| anyhow::anyhow!("the dataset has no views"))?,
     };
     let keys: Vec<skelfuse_data::ViewKey> = ds.manifest.views.keys().filter(|k| sel.reads(k)).copied().collect();
@@ -62,7 +62,7 @@ pub fn run(a: ReplayArgs) -> Result<()> {
                 std::thread::sleep(wait);
             }
         }
-        if writeln!(out, "{}", skelfuse_nn::stream::frame_line(&views, t, ts)).is_err() {
+        if writeln!(out, "{}", skelfuse_nn::infer::stream::frame_line(&views, t, ts)).is_err() {
             break; // the reader went away
         }
         out.flush().ok();

@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Result};
 use clap::Args;
-use skelfuse_nn::sweep::{collect, table, table_markdown};
+use skelfuse_nn::train::sweep::{collect, table, table_markdown};
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]

@@ -1,5 +1,5 @@
 //! `skelfuse segment`: every frame of each continuous recording of a split labelled with a run
-//! ([`skelfuse_nn::segment`]), scored against the recordings' own frame labels as temporal
+//! ([`skelfuse_nn::infer::segment`]), scored against the recordings' own frame labels as temporal
 //! action segmentation is scored ([`skelfuse_core::segmentation`]), with a timeline per
 //! recording. Everything is computed before anything is written, so bad input writes nothing;
 //! each file is written to a temporary name and renamed.
@@ -12,8 +12,8 @@ use serde_json::{json, Map, Value};
 use skelfuse_core::pose_file::FramePose;
 use skelfuse_core::segmentation::{combine, score, segments, SegmentationMetrics, F1_OVERLAPS};
 use skelfuse_data::Dataset;
-use skelfuse_nn::config::DeviceChoice;
-use skelfuse_nn::segment::{clip_probabilities, filled, labels_of, segment_clip, FrameLabels, SegmentOptions, SegmentTiming};
+use skelfuse_nn::infer::segment::{clip_probabilities, filled, labels_of, segment_clip, FrameLabels, SegmentOptions, SegmentTiming};
+use skelfuse_nn::run::config::DeviceChoice;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -92,7 +92,7 @@ pub struct SegmentArgs {
 
 /// The run's refinement stage where offline segmentation uses it.
 #[cfg(feature = "torch")]
-fn refiner(a: &SegmentArgs, enc: &skelfuse_nn::encoder::EncoderState) -> Result<Option<Refiner>> {
+fn refiner(a: &SegmentArgs, enc: &skelfuse_nn::run::encoder::EncoderState) -> Result<Option<Refiner>> {
     Ok(match Refiner::load(&a.run, a.device.resolve()?)? {
         Some(_) if a.no_refine => None,
         Some(_) if a.online => {
@@ -112,7 +112,7 @@ fn refiner(a: &SegmentArgs, enc: &skelfuse_nn::encoder::EncoderState) -> Result<
 }
 
 #[cfg(feature = "torch")]
-use skelfuse_nn::refine::Refiner;
+use skelfuse_nn::models::refine::Refiner;
 
 /// A build without libtorch has no refinement stage to run: it refuses a run with one unless
 /// told to leave it out.
@@ -127,8 +127,8 @@ impl Refiner {
 }
 
 #[cfg(not(feature = "torch"))]
-fn refiner(a: &SegmentArgs, _: &skelfuse_nn::encoder::EncoderState) -> Result<Option<Refiner>> {
-    let (_, info) = skelfuse_nn::run_dir::RunDir::new(&a.run).refinement();
+fn refiner(a: &SegmentArgs, _: &skelfuse_nn::run::encoder::EncoderState) -> Result<Option<Refiner>> {
+    let (_, info) = skelfuse_nn::run::dir::RunDir::new(&a.run).refinement();
     if info.exists() && !a.no_refine && !a.online {
         bail!(
             "{}: the run has a refinement stage, which runs on libtorch, and this build (the deploy build) has none: pass --no-refine to segment without it, or segment with the default build",
@@ -146,18 +146,57 @@ struct Labelled {
     pred: FrameLabels,
 }
 
+/// What `segment` reads: the recordings, their dataset (None for skeleton lines or a video),
+/// the background's name, the frame rate, where they came from, and the poses estimated from a
+/// video (for `--save-skeletons`).
+struct Inputs {
+    inputs: Vec<Input>,
+    ds: Option<Dataset>,
+    background: String,
+    fps: f64,
+    data: PathBuf,
+    estimated: Option<Vec<FramePose>>,
+}
+
+/// The classes scored (the run's, and the background after them where the run lacks it), the
+/// background's index among them, and the run class a frame no window speaks for takes.
+struct Classes {
+    names: Vec<String>,
+    bg: usize,
+    fallback: usize,
+}
+
 pub fn run(a: SegmentArgs) -> Result<()> {
     let t_all = Instant::now();
-    let cfg = skelfuse_nn::run_dir::RunDir::new(&a.run).read_config()?;
+    let cfg = skelfuse_nn::run::dir::RunDir::new(&a.run).read_config()?;
     let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, a.device, None)?;
     let refiner = refiner(&a, &enc)?;
-    let trained = cfg.data.windows;
+    let opts = options(&a, cfg.data.windows)?;
+    check_out(&a.out, a.force)?;
+    let mut read = read_inputs(&a, &cfg, &enc)?;
+    let classes = scored_classes(&enc.classes, &read.background);
+    let labels_truth = match (&a.labels, &read.inputs[..]) {
+        (Some(path), [Input::Clip(clip)]) => Some(read_labels(path, clip.body.frames(), &classes.names)?),
+        _ => None,
+    };
+    let (done, timing) = label_inputs(&a, &mut read, &classes, labels_truth, &model, &enc, refiner.as_ref(), &opts)?;
+    let seconds = t_all.elapsed().as_secs_f64();
+    let (metrics, overall) = metrics_of(&a, &read, &classes, &done, &opts, refiner.is_some(), &timing, seconds)?;
+    // Everything is known: write.
+    write_outputs(&a, &read, &classes, &done, &metrics)?;
+    print_summary(&a, &read, &classes, &done, &opts, overall.as_ref(), &timing, seconds);
+    Ok(())
+}
+
+/// The windows segmented: the run's (or `--window`, which a run trained on clips needs), every
+/// `--stride` frames.
+fn options(a: &SegmentArgs, trained: Option<skelfuse_data::windows::WindowSpec>) -> Result<SegmentOptions> {
     let window = match (a.window, trained) {
         (Some(w), _) => w as usize,
         (None, Some(w)) => w.length,
         (None, None) => bail!("the run {} was trained on clips, not on windows of recordings: give --window N (frames per window)", a.run.display()),
     };
-    let opts = SegmentOptions {
+    Ok(SegmentOptions {
         window,
         stride: a.stride.map(|s| s as usize).or(trained.map(|w| w.stride)).unwrap_or(4),
         online: a.online,
@@ -165,33 +204,42 @@ pub fn run(a: SegmentArgs) -> Result<()> {
         min_segment: a.min_segment,
         batch: a.batch as usize,
         threads: 0,
-    };
-    check_out(&a.out, a.force)?;
+    })
+}
+
+/// Reads what is segmented: skeleton lines, a video (its poses estimated), or a split of a
+/// dataset's recordings.
+fn read_inputs(a: &SegmentArgs, cfg: &skelfuse_nn::run::config::TrainConfig, enc: &skelfuse_nn::run::encoder::EncoderState) -> Result<Inputs> {
     // The background's name: the dataset's, or (for skeleton lines and videos) the run's last
     // class where the run was trained on windows.
-    let unlabelled_bg =
-        || if trained.is_some() { enc.classes.last().cloned().unwrap_or_default() } else { skelfuse_data::manifest::DEFAULT_BACKGROUND.to_string() };
-    let mut estimated = None;
+    let unlabelled_bg = || {
+        if cfg.data.windows.is_some() {
+            enc.classes.last().cloned().unwrap_or_default()
+        } else {
+            skelfuse_data::manifest::DEFAULT_BACKGROUND.to_string()
+        }
+    };
     let video_views =
-        |path: &Path| skelfuse_nn::video::VideoViews::of(&enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), path.display()));
-    let (inputs, ds, background, fps, data) = match (&a.skeletons, &a.video) {
+        |path: &Path| skelfuse_nn::infer::video::VideoViews::of(enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), path.display()));
+    let one =
+        |clip, fps, data: &Path, estimated| Inputs { inputs: vec![clip], ds: None, background: unlabelled_bg(), fps, data: data.to_path_buf(), estimated };
+    Ok(match (&a.skeletons, &a.video) {
         (Some(path), _) => {
             let views = video_views(path)?;
-            let clip = skeleton_clip(path, &read_pose_lines(path)?, &enc, &views, 30.0)?;
-            (vec![clip], None, unlabelled_bg(), 30.0, path.clone())
+            let clip = skeleton_clip(path, &read_pose_lines(path)?, enc, &views, 30.0)?;
+            one(clip, 30.0, path, None)
         }
         (None, Some(path)) => {
             let views = video_views(path)?;
-            let (poses, fps) = estimate_video(path, &views, &a)?;
-            let clip = skeleton_clip(path, &poses, &enc, &views, fps)?;
-            estimated = Some(poses);
-            (vec![clip], None, unlabelled_bg(), fps, path.clone())
+            let (poses, fps) = estimate_video(path, &views, a)?;
+            let clip = skeleton_clip(path, &poses, enc, &views, fps)?;
+            one(clip, fps, path, Some(poses))
         }
         (None, None) => {
             let data = a.data.clone().unwrap_or(cfg.data.dir.clone());
             let ds = super::open(&data)?;
             ds.require_recordings(&data, "segment")?;
-            skelfuse_nn::classifier::check_views(&ds, &enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), data.display()))?;
+            skelfuse_nn::infer::classifier::check_views(&ds, enc).with_context(|| format!("the run {} cannot read {}", a.run.display(), data.display()))?;
             let recs = ds.split_recordings(&a.split);
             if recs.is_empty() {
                 let splits: std::collections::BTreeSet<&str> = ds.manifest.recordings.iter().map(|r| r.split.as_str()).collect();
@@ -202,28 +250,42 @@ pub fn run(a: SegmentArgs) -> Result<()> {
                     splits.into_iter().collect::<Vec<_>>().join(", ")
                 );
             }
-            let bg = ds.manifest.background_name().to_string();
+            let background = ds.manifest.background_name().to_string();
             let fps = ds.manifest.fps as f64;
-            (recs.into_iter().map(Input::Recording).collect(), Some(ds), bg, fps, data)
+            Inputs { inputs: recs.into_iter().map(Input::Recording).collect(), ds: Some(ds), background, fps, data, estimated: None }
         }
-    };
-    // The classes scored: the run's, and the background after them where the run lacks it.
-    let mut classes = enc.classes.clone();
-    if !classes.contains(&background) {
-        classes.push(background.clone());
-    }
-    let bg = classes.iter().position(|c| *c == background).expect("pushed above");
-    let fallback = bg.min(enc.classes.len() - 1);
-    let labels_truth = match (&a.labels, &inputs[..]) {
-        (Some(path), [Input::Clip(clip)]) => Some(read_labels(path, clip.body.frames(), &classes)?),
-        _ => None,
-    };
+    })
+}
 
-    let total: usize = inputs.iter().map(|i| i.frames(ds.as_ref())).sum();
+fn scored_classes(run_classes: &[String], background: &str) -> Classes {
+    let mut names = run_classes.to_vec();
+    if !names.iter().any(|c| c == background) {
+        names.push(background.to_string());
+    }
+    let bg = names.iter().position(|c| c == background).expect("pushed above");
+    Classes { names, bg, fallback: bg.min(run_classes.len() - 1) }
+}
+
+/// Labels every frame of every input (refined by the run's refinement stage where it has one);
+/// the inputs are taken out of `read`.
+#[allow(clippy::too_many_arguments)]
+fn label_inputs(
+    a: &SegmentArgs,
+    read: &mut Inputs,
+    classes: &Classes,
+    labels_truth: Option<Vec<usize>>,
+    model: &super::classifier::Classifier,
+    enc: &skelfuse_nn::run::encoder::EncoderState,
+    refiner: Option<&Refiner>,
+    opts: &SegmentOptions,
+) -> Result<(Vec<Labelled>, SegmentTiming)> {
+    let inputs = std::mem::take(&mut read.inputs);
+    let ds = read.ds.as_ref();
+    let total: usize = inputs.iter().map(|i| i.frames(ds)).sum();
     eprintln!(
         "segmenting {} recording(s) ({total} frames) of {} with {}: windows of {} frames every {}, {}{}, segments under {} frames removed",
         inputs.len(),
-        data.display(),
+        read.data.display(),
         a.run.display(),
         opts.window,
         opts.stride,
@@ -235,71 +297,91 @@ pub fn run(a: SegmentArgs) -> Result<()> {
     let mut done = Vec::with_capacity(inputs.len());
     let n_inputs = inputs.len();
     for (n, input) in inputs.into_iter().enumerate() {
-        let (id, clip, truth) = match (input, &ds) {
+        let (id, clip, truth) = match (input, ds) {
             (Input::Recording(r), Some(ds)) => {
                 let info = &ds.manifest.recordings[r];
-                let truth = truth_labels(ds, r, &classes, &data)?;
+                let truth = truth_labels(ds, r, &classes.names, &read.data)?;
                 let clip = skelfuse_data::dataset::assemble(ds.recording_raw(r, enc.selection, 0..info.frames)?, enc.selection)?;
                 (info.id.clone(), clip, Some(truth))
             }
             (Input::Clip(clip), _) => (clip.id.clone(), *clip, labels_truth.clone()),
             (Input::Recording(_), None) => unreachable!("recordings come with their dataset"),
         };
-        let (pred, t) = match &refiner {
+        let (pred, t) = match refiner {
             Some(r) => {
-                let (probs, t) = clip_probabilities(&model, &enc, &clip, &opts).with_context(|| format!("recording {id}"))?;
-                let refined = r.refine(&filled(&probs, enc.classes.len(), fallback)).with_context(|| format!("refining recording {id}"))?;
-                (labels_of(&refined.into_iter().map(Some).collect::<Vec<_>>(), fallback, &opts), t)
+                let (probs, t) = clip_probabilities(model, enc, &clip, opts).with_context(|| format!("recording {id}"))?;
+                let refined = r.refine(&filled(&probs, enc.classes.len(), classes.fallback)).with_context(|| format!("refining recording {id}"))?;
+                (labels_of(&refined.into_iter().map(Some).collect::<Vec<_>>(), classes.fallback, opts), t)
             }
-            None => segment_clip(&model, &enc, &clip, fallback, &opts).with_context(|| format!("recording {id}"))?,
+            None => segment_clip(model, enc, &clip, classes.fallback, opts).with_context(|| format!("recording {id}"))?,
         };
         timing.add(&t);
         eprintln!("  [{}/{n_inputs}] {id}: {} frames, {} windows", n + 1, clip.body.frames(), t.windows);
         done.push(Labelled { id, truth, pred });
     }
+    Ok((done, timing))
+}
+
+/// `metrics.json`: the scores overall and per recording (where there are labels), the settings
+/// and the timing; and the overall scores.
+#[allow(clippy::too_many_arguments)]
+fn metrics_of(
+    a: &SegmentArgs,
+    read: &Inputs,
+    classes: &Classes,
+    done: &[Labelled],
+    opts: &SegmentOptions,
+    refined: bool,
+    timing: &SegmentTiming,
+    seconds: f64,
+) -> Result<(Value, Option<SegmentationMetrics>)> {
     let mut scores = Vec::with_capacity(done.len());
     let mut per_recording = Map::new();
-    for l in &done {
+    for l in done {
         if let Some(truth) = &l.truth {
-            let s = score(truth, &l.pred.labels, classes.len(), Some(bg)).with_context(|| format!("scoring recording {}", l.id))?;
-            per_recording.insert(l.id.clone(), metrics_json(&combine(std::slice::from_ref(&s), fps)?, &classes, opts.online));
+            let s = score(truth, &l.pred.labels, classes.names.len(), Some(classes.bg)).with_context(|| format!("scoring recording {}", l.id))?;
+            per_recording.insert(l.id.clone(), metrics_json(&combine(std::slice::from_ref(&s), read.fps)?, &classes.names, opts.online));
             scores.push(s);
         }
     }
-    let overall = if scores.is_empty() { None } else { Some(combine(&scores, fps)?) };
-    let mut metrics = overall.as_ref().map_or_else(|| json!({}), |o| metrics_json(o, &classes, opts.online));
-    let seconds = t_all.elapsed().as_secs_f64();
+    let overall = if scores.is_empty() { None } else { Some(combine(&scores, read.fps)?) };
+    let mut metrics = overall.as_ref().map_or_else(|| json!({}), |o| metrics_json(o, &classes.names, opts.online));
     let frames: usize = done.iter().map(|l| l.pred.labels.len()).sum();
     let obj = metrics.as_object_mut().expect("an object");
     obj.insert("recordings".into(), Value::Object(per_recording));
     obj.insert(
         "settings".into(),
-        json!({"run": a.run, "data": data, "split": a.split, "window": opts.window, "stride": opts.stride, "online": opts.online, "window_label": opts.label.name(),
-               "min_segment": opts.min_segment, "refined": refiner.is_some(), "background": background, "classes": classes, "fps": fps}),
+        json!({"run": a.run, "data": read.data, "split": a.split, "window": opts.window, "stride": opts.stride, "online": opts.online, "window_label": opts.label.name(),
+               "min_segment": opts.min_segment, "refined": refined, "background": read.background, "classes": classes.names, "fps": read.fps}),
     );
     obj.insert(
         "timing".into(),
         json!({"windows": timing.windows, "encode_s": timing.encode_s, "model_s": timing.model_s, "total_s": seconds,
-               "real_time_factor": frames as f64 / fps / seconds.max(1e-9)}),
+               "real_time_factor": frames as f64 / read.fps / seconds.max(1e-9)}),
     );
+    Ok((metrics, overall))
+}
 
-    // Everything is known: write.
+/// Writes the frame labels, segments and timeline of every recording, the estimated skeletons
+/// where asked, and `metrics.json`, each to a temporary name renamed when done.
+fn write_outputs(a: &SegmentArgs, read: &Inputs, classes: &Classes, done: &[Labelled], metrics: &Value) -> Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut lines = String::new();
-    for l in &done {
-        let names: String = l.pred.labels.iter().map(|&c| format!("{}\n", classes[c])).collect();
+    for l in done {
+        let names: String = l.pred.labels.iter().map(|&c| format!("{}\n", classes.names[c])).collect();
         super::write_atomic(&a.out.join(format!("{}.frames.txt", l.id)), names.as_bytes())?;
         for s in segments(&l.pred.labels) {
             let conf = l.pred.confidence[s.start..=s.end].iter().map(|&v| v as f64).sum::<f64>() / s.len() as f64;
-            lines +=
-                &serde_json::to_string(&json!({"recording": l.id, "class": classes[s.class], "start_frame": s.start, "end_frame": s.end, "confidence": conf}))?;
+            lines += &serde_json::to_string(
+                &json!({"recording": l.id, "class": classes.names[s.class], "start_frame": s.start, "end_frame": s.end, "confidence": conf}),
+            )?;
             lines.push('\n');
         }
-        let png = crate::report::svg_to_png(&timeline_svg(&l.id, l.truth.as_deref(), &l.pred.labels, &classes, bg))?;
+        let png = crate::report::svg_to_png(&timeline_svg(&l.id, l.truth.as_deref(), &l.pred.labels, &classes.names, classes.bg))?;
         super::write_atomic(&a.out.join(format!("{}.png", l.id)), &png)?;
     }
     super::write_atomic(&a.out.join("segments.jsonl"), lines.as_bytes())?;
-    if let (Some(p), Some(poses)) = (&a.save_skeletons, &estimated) {
+    if let (Some(p), Some(poses)) = (&a.save_skeletons, &read.estimated) {
         let mut text = String::new();
         for f in poses {
             text += &serde_json::to_string(f)?;
@@ -307,16 +389,32 @@ pub fn run(a: SegmentArgs) -> Result<()> {
         }
         super::write_atomic(p, text.as_bytes())?;
     }
-    super::write_atomic(&a.out.join("metrics.json"), serde_json::to_string_pretty(&metrics)?.as_bytes())?;
+    super::write_atomic(&a.out.join("metrics.json"), serde_json::to_string_pretty(metrics)?.as_bytes())?;
+    Ok(())
+}
 
+/// The summary on stdout: the scores (or the segments found, where there are no labels), the
+/// online delays, the speed.
+#[allow(clippy::too_many_arguments)]
+fn print_summary(
+    a: &SegmentArgs,
+    read: &Inputs,
+    classes: &Classes,
+    done: &[Labelled],
+    opts: &SegmentOptions,
+    overall: Option<&SegmentationMetrics>,
+    timing: &SegmentTiming,
+    seconds: f64,
+) {
+    let frames: usize = done.iter().map(|l| l.pred.labels.len()).sum();
     let Some(overall) = overall else {
-        let segs = done.iter().map(|l| segments(&l.pred.labels).iter().filter(|s| s.class != bg).count()).sum::<usize>();
+        let segs = done.iter().map(|l| segments(&l.pred.labels).iter().filter(|s| s.class != classes.bg).count()).sum::<usize>();
         println!(
             "{} ({frames} frames{}): {segs} action segments; no labels to score against (--labels)",
-            data.display(),
+            read.data.display(),
             if opts.online { ", online" } else { "" }
         );
-        return Ok(());
+        return;
     };
     println!(
         "{} on {} recordings ({} frames){}: MoF {:.1}  edit {:.1}  F1@10 {:.1}  F1@25 {:.1}  F1@50 {:.1}",
@@ -346,10 +444,9 @@ pub fn run(a: SegmentArgs) -> Result<()> {
         seconds,
         timing.encode_s,
         timing.model_s,
-        frames as f64 / fps / seconds.max(1e-9),
+        frames as f64 / read.fps / seconds.max(1e-9),
         a.out.display()
     );
-    Ok(())
 }
 
 /// What is segmented: a dataset's recording (by index), or a clip read from skeleton lines.
@@ -385,14 +482,14 @@ fn read_pose_lines(path: &Path) -> Result<Vec<FramePose>> {
 
 /// The skeletons of a video, estimated in video mode as `recognize --video` estimates them for
 /// the run's views; and the video's frame rate.
-fn estimate_video(path: &Path, views: &skelfuse_nn::video::VideoViews, a: &SegmentArgs) -> Result<(Vec<FramePose>, f64)> {
+fn estimate_video(path: &Path, views: &skelfuse_nn::infer::video::VideoViews, a: &SegmentArgs) -> Result<(Vec<FramePose>, f64)> {
     use super::pose::{Estimator, Kind};
     if !path.is_file() {
         bail!("--video {}: no such video file", path.display());
     }
     let kind = match views.estimation() {
-        skelfuse_nn::video::Estimation::Pose => Kind::Pose,
-        skelfuse_nn::video::Estimation::Holistic => Kind::Holistic,
+        skelfuse_nn::infer::video::Estimation::Pose => Kind::Pose,
+        skelfuse_nn::infer::video::Estimation::Holistic => Kind::Holistic,
     };
     let source = skelfuse_hands::recordings::Source::of(path)?;
     let est = Estimator::load(&a.estimation, kind, a.threads, true, Estimator::video_sessions(kind))?;
@@ -416,15 +513,15 @@ fn estimate_video(path: &Path, views: &skelfuse_nn::video::VideoViews, a: &Segme
 fn skeleton_clip(
     path: &Path,
     poses: &[FramePose],
-    enc: &skelfuse_nn::encoder::EncoderState,
-    views: &skelfuse_nn::video::VideoViews,
+    enc: &skelfuse_nn::run::encoder::EncoderState,
+    views: &skelfuse_nn::infer::video::VideoViews,
     fps: f64,
 ) -> Result<Input> {
     if poses.is_empty() {
         bail!("{}: no frames", path.display());
     }
     let n = poses.len();
-    let mut streamer = skelfuse_nn::stream::Streamer::new(enc.clone(), n, n)?;
+    let mut streamer = skelfuse_nn::infer::stream::Streamer::new(enc.clone(), n, n)?;
     let mut whole = None;
     for (t, f) in poses.iter().enumerate() {
         let line = views.line(f, t as f64 / fps).map_err(|e| anyhow::anyhow!("{} frame {} ({}): {e}", path.display(), t + 1, f.frame))?;

@@ -23,8 +23,8 @@ use crate::overlay::Painter;
 use anyhow::{bail, Context, Result};
 use serde_json::{json, Value};
 use skelfuse_hands::frame::VideoFrames;
-use skelfuse_nn::stream::{FrameLine, Streamer};
-use skelfuse_nn::video::{Estimation, VideoViews};
+use skelfuse_nn::infer::stream::{FrameLine, Streamer};
+use skelfuse_nn::infer::video::{Estimation, VideoViews};
 use std::collections::VecDeque;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -302,9 +302,20 @@ fn input(a: &StreamArgs) -> Result<(VideoFrames, Option<f64>, String)> {
 /// Holistic's frames in flight live (see `Holistic::ahead`).
 pub const LIVE_AHEAD: usize = 2;
 
-pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &crate::cmd::classifier::Classifier, live: Option<Live>) -> Result<()> {
+/// What the reader, the estimator, the live view and the classifier of one camera or video
+/// share: the decoded frames' queue, the stages' times, the windows' mailbox and the newest
+/// frame for the live view.
+#[derive(Clone)]
+struct Shared {
+    queue: Arc<FrameQueue>,
+    stages: Arc<Mutex<Stages>>,
+    mailbox: Mailbox,
+    view: Arc<ViewSlot>,
+}
+
+pub fn run(a: &StreamArgs, enc: &skelfuse_nn::run::encoder::EncoderState, model: &crate::cmd::classifier::Classifier, live: Option<Live>) -> Result<()> {
     let views = VideoViews::of(enc).with_context(|| format!("run {}", a.run.display()))?;
-    let mut streamer = Streamer::new(enc.clone(), a.window, a.stride)?;
+    let streamer = Streamer::new(enc.clone(), a.window, a.stride)?;
     anyhow::ensure!(a.frame_queue > 0, "--frame-queue must be at least 1");
     let kind = match views.estimation() {
         Estimation::Pose => Kind::Pose,
@@ -319,19 +330,49 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &cra
     }
     // The estimation keeps the cores busy; libtorch's own thread pool beside it would
     // oversubscribe them.
-    skelfuse_nn::classifier::one_torch_thread();
+    skelfuse_nn::infer::classifier::one_torch_thread();
     let (frames, fps, source) = input(a)?;
-    let queue = Arc::new(FrameQueue { state: Default::default(), cv: Condvar::new(), capacity: a.frame_queue, lossless });
-    let stages = Arc::new(Mutex::new(Stages::default()));
-    let mailbox = Mailbox::default();
-    let view = Arc::new(ViewSlot::default());
+    let sh = Shared {
+        queue: Arc::new(FrameQueue { state: Default::default(), cv: Condvar::new(), capacity: a.frame_queue, lossless }),
+        stages: Arc::new(Mutex::new(Stages::default())),
+        mailbox: Mailbox::default(),
+        view: Arc::new(ViewSlot::default()),
+    };
     let started = Instant::now();
     eprintln!("recognizing from {source} ({} estimation{})", kind_name(kind), if a.http.is_some() { ", live view" } else { "" });
     // Not scoped: a camera's reader may be blocked on its next frame when estimation fails, and
     // is then left to end with the process (its ffmpeg with it).
-    let q = queue.clone();
-    let reader = std::thread::spawn(move || {
-        let mut frames = frames;
+    let reader = spawn_reader(frames, sh.queue.clone());
+    std::thread::scope(|scope| -> Result<()> {
+        let estimator = {
+            let (sh, live, est, source, no_drop) = (sh.clone(), live.clone(), &est, source.clone(), a.no_drop);
+            scope.spawn(move || estimate(est, views, streamer, &sh, live, &source, Timing { fps, started }, no_drop))
+        };
+        let viewer = live.clone().map(|live| {
+            let (sh, source) = (sh.clone(), source.clone());
+            scope.spawn(move || draw_view(&live, &sh, &source))
+        });
+        classify(a, enc, model, &sh, live.as_ref())?;
+        // The estimator has ended (the mailbox is closed): stop the reader if it still runs.
+        let result = estimator.join().map_err(|_| anyhow::anyhow!("the estimation thread panicked"))?;
+        if let Some(v) = viewer {
+            v.join().map_err(|_| anyhow::anyhow!("the live view thread panicked"))??;
+        }
+        // The reader stops at its next frame.
+        sh.queue.finish(Ok(()));
+        result.with_context(|| source.clone())
+    })?;
+    // Estimation ended with the frames, so the reader has ended too.
+    let _ = reader.join();
+    let s = lock(&sh.stages);
+    eprintln!("{source}: {} frames estimated, {} dropped", s.frames, sh.queue.dropped());
+    Ok(())
+}
+
+/// The decoding thread: every frame into the queue, stamped with its index and time, until
+/// the input ends or fails (the queue says so) or the queue is closed.
+fn spawn_reader(mut frames: VideoFrames, q: Arc<FrameQueue>) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
         let mut index = 0;
         loop {
             match frames.next() {
@@ -345,140 +386,151 @@ pub fn run(a: &StreamArgs, enc: &skelfuse_nn::encoder::EncoderState, model: &cra
                 None => return q.finish(Ok(())),
             }
         }
-    });
-    std::thread::scope(|scope| -> Result<()> {
-        let estimator = {
-            let (queue, stages, mailbox, live, view) = (queue.clone(), stages.clone(), mailbox.clone(), live.clone(), view.clone());
-            let (est, source) = (&est, source.clone());
-            let no_drop = a.no_drop;
-            scope.spawn(move || -> Result<()> {
-                let holistic = est.is_holistic();
-                let frames = std::iter::from_fn(|| queue.pop()).map(|r| r.map_err(anyhow::Error::msg));
-                let run = est.track(frames, |_, img, cap, e| {
-                    let f = e.line(skelfuse_hands::frame::VideoFrames::frame_name(cap.index as usize), &img, holistic);
-                    let timestamp = match fps {
-                        Some(fps) => cap.index as f64 / fps,
-                        None => cap.at.duration_since(started).as_secs_f64(),
-                    };
-                    let line = views.line(&f, timestamp).map_err(anyhow::Error::msg)?;
-                    let shown = live.as_ref().map(|_| frame_json(&line));
-                    if let Some(window) = streamer.push_line(line)? {
-                        mailbox.post(0, Job { window, arrived: cap.at, reply: None, source: source.clone() }, no_drop);
-                    }
-                    let label = {
-                        let mut s = lock(&stages);
-                        s.decode.add(cap.decode);
-                        s.pose.add(e.times.pose);
-                        if holistic {
-                            s.hands.add(e.times.hands);
-                        }
-                        s.frames += 1;
-                        if s.done.len() == 30 {
-                            s.done.pop_front();
-                        }
-                        s.done.push_back(Instant::now());
-                        s.label.clone()
-                    };
-                    if let Some(frame) = shown {
-                        view.put(Shown { img, pose: f, label, index: cap.index, frame });
-                    }
-                    Ok(())
-                });
-                mailbox.leave(0, Ended { source: source.clone(), frames: streamer.frames() });
-                mailbox.close();
-                view.close();
-                run
-            })
+    })
+}
+
+/// How a frame's timestamp is known: from the video's frame rate, or (a camera) from the time
+/// it was captured since the stream started.
+#[derive(Clone, Copy)]
+struct Timing {
+    fps: Option<f64>,
+    started: Instant,
+}
+
+/// The estimation thread: each queued frame's skeletons estimated, turned into the run's frame
+/// line and pushed into the windows; each due window posted to the mailbox, the stages' times
+/// kept, the newest frame left for the live view. Closes the mailbox and the view at the end.
+#[allow(clippy::too_many_arguments)]
+fn estimate(
+    est: &Estimator,
+    views: VideoViews,
+    mut streamer: Streamer,
+    sh: &Shared,
+    live: Option<Live>,
+    source: &str,
+    timing: Timing,
+    no_drop: bool,
+) -> Result<()> {
+    let holistic = est.is_holistic();
+    let frames = std::iter::from_fn(|| sh.queue.pop()).map(|r| r.map_err(anyhow::Error::msg));
+    let run = est.track(frames, |_, img, cap, e| {
+        let f = e.line(skelfuse_hands::frame::VideoFrames::frame_name(cap.index as usize), &img, holistic);
+        let timestamp = match timing.fps {
+            Some(fps) => cap.index as f64 / fps,
+            None => cap.at.duration_since(timing.started).as_secs_f64(),
         };
-        // The live view's frames, drawn on a thread of their own at the lowest priority, from
-        // the newest estimated frame scaled down to `VIEW_WIDTH`, only while a page is
-        // connected, at most `VIEW_FPS` a second, once the page has fetched the last one, and
-        // live only while no decoded frame waits for estimation (where it falls behind, the
-        // page's frames stop first, and with them the browser's work on them): the estimator
-        // never waits, and nothing is drawn for nobody.
-        let viewer = live.clone().map(|live| {
-            let (view, stages, queue, source) = (view.clone(), stages.clone(), queue.clone(), source.clone());
-            scope.spawn(move || -> Result<()> {
-                lowest_priority();
-                let mut painter = Painter::default();
-                let mut resizer = fast_image_resize::Resizer::new();
-                while let Some(s) = view.take_when(|| live.watching() && queue.keeping_up()) {
-                    let t0 = Instant::now();
-                    let (small, scale) = for_view(&mut resizer, &s.img)?;
-                    let drawn = painter.draw_scaled(&small, &s.pose, s.label.as_deref(), scale)?;
-                    let jpeg = view_jpeg(&drawn)?;
-                    live.set_image(jpeg);
-                    let took = t0.elapsed();
-                    let video = {
-                        let mut st = lock(&stages);
-                        st.view.add(took);
-                        st.json(queue.dropped())
-                    };
-                    live.merge(&json!({"source": source, "image": s.index + 1, "video": video, "frame": s.frame}));
-                    live.wait_fetched(Duration::from_secs(1));
-                    std::thread::sleep(Duration::from_secs_f64(1.0 / VIEW_FPS).saturating_sub(t0.elapsed()));
-                }
-                Ok(())
-            })
+        let line = views.line(&f, timestamp).map_err(anyhow::Error::msg)?;
+        let shown = live.as_ref().map(|_| frame_json(&line));
+        if let Some(window) = streamer.push_line(line)? {
+            sh.mailbox.post(0, Job { window, arrived: cap.at, reply: None, source: source.to_string() }, no_drop);
+        }
+        let label = {
+            let mut s = lock(&sh.stages);
+            s.decode.add(cap.decode);
+            s.pose.add(e.times.pose);
+            if holistic {
+                s.hands.add(e.times.hands);
+            }
+            s.frames += 1;
+            if s.done.len() == 30 {
+                s.done.pop_front();
+            }
+            s.done.push_back(Instant::now());
+            s.label.clone()
+        };
+        if let Some(frame) = shown {
+            sh.view.put(Shown { img, pose: f, label, index: cap.index, frame });
+        }
+        Ok(())
+    });
+    sh.mailbox.leave(0, Ended { source: source.to_string(), frames: streamer.frames() });
+    sh.mailbox.close();
+    sh.view.close();
+    run
+}
+
+/// The live view's frames, drawn on a thread of their own at the lowest priority, from the
+/// newest estimated frame scaled down to `VIEW_WIDTH`, only while a page is connected, at most
+/// `VIEW_FPS` a second, once the page has fetched the last one, and live only while no decoded
+/// frame waits for estimation (where it falls behind, the page's frames stop first, and with
+/// them the browser's work on them): the estimator never waits, and nothing is drawn for nobody.
+fn draw_view(live: &Live, sh: &Shared, source: &str) -> Result<()> {
+    lowest_priority();
+    let mut painter = Painter::default();
+    let mut resizer = fast_image_resize::Resizer::new();
+    while let Some(s) = sh.view.take_when(|| live.watching() && sh.queue.keeping_up()) {
+        let t0 = Instant::now();
+        let (small, scale) = for_view(&mut resizer, &s.img)?;
+        let drawn = painter.draw_scaled(&small, &s.pose, s.label.as_deref(), scale)?;
+        let jpeg = view_jpeg(&drawn)?;
+        live.set_image(jpeg);
+        let took = t0.elapsed();
+        let video = {
+            let mut st = lock(&sh.stages);
+            st.view.add(took);
+            st.json(sh.queue.dropped())
+        };
+        live.merge(&json!({"source": source, "image": s.index + 1, "video": video, "frame": s.frame}));
+        live.wait_fetched(Duration::from_secs(1));
+        std::thread::sleep(Duration::from_secs_f64(1.0 / VIEW_FPS).saturating_sub(t0.elapsed()));
+    }
+    Ok(())
+}
+
+/// Each window the mailbox hands out encoded and classified: its line on stdout (and the
+/// segments it decides), the live page told. Returns when the estimator has closed the mailbox.
+fn classify(
+    a: &StreamArgs,
+    enc: &skelfuse_nn::run::encoder::EncoderState,
+    model: &crate::cmd::classifier::Classifier,
+    sh: &Shared,
+    live: Option<&Live>,
+) -> Result<()> {
+    use std::io::Write;
+    let mut predictions = 0u64;
+    let stdout = std::io::stdout();
+    let mut segments = a.segments.then(|| Segments::new(&enc.classes, a.min_segment));
+    while let Some((job, dropped)) = super::segments::next_window(&sh.mailbox, &mut segments)? {
+        let t0 = Instant::now();
+        let images = enc.encode(&job.window.clip)?;
+        let t1 = Instant::now();
+        let probs = model.probabilities_of(&images)?;
+        let top = top_of(&probs, &enc.classes, a.top);
+        let label = top.first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
+        let video = {
+            let mut s = lock(&sh.stages);
+            s.encode.add(t1 - t0);
+            s.model.add(t1.elapsed());
+            s.label = label;
+            s.json(sh.queue.dropped())
+        };
+        predictions += 1;
+        let top: Vec<Value> = top.into_iter().map(|(c, p)| json!({"class": c, "probability": p})).collect();
+        let out = json!({
+            "timestamp": job.window.last_timestamp,
+            "window": [job.window.first_timestamp, job.window.last_timestamp],
+            "top": top,
+            "latency_ms": job.arrived.elapsed().as_secs_f64() * 1000.0,
+            "dropped": dropped,
+            "frames_dropped": video["frames_dropped"],
+            "stages_ms": video["stages_ms"],
         });
-        let mut predictions = 0u64;
-        let stdout = std::io::stdout();
-        let mut segments = a.segments.then(|| Segments::new(&enc.classes, a.min_segment));
-        use std::io::Write;
-        while let Some((job, dropped)) = super::segments::next_window(&mailbox, &mut segments)? {
-            let t0 = Instant::now();
-            let images = enc.encode(&job.window.clip)?;
-            let t1 = Instant::now();
-            let probs = model.probabilities_of(&images)?;
-            let top = top_of(&probs, &enc.classes, a.top);
-            let label = top.first().map(|(c, p)| format!("{c} {:.0}%", 100.0 * p));
-            let video = {
-                let mut s = lock(&stages);
-                s.encode.add(t1 - t0);
-                s.model.add(t1.elapsed());
-                s.label = label;
-                s.json(queue.dropped())
-            };
-            predictions += 1;
-            let top: Vec<Value> = top.into_iter().map(|(c, p)| json!({"class": c, "probability": p})).collect();
-            let out = json!({
-                "timestamp": job.window.last_timestamp,
-                "window": [job.window.first_timestamp, job.window.last_timestamp],
-                "top": top,
-                "latency_ms": job.arrived.elapsed().as_secs_f64() * 1000.0,
-                "dropped": dropped,
-                "frames_dropped": video["frames_dropped"],
-                "stages_ms": video["stages_ms"],
-            });
-            let decided = segments.as_mut().map(|s| s.window(&job.source, job.window.last_frame, &probs)).unwrap_or_default();
-            if let Some(live) = &live {
-                let mut ev = out.clone();
-                ev["source"] = job.source.clone().into();
-                ev["predictions"] = predictions.into();
-                ev["video"] = video;
-                if let Some(s) = &segments {
-                    ev["segments"] = s.live(&job.source);
-                }
-                live.merge(&ev);
+        let decided = segments.as_mut().map(|s| s.window(&job.source, job.window.last_frame, &probs)).unwrap_or_default();
+        if let Some(live) = live {
+            let mut ev = out.clone();
+            ev["source"] = job.source.clone().into();
+            ev["predictions"] = predictions.into();
+            ev["video"] = video;
+            if let Some(s) = &segments {
+                ev["segments"] = s.live(&job.source);
             }
-            writeln!(stdout.lock(), "{out}")?;
-            for line in decided {
-                writeln!(stdout.lock(), "{line}")?;
-            }
+            live.merge(&ev);
         }
-        // The estimator has ended (the mailbox is closed): stop the reader if it still runs.
-        let result = estimator.join().map_err(|_| anyhow::anyhow!("the estimation thread panicked"))?;
-        if let Some(v) = viewer {
-            v.join().map_err(|_| anyhow::anyhow!("the live view thread panicked"))??;
+        writeln!(stdout.lock(), "{out}")?;
+        for line in decided {
+            writeln!(stdout.lock(), "{line}")?;
         }
-        // The reader stops at its next frame.
-        queue.finish(Ok(()));
-        result.with_context(|| source.clone())
-    })?;
-    // Estimation ended with the frames, so the reader has ended too.
-    let _ = reader.join();
-    let s = lock(&stages);
-    eprintln!("{source}: {} frames estimated, {} dropped", s.frames, queue.dropped());
+    }
     Ok(())
 }
 

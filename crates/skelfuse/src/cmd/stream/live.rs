@@ -14,7 +14,7 @@
 
 use anyhow::{Context, Result};
 use serde_json::{json, Value};
-use skelfuse_nn::encoder::EncoderState;
+use skelfuse_nn::run::encoder::EncoderState;
 use std::io::Write;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;

@@ -105,9 +105,9 @@ pub struct StreamArgs {
 pub fn run(a: StreamArgs) -> Result<()> {
     // Beside a camera's or video's estimation, ONNX Runtime gets one thread (as libtorch does).
     let live_frames = a.camera.is_some() || a.video.is_some();
-    let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, skelfuse_nn::config::DeviceChoice::Cpu, live_frames.then_some(1))?;
+    let (enc, model) = super::classifier::load(&a.run, a.model.model_runtime, skelfuse_nn::run::config::DeviceChoice::Cpu, live_frames.then_some(1))?;
     // Validate the window settings once, before any input.
-    skelfuse_nn::stream::Streamer::new(enc.clone(), a.window, a.stride)?;
+    skelfuse_nn::infer::stream::Streamer::new(enc.clone(), a.window, a.stride)?;
     let token = match &a.token_file {
         Some(p) => {
             let t = std::fs::read_to_string(p).with_context(|| format!("reading the token file {}", p.display()))?.trim().to_string();

@@ -4,7 +4,7 @@
 
 use super::server::{Ended, Job, Mailbox, Taken};
 use serde_json::{json, Value};
-use skelfuse_nn::segment::OnlineSegmenter;
+use skelfuse_nn::infer::segment::OnlineSegmenter;
 use std::collections::{BTreeMap, VecDeque};
 
 /// Decided segments the live page shows per source.
@@ -46,7 +46,7 @@ impl Segments {
         self.lines(&end.source, decided)
     }
 
-    fn lines(&mut self, source: &str, decided: Vec<skelfuse_nn::segment::DecidedSegment>) -> Vec<Value> {
+    fn lines(&mut self, source: &str, decided: Vec<skelfuse_nn::infer::segment::DecidedSegment>) -> Vec<Value> {
         let classes = self.classes.clone();
         let s = self.source(source);
         decided

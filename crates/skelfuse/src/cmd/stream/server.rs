@@ -9,8 +9,8 @@
 //! client's own writer thread, so a client that does not read cannot stall the model.
 
 use anyhow::{bail, Context, Result};
-use skelfuse_nn::encoder::EncoderState;
-use skelfuse_nn::stream::{Streamer, Window};
+use skelfuse_nn::infer::stream::{Streamer, Window};
+use skelfuse_nn::run::encoder::EncoderState;
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};

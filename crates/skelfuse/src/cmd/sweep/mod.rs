@@ -4,8 +4,8 @@
 use super::train::EXIT_DIVERGED;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use skelfuse_nn::run_dir::RunDir;
-use skelfuse_nn::sweep::{SweepConfig, SweepRun};
+use skelfuse_nn::run::dir::RunDir;
+use skelfuse_nn::train::sweep::{SweepConfig, SweepRun};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
@@ -57,13 +57,13 @@ fn run_command(exe: &Path, r: &SweepRun, cfg_dir: &Path, run_dir: &Path) -> Resu
 /// Fetches each named starting weights (`hf-hub:`, URLs) once, before any run starts: parallel
 /// runs and Slurm tasks then read the cache (on a cluster, one the nodes share: HF_HOME,
 /// TORCH_HOME).
-fn fetch_weights(runs: &[skelfuse_nn::sweep::SweepRun]) -> Result<()> {
+fn fetch_weights(runs: &[skelfuse_nn::train::sweep::SweepRun]) -> Result<()> {
     let mut seen = std::collections::BTreeSet::new();
     for r in runs {
         let (weights, arch) = (&r.config.model.weights, r.config.model.arch);
         if let Some(w) = weights {
             if seen.insert((w.clone(), arch.name())) {
-                skelfuse_nn::hub::resolve(w, arch).with_context(|| format!("run {}: weights {w}", r.id))?;
+                skelfuse_nn::models::hub::resolve(w, arch).with_context(|| format!("run {}: weights {w}", r.id))?;
             }
         }
     }
