@@ -124,7 +124,7 @@ fn sequence_split(n: usize) -> &'static str {
 /// gesture its number (1..13) and its first and last frame. Frames are taken as 1-based and
 /// inclusive (the dataset's Matlab origin; no gesture starts at frame 0 and none ends past its
 /// sequence); frames no gesture covers are the background. Recording ids are `seq<n>` (two
-/// digits), splits by [`sequence_split`]. A malformed line is an error naming the file and line;
+/// digits), splits by `sequence_split`. A malformed line is an error naming the file and line;
 /// a sequence file that does not parse is skipped into `errors`. A gesture that ends one frame
 /// past its sequence ends at its last frame. Returns the recordings kept and the gestures whose
 /// end was taken back so.

@@ -7,7 +7,7 @@
 //! - [`adam`] (torch): PyTorch's Adam with saveable state; [`schedule`]: the one-cycle schedule.
 //! - [`sweep`]: grids of runs and their Table-1-style summary.
 //! - the refinement stage's loss and training (torch): `Refiner::train`.
-//! - [`bench`] (torch): timing of training steps, windows and the input pipeline.
+//! - [`bench`](mod@bench) (torch): timing of training steps, windows and the input pipeline.
 
 #[cfg(feature = "torch")]
 pub mod adam;

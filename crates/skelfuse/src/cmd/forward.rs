@@ -19,7 +19,7 @@ pub struct ForwardArgs {
     pub arch: AnyArch,
     /// The state dict (the head size is taken from it). Image models: torchvision / timm
     /// names, a local file (safetensors, torch.save .pth, libtorch archive),
-    /// hf-hub:ORG/NAME[@REVISION], a torchvision URL or torchvision:ARCH.WEIGHTS (downloaded
+    /// hf-hub:ORG/NAME (or hf-hub:ORG/NAME@REVISION), a torchvision URL or torchvision:ARCH.WEIGHTS (downloaded
     /// into their caches). Graph models: an MMAction2 recognizer's (`backbone.*`,
     /// `cls_head.fc.*`), a local file.
     #[arg(long, value_name = "FILE|NAME")]

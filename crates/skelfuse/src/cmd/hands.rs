@@ -55,7 +55,7 @@ pub struct HandsArgs {
     #[arg(long, required_unless_present = "videos", conflicts_with = "videos")]
     pub frames: Option<PathBuf>,
     /// Many recordings: a folder of videos and/or frame folders, or a text file listing them
-    /// (one path per line, relative to the file's folder). Each gets OUT/<name>.jsonl, written
+    /// (one path per line, relative to the file's folder). Each gets OUT/NAME.jsonl, written
     /// whole when the recording is done; recordings whose output exists are skipped, so a
     /// killed run continues where it stopped.
     #[arg(long, value_name = "DIR|LIST")]
@@ -66,7 +66,7 @@ pub struct HandsArgs {
     /// landmarks into the body's frame; null for a missing joint), line k for frame k. Or
     /// DATASET_DIR#CLIP_ID: the wrists of a dataset clip's body_2d (and body_3d) view, by the
     /// recording's frame numbers (a video's from 0, frame files' those in their names; frame
-    /// files without numbers are the clip's own frames). With --videos: a folder of <name>.jsonl
+    /// files without numbers are the clip's own frames). With --videos: a folder of NAME.jsonl
     /// body files, or a dataset directory (the wrists of its clips, by recording and frame
     /// number). Frames no clip covers are not searched. Without it, every whole frame is
     /// searched and the model's handedness gives the side.

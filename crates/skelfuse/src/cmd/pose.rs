@@ -22,7 +22,7 @@ pub struct PoseArgs {
     #[arg(long, required_unless_present = "videos", conflicts_with = "videos")]
     pub frames: Option<PathBuf>,
     /// Many recordings: a folder of videos and/or frame folders, or a text file listing them
-    /// (one path per line, relative to the file's folder). Each gets OUT/<name>.jsonl, written
+    /// (one path per line, relative to the file's folder). Each gets OUT/NAME.jsonl, written
     /// whole when the recording is done; recordings whose output exists are skipped, so a
     /// killed run continues where it stopped.
     #[arg(long, value_name = "DIR|LIST")]

@@ -18,7 +18,7 @@ pub struct TrainArgs {
     /// Experiment config (TOML), e.g. configs/synthetic-small.toml. Not needed with --resume.
     #[arg(long, required_unless_present = "resume")]
     pub config: Option<PathBuf>,
-    /// Run directory to write (default: runs/<config name>).
+    /// Run directory to write (default: runs/NAME, the config's name).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Dataset directory (overrides data.dir).
@@ -54,7 +54,7 @@ pub struct TrainArgs {
     #[arg(long, value_parser = named::<InitRule>(InitRule::NAMES))]
     pub init: Option<InitRule>,
     /// Weights to start from (overrides model.weights): a local checkpoint (safetensors,
-    /// torch.save .pth), hf-hub:ORG/NAME[@REVISION] (for example
+    /// torch.save .pth), hf-hub:ORG/NAME (or hf-hub:ORG/NAME@REVISION) (for example
     /// hf-hub:timm/resnet50.tv_in1k), a torchvision URL or torchvision:ARCH.WEIGHTS; names are
     /// downloaded into the Hugging Face / torchvision caches on first use.
     #[arg(long, value_name = "FILE|NAME")]

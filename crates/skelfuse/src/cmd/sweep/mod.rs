@@ -17,7 +17,7 @@ pub struct SweepArgs {
     /// Dataset directory (overrides the sweep's and the base config's).
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Output directory: OUT/configs/<run>.toml and OUT/runs/<run>/ (default: sweeps/<name>).
+    /// Output directory: OUT/configs/RUN.toml and OUT/runs/RUN/ (default: sweeps/NAME).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Runs trained at the same time (separate processes).
