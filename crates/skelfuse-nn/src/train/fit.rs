@@ -70,6 +70,91 @@ pub fn evaluate(model: &Model, ds: &Dataset, enc: &EncoderState, clips: &[usize]
 /// Trains from scratch into `run` (which must not hold a run yet) or, with `resume`, continues
 /// the run in `run` from its last finished epoch.
 pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnMut(&Progress)) -> Result<Results> {
+    let p = prepare(cfg, run, resume)?;
+    tch::manual_seed(cfg.seed as i64);
+    let mut model = Model::for_encoder(cfg.model.arch, &p.enc, p.device, cfg.model.init)?;
+    if let Some(w) = &cfg.model.weights {
+        model.load(&crate::models::hub::resolve(w, cfg.model.arch)?)?;
+    }
+    model.set_compute(cfg.precision, cfg.memory_format)?;
+    let mut adam = Adam::with_impl(cfg.optim.weight_decay, cfg.optim.adam);
+    let mut state = RunState { epochs_done: 0, best_epoch: None, best_val: None };
+    if resume {
+        state = read_json(&p.rd.state())?;
+        if state.epochs_done > 0 {
+            let ck: BTreeMap<String, Tensor> = Tensor::read_safetensors(p.rd.checkpoint())?.into_iter().collect();
+            load_model_tensors(&model, &ck, &p.rd.checkpoint())?;
+            adam.load_state(&ck);
+        }
+        if let Ok(Some(r)) = p.rd.read_results() {
+            return Ok(r);
+        }
+    } else {
+        write_json(&p.rd.state(), &state)?;
+        let _ = std::fs::remove_file(p.rd.metrics());
+    }
+    let plan = Plan::of(cfg, &p);
+    let params: BTreeMap<String, Tensor> = model.vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+    progress(&Progress::Start { epochs: cfg.optim.epochs, steps_per_epoch: plan.steps, first_epoch: state.epochs_done });
+    let mut diverged: Option<String> = None;
+    let mut stopped_at: Option<usize> = None;
+    for epoch in state.epochs_done..cfg.optim.epochs {
+        if cfg.optim.max_steps.is_some_and(|m| epoch * plan.steps >= m) {
+            stopped_at = cfg.optim.max_steps;
+            break;
+        }
+        let t0 = Instant::now();
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ ((epoch as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15)));
+        let (batches, stop) = plan.batches(cfg, &p, epoch, &mut rng);
+        stopped_at = stop.or(stopped_at);
+        // The epoch's seed also draws a graph encoding's frames (sample = "uniform").
+        let draw = LoaderConfig { draw: Some(rng.random()), ..p.loader };
+        let pass = train_epoch(cfg, &p, &plan, &mut model, &mut adam, &params, epoch, &batches, draw, progress)?;
+        if let Some(msg) = pass.diverged {
+            diverged = Some(msg);
+            break;
+        }
+        let rec_of = |val: &Metrics| EpochRecord {
+            epoch: epoch + 1,
+            train_loss: pass.loss_sum / pass.done.max(1) as f64,
+            lr: pass.lr,
+            val_top1: val.top1,
+            val_macc: val.macc,
+            seconds: t0.elapsed().as_secs_f64(),
+            train_s: pass.seconds,
+            input_wait_s: pass.input_wait_s,
+            steps: (pass.done != plan.steps).then_some(pass.done),
+        };
+        match end_epoch(&p, &plan, &model, &adam, &mut state, epoch, rec_of)? {
+            Some(rec) => progress(&Progress::Epoch(rec)),
+            None => {
+                diverged = Some(format!("validation produced non-finite outputs at epoch {}", epoch + 1));
+                break;
+            }
+        }
+        if stopped_at.is_some() {
+            break;
+        }
+    }
+    let results = finish(run, &p, &model, &state, diverged, stopped_at)?;
+    write_json(&p.rd.results(), &results)?;
+    Ok(results)
+}
+
+/// What a training run reads and decides before its first step: the device, the run folder
+/// (refused where a fresh run would replace one), the dataset with a training split, the
+/// encoder (the run's own on resume; written with the config on a fresh run), the splits.
+struct Prepared {
+    device: Device,
+    rd: RunDir,
+    ds: Dataset,
+    enc: EncoderState,
+    train_clips: Vec<usize>,
+    val_clips: Vec<usize>,
+    loader: LoaderConfig,
+}
+
+fn prepare(cfg: &TrainConfig, run: &Path, resume: bool) -> Result<Prepared> {
     cfg.validate()?;
     // What the device cannot run is refused before anything is written.
     let device = cfg.device.resolve()?;
@@ -95,55 +180,40 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
     if train_clips.len() < 2 || val_clips.is_empty() {
         return Err(NnError::Config(format!("{} training and {} validation clips; training needs at least 2 and 1", train_clips.len(), val_clips.len())));
     }
-    let loader = LoaderConfig::for_device(device);
+    Ok(Prepared { device, rd, ds, enc, train_clips, val_clips, loader: LoaderConfig::for_device(device) })
+}
 
-    tch::manual_seed(cfg.seed as i64);
-    let mut model = Model::for_encoder(cfg.model.arch, &enc, device, cfg.model.init)?;
-    if let Some(w) = &cfg.model.weights {
-        model.load(&crate::models::hub::resolve(w, cfg.model.arch)?)?;
+/// The batches of every epoch: `steps` of `bs` clips (a last batch of one sample is dropped:
+/// batch norm needs two), `total` steps in all; with balanced sampling, the positions in the
+/// training clips of each class present.
+struct Plan {
+    n: usize,
+    bs: usize,
+    steps: usize,
+    total: usize,
+    balanced: Option<Vec<Vec<usize>>>,
+}
+
+impl Plan {
+    fn of(cfg: &TrainConfig, p: &Prepared) -> Plan {
+        let n = p.train_clips.len();
+        let balanced: Option<Vec<Vec<usize>>> = cfg.data.windows.filter(|w| w.balanced).map(|_| {
+            let mut by_class: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+            for (k, &i) in p.train_clips.iter().enumerate() {
+                by_class.entry(p.ds.manifest.clips[i].label).or_default().push(k);
+            }
+            by_class.into_values().collect()
+        });
+        let bs = cfg.optim.batch_size.min(n);
+        let steps = n / bs + usize::from(n % bs >= 2);
+        Plan { n, bs, steps, total: steps * cfg.optim.epochs, balanced }
     }
-    model.set_compute(cfg.precision, cfg.memory_format)?;
-    let mut adam = Adam::with_impl(cfg.optim.weight_decay, cfg.optim.adam);
-    let mut state = RunState { epochs_done: 0, best_epoch: None, best_val: None };
-    if resume {
-        state = read_json(&rd.state())?;
-        if state.epochs_done > 0 {
-            let ck: BTreeMap<String, Tensor> = Tensor::read_safetensors(rd.checkpoint())?.into_iter().collect();
-            load_model_tensors(&model, &ck, &rd.checkpoint())?;
-            adam.load_state(&ck);
-        }
-        if let Ok(Some(r)) = rd.read_results() {
-            return Ok(r);
-        }
-    } else {
-        write_json(&rd.state(), &state)?;
-        let _ = std::fs::remove_file(rd.metrics());
-    }
-    let n = train_clips.len();
-    // Balanced sampling: the positions in `train_clips` of each class present.
-    let balanced: Option<Vec<Vec<usize>>> = cfg.data.windows.filter(|w| w.balanced).map(|_| {
-        let mut by_class: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
-        for (k, &i) in train_clips.iter().enumerate() {
-            by_class.entry(ds.manifest.clips[i].label).or_default().push(k);
-        }
-        by_class.into_values().collect()
-    });
-    let bs = cfg.optim.batch_size.min(n);
-    // A last batch of one sample is dropped (batch norm needs two).
-    let steps = n / bs + usize::from(n % bs >= 2);
-    let total = steps * cfg.optim.epochs;
-    let params: BTreeMap<String, Tensor> = model.vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
-    progress(&Progress::Start { epochs: cfg.optim.epochs, steps_per_epoch: steps, first_epoch: state.epochs_done });
-    let mut diverged: Option<String> = None;
-    let mut stopped_at: Option<usize> = None;
-    for epoch in state.epochs_done..cfg.optim.epochs {
-        if cfg.optim.max_steps.is_some_and(|m| epoch * steps >= m) {
-            stopped_at = cfg.optim.max_steps;
-            break;
-        }
-        let t0 = Instant::now();
-        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ ((epoch as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15)));
-        let order: Vec<usize> = match &balanced {
+
+    /// The clips of each of `epoch`'s batches in the epoch's seeded order (with max_steps, only
+    /// the steps left), and the step count training stops at where this epoch reaches it.
+    fn batches(&self, cfg: &TrainConfig, p: &Prepared, epoch: usize, rng: &mut ChaCha8Rng) -> (Vec<Vec<usize>>, Option<usize>) {
+        let n = self.n;
+        let order: Vec<usize> = match &self.balanced {
             // A class drawn uniformly, then one of its windows: every class about equally often.
             Some(members) => (0..n)
                 .map(|_| {
@@ -153,126 +223,154 @@ pub fn train(cfg: &TrainConfig, run: &Path, resume: bool, progress: &mut dyn FnM
                 .collect(),
             None => {
                 let mut order: Vec<usize> = (0..n).collect();
-                order.shuffle(&mut rng);
+                order.shuffle(rng);
                 order
             }
         };
-        // This epoch's batches; with max_steps, only the steps left.
+        let (steps, bs) = (self.steps, self.bs);
         let mut this_epoch = steps;
+        let mut stop = None;
         if let Some(m) = cfg.optim.max_steps {
             if epoch * steps + steps > m {
                 this_epoch = m - epoch * steps;
-                stopped_at = Some(m);
+                stop = Some(m);
             }
         }
-        let batches: Vec<Vec<usize>> =
-            (0..this_epoch).map(|step| order[step * bs..((step + 1) * bs).min(n)].iter().map(|&o| train_clips[o]).collect()).collect();
-        let mut loss_sum = 0.0;
-        let mut lr = 0.0;
-        let mut done = 0;
-        // The epoch's seed also draws a graph encoding's frames (sample = "uniform").
-        let draw = LoaderConfig { draw: Some(rng.random()), ..loader };
-        let pass = for_each_batch(&ds, &enc, &batches, draw, &mut |step, batch| {
-            let xs: Vec<Tensor> = batch.images.iter().map(|t| compute::to_device(t, device)).collect();
-            let ys = compute::to_device(&batch.labels, device);
-            let logits = model.forward_t(&xs, true)?;
-            let loss = logits.cross_entropy_for_logits(&ys);
-            let lv = loss.double_value(&[]);
-            if !lv.is_finite() || lv > cfg.optim.divergence_loss {
-                diverged = Some(format!(
-                    "the training loss reached {lv} at epoch {}, step {} (limit {}; max_lr {}): the run diverged; try a lower max_lr",
-                    epoch + 1,
-                    step + 1,
-                    cfg.optim.divergence_loss,
-                    cfg.optim.schedule.max_lr
-                ));
-                return Ok(false);
-            }
-            for p in params.values() {
-                let mut g = p.grad();
-                if g.defined() {
-                    let _ = g.zero_();
-                }
-            }
-            loss.backward();
-            let (l, b1) = cfg.optim.schedule.at(epoch * steps + step, total);
-            lr = l;
-            adam.step(&params, l, b1.unwrap_or(cfg.optim.schedule.max_momentum))?;
-            loss_sum += lv;
-            done += 1;
-            progress(&Progress::Step { epoch, step, loss: lv, lr });
-            Ok(true)
-        })?;
-        if diverged.is_some() {
-            break;
-        }
-        let train_wait = pass.input_wait.as_secs_f64();
-        let train_s = t0.elapsed().as_secs_f64();
-        let (val, _) = evaluate(&model, &ds, &enc, &val_clips, eval_batch(&ds, &enc, &val_clips, bs)?, loader)?;
-        if !val.top1.is_finite() {
-            diverged = Some(format!("validation produced non-finite outputs at epoch {}", epoch + 1));
-            break;
-        }
-        let rec = EpochRecord {
-            epoch: epoch + 1,
-            train_loss: loss_sum / done.max(1) as f64,
-            lr,
-            val_top1: val.top1,
-            val_macc: val.macc,
-            seconds: t0.elapsed().as_secs_f64(),
-            train_s,
-            input_wait_s: train_wait,
-            steps: (done != steps).then_some(done),
-        };
-        let is_best = state.best_val.as_ref().is_none_or(|b| val.better_than(b));
-        if is_best {
-            save_tensors(&rd.best(), &model_tensors(&model))?;
-            state.best_epoch = Some(epoch + 1);
-            state.best_val = Some(val);
-        }
-        let mut ck = model_tensors(&model);
-        ck.extend(adam.state_tensors().into_iter().map(|(k, t)| (k, t.to_device(Device::Cpu).contiguous())));
-        save_tensors(&rd.checkpoint(), &ck)?;
-        // metrics.jsonl is rewritten whole from the records of finished epochs.
-        let mut lines: Vec<String> = std::fs::read_to_string(rd.metrics()).unwrap_or_default().lines().map(String::from).collect();
-        lines.truncate(epoch);
-        lines.push(serde_json::to_string(&rec).expect("record serializes"));
-        let path = rd.metrics();
-        write_atomic(&path, (lines.join("\n") + "\n").as_bytes()).map_err(|e| NnError::Io { path, source: e })?;
-        state.epochs_done = epoch + 1;
-        write_json(&rd.state(), &state)?;
-        progress(&Progress::Epoch(rec));
-        if stopped_at.is_some() {
-            break;
-        }
+        let batches = (0..this_epoch).map(|step| order[step * bs..((step + 1) * bs).min(n)].iter().map(|&o| p.train_clips[o]).collect()).collect();
+        (batches, stop)
     }
-    let results = match diverged {
+}
+
+/// What one epoch's training pass did: the losses' sum over its `done` steps, the last
+/// learning rate, its time and the time it waited for input, or why it diverged.
+struct Pass {
+    loss_sum: f64,
+    lr: f64,
+    done: usize,
+    seconds: f64,
+    input_wait_s: f64,
+    diverged: Option<String>,
+}
+
+/// One epoch's training steps over `batches`: forward, cross-entropy, a loss past the
+/// divergence limit (or not finite) stops the pass, backward, the schedule's learning rate and
+/// momentum, Adam.
+#[allow(clippy::too_many_arguments)]
+fn train_epoch(
+    cfg: &TrainConfig,
+    p: &Prepared,
+    plan: &Plan,
+    model: &mut Model,
+    adam: &mut Adam,
+    params: &BTreeMap<String, Tensor>,
+    epoch: usize,
+    batches: &[Vec<usize>],
+    draw: LoaderConfig,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<Pass> {
+    let t0 = Instant::now();
+    let (mut loss_sum, mut lr, mut done, mut diverged) = (0.0, 0.0, 0, None);
+    let device = p.device;
+    let pass = for_each_batch(&p.ds, &p.enc, batches, draw, &mut |step, batch| {
+        let xs: Vec<Tensor> = batch.images.iter().map(|t| compute::to_device(t, device)).collect();
+        let ys = compute::to_device(&batch.labels, device);
+        let logits = model.forward_t(&xs, true)?;
+        let loss = logits.cross_entropy_for_logits(&ys);
+        let lv = loss.double_value(&[]);
+        if !lv.is_finite() || lv > cfg.optim.divergence_loss {
+            diverged = Some(format!(
+                "the training loss reached {lv} at epoch {}, step {} (limit {}; max_lr {}): the run diverged; try a lower max_lr",
+                epoch + 1,
+                step + 1,
+                cfg.optim.divergence_loss,
+                cfg.optim.schedule.max_lr
+            ));
+            return Ok(false);
+        }
+        for param in params.values() {
+            let mut g = param.grad();
+            if g.defined() {
+                let _ = g.zero_();
+            }
+        }
+        loss.backward();
+        let (l, b1) = cfg.optim.schedule.at(epoch * plan.steps + step, plan.total);
+        lr = l;
+        adam.step(params, l, b1.unwrap_or(cfg.optim.schedule.max_momentum))?;
+        loss_sum += lv;
+        done += 1;
+        progress(&Progress::Step { epoch, step, loss: lv, lr });
+        Ok(true)
+    })?;
+    Ok(Pass { loss_sum, lr, done, seconds: t0.elapsed().as_secs_f64(), input_wait_s: pass.input_wait.as_secs_f64(), diverged })
+}
+
+/// The end of an epoch: validation, the best checkpoint where it is the best so far, the
+/// resume checkpoint (model and Adam), `metrics.jsonl` rewritten whole from the finished
+/// epochs' records, the state. None where validation gave non-finite outputs.
+fn end_epoch(
+    p: &Prepared,
+    plan: &Plan,
+    model: &Model,
+    adam: &Adam,
+    state: &mut RunState,
+    epoch: usize,
+    rec_of: impl Fn(&Metrics) -> EpochRecord,
+) -> Result<Option<EpochRecord>> {
+    let (val, _) = evaluate(model, &p.ds, &p.enc, &p.val_clips, eval_batch(&p.ds, &p.enc, &p.val_clips, plan.bs)?, p.loader)?;
+    if !val.top1.is_finite() {
+        return Ok(None);
+    }
+    let rec = rec_of(&val);
+    let rd = &p.rd;
+    let is_best = state.best_val.as_ref().is_none_or(|b| val.better_than(b));
+    if is_best {
+        save_tensors(&rd.best(), &model_tensors(model))?;
+        state.best_epoch = Some(epoch + 1);
+        state.best_val = Some(val);
+    }
+    let mut ck = model_tensors(model);
+    ck.extend(adam.state_tensors().into_iter().map(|(k, t)| (k, t.to_device(Device::Cpu).contiguous())));
+    save_tensors(&rd.checkpoint(), &ck)?;
+    let mut lines: Vec<String> = std::fs::read_to_string(rd.metrics()).unwrap_or_default().lines().map(String::from).collect();
+    lines.truncate(epoch);
+    lines.push(serde_json::to_string(&rec).expect("record serializes"));
+    let path = rd.metrics();
+    write_atomic(&path, (lines.join("\n") + "\n").as_bytes()).map_err(|e| NnError::Io { path, source: e })?;
+    state.epochs_done = epoch + 1;
+    write_json(&rd.state(), &*state)?;
+    Ok(Some(rec))
+}
+
+/// The run's results: diverged (with why), or finished, its best epoch evaluated on the test
+/// split.
+fn finish(run: &Path, p: &Prepared, model: &Model, state: &RunState, diverged: Option<String>, stopped_at: Option<usize>) -> Result<Results> {
+    let val = state.best_val.as_ref().map(|m| SplitResult::from_metrics(m, false));
+    Ok(match diverged {
         Some(msg) => Results {
             status: RunStatus::Diverged,
             message: Some(msg),
             best_epoch: state.best_epoch,
             epochs_done: state.epochs_done,
-            val: state.best_val.as_ref().map(|m| SplitResult::from_metrics(m, false)),
+            val,
             test: None,
-            classes: enc.classes.clone(),
+            classes: p.enc.classes.clone(),
             max_steps: None,
         },
         None => {
-            let test = evaluate_run_split(run, &ds, "test", Some(&model))?;
+            let test = evaluate_run_split(run, &p.ds, "test", Some(model))?;
             Results {
                 status: RunStatus::Ok,
                 message: None,
                 best_epoch: state.best_epoch,
                 epochs_done: state.epochs_done,
-                val: state.best_val.as_ref().map(|m| SplitResult::from_metrics(m, false)),
+                val,
                 test: Some(SplitResult::from_metrics(&test, true)),
-                classes: enc.classes.clone(),
+                classes: p.enc.classes.clone(),
                 max_steps: stopped_at,
             }
         }
-    };
-    write_json(&rd.results(), &results)?;
-    Ok(results)
+    })
 }
 
 /// Metrics of a run's best model on `split` of `ds`, encoded with the run's encoder.
