@@ -34,15 +34,16 @@ impl Ran {
         Some(Ran { command })
     }
 
-    /// The command that `matches` (the top-level parser's) ran.
-    pub fn of(matches: &ArgMatches) -> Ran {
+    /// The subcommand path (`["import", "openpose"]`) that `matches` (the top-level parser's)
+    /// ran: all that start-up keeps, the definition is built by [`Ran::at`] only for a hint.
+    pub fn path_of(matches: &ArgMatches) -> Vec<String> {
         let mut path = Vec::new();
         let mut m = matches;
         while let Some((name, sub)) = m.subcommand() {
-            path.push(name);
+            path.push(name.to_string());
             m = sub;
         }
-        Ran::at(&path).expect("matched subcommands exist")
+        path
     }
 
     /// Whether the command takes `--flag` (given with its dashes).

@@ -27,7 +27,7 @@ fn main() -> ExitCode {
     }
     ort_default();
     let matches = Cli::command().get_matches_from(cli::rewrite_import_format(std::env::args_os().collect()));
-    let ran = hints::Ran::of(&matches);
+    let ran = hints::Ran::path_of(&matches);
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     match run(cli) {
         Ok(code) => code,
@@ -43,7 +43,8 @@ fn main() -> ExitCode {
                 }
                 last = text;
             }
-            if let Some(h) = hints::hint(&err, &ran, hints::Built::THIS) {
+            let ran: Vec<&str> = ran.iter().map(String::as_str).collect();
+            if let Some(h) = hints::Ran::at(&ran).and_then(|ran| hints::hint(&err, &ran, hints::Built::THIS)) {
                 eprintln!("  hint: {h}");
             }
             ExitCode::from(1)
